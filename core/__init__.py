@@ -1,0 +1,1 @@
+"""GRASS Studio core: shape structures, data sets, models. Importable without Qt."""

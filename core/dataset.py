@@ -1,0 +1,81 @@
+"""In-memory data sets: shapes with flat parts, labels, sub-classes and hierarchies."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .box import OrientedBox, boxes_from_array
+from .errors import GeometryError
+from .hierarchy import Hierarchy
+
+
+@dataclass(eq=False)
+class Shape:
+    """One shape.
+
+    name: unique within its data set; hierarchies: zero or more symmetry hierarchies over the
+    shape (the first is the *primary* one); parts: (P, 12) flat part boxes of the segmentation,
+    or None when the source has none; labels: one semantic label per part, or None;
+    category / subclass: names or None; metadata: JSON-serialisable extras.
+    """
+
+    name: str
+    hierarchies: list[Hierarchy] = field(default_factory=list)
+    parts: np.ndarray | None = None
+    labels: list[str] | None = None
+    category: str | None = None
+    subclass: str | None = None
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.parts is not None:
+            p = np.asarray(self.parts, dtype=float)
+            if p.ndim != 2 or p.shape[1] != 12:
+                raise GeometryError(f"shape {self.name!r}: parts must have shape (P, 12), got {p.shape}")
+            if not np.all(np.isfinite(p)):
+                raise GeometryError(f"shape {self.name!r}: parts have non-finite values")
+            self.parts = p
+        if self.labels is not None:
+            self.labels = [str(x) for x in self.labels]
+            n = None if self.parts is None else len(self.parts)
+            if n is not None and len(self.labels) != n:
+                raise GeometryError(f"shape {self.name!r}: {len(self.labels)} labels for {n} parts")
+
+    @property
+    def hierarchy(self) -> Hierarchy | None:
+        """The primary hierarchy, or None."""
+        return self.hierarchies[0] if self.hierarchies else None
+
+    def part_boxes(self) -> list[OrientedBox]:
+        return [] if self.parts is None else boxes_from_array(self.parts)
+
+
+@dataclass(eq=False)
+class DataSet:
+    """An ordered collection of shapes. ``extras`` holds named arrays that later formats add
+    (meshes, codes, …); the native format stores and restores them untouched."""
+
+    shapes: list[Shape]
+    name: str = ""
+    source: str | None = None
+    metadata: dict[str, Any] = field(default_factory=dict)
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.shapes)
+
+    def __getitem__(self, i: int) -> Shape:
+        return self.shapes[i]
+
+    def __iter__(self):
+        return iter(self.shapes)
+
+    def categories(self) -> dict[str, dict[str, int]]:
+        """category → sub-class → count (``None`` names shown as "")."""
+        out: dict[str, dict[str, int]] = {}
+        for s in self.shapes:
+            cat = out.setdefault(s.category or "", {})
+            cat[s.subclass or ""] = cat.get(s.subclass or "", 0) + 1
+        return out

@@ -1,0 +1,68 @@
+"""Reading and writing data sets: the GRASS release formats and the native format.
+
+:func:`load_dataset` is the one entry: it recognises a GRASS folder, a ``trainingData_*.mat``
+file or a native ``.npz`` data set and returns a :class:`~core.dataset.DataSet`.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..dataset import DataSet, Shape
+from ..errors import GrassFormatError
+from .grass_mat import is_grass_folder, read_grass_folder, read_training_data, write_grass_folder
+from .native import is_native, load_native, save_dataset
+
+__all__ = ["load_dataset", "save_dataset", "read_grass_folder", "write_grass_folder",
+           "read_training_data", "load_native", "is_grass_folder", "is_native"]
+
+
+def load_dataset(path: str | Path) -> DataSet:
+    """Load any supported data set.
+
+    * a folder with box_data / op_data / sym_data ``.mat``: one shape per tree; if the folder also
+      holds exactly one ``trainingData_*.mat`` with the same trees, its flat part boxes are
+      attached to the shapes;
+    * a ``trainingData_*.mat`` file: flat parts and the hierarchy of each shape;
+    * a native ``.npz`` data set.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise GrassFormatError("no such file or folder", p)
+    if p.is_dir():
+        if not is_grass_folder(p):
+            raise GrassFormatError("folder holds no GRASS data (box_data.mat, op_data.mat, sym_data.mat)", p)
+        trees = read_grass_folder(p)
+        shapes = [Shape(name=f"{p.name}_{i:04d}", hierarchies=[h]) for i, h in enumerate(trees)]
+        ds = DataSet(shapes=shapes, name=p.name, source=str(p), metadata={"format": "grass-folder"})
+        _attach_training_parts(ds, p)
+        return ds
+    if p.suffix.lower() == ".mat":
+        records = read_training_data(p)
+        shapes = [Shape(name=f"{p.stem}_{i:04d}", hierarchies=[h], parts=parts)
+                  for i, (parts, h) in enumerate(records)]
+        return DataSet(shapes=shapes, name=p.stem, source=str(p), metadata={"format": "grass-training-data"})
+    if p.suffix.lower() == ".npz" or is_native(p):
+        return load_native(p)
+    raise GrassFormatError("unknown data-set format (expected a GRASS folder, a trainingData .mat or a .npz)", p)
+
+
+def _attach_training_parts(ds: DataSet, folder: Path) -> None:
+    """Attach flat parts from a sibling trainingData file when it describes the same trees."""
+    candidates = sorted(folder.glob("trainingData_*.mat"))
+    if len(candidates) != 1:
+        return
+    try:
+        records = read_training_data(candidates[0])
+    except GrassFormatError as e:
+        ds.metadata["parts_note"] = f"parts not attached: {e}"
+        return
+    if len(records) != len(ds.shapes):
+        ds.metadata["parts_note"] = f"{candidates[0].name} has {len(records)} shapes, not {len(ds.shapes)}: parts not attached"
+        return
+    for shape, (parts, h) in zip(ds.shapes, records):
+        if not h.equals(shape.hierarchy, atol=1e-6):
+            ds.metadata["parts_note"] = f"{candidates[0].name} describes other trees: parts not attached"
+            return
+    for shape, (parts, _) in zip(ds.shapes, records):
+        shape.parts = parts
+    ds.metadata["parts_from"] = candidates[0].name

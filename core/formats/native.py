@@ -1,0 +1,197 @@
+"""The native GRASS Studio data-set format: one ``.npz`` file (a zip of ``.npy`` arrays).
+
+Schema, version 1
+-----------------
+* ``schema`` — a 0-d unicode array holding JSON::
+
+      {"format": "grass-studio-dataset", "version": 1, "name": str, "metadata": {...},
+       "shapes": [{"name": str, "category": str|null, "subclass": str|null,
+                   "labels": [str]|null, "metadata": {...}}, ...]}
+
+* ``parts`` (ΣP, 12) float64 flat part boxes of all shapes; ``parts_count`` (S,) int64, −1 for
+  a shape without flat parts.
+* Hierarchies, in GRASS ops form, concatenated: ``hier_shape`` (H,) int64 (owning shape),
+  ``hier_ops`` (ΣT,) int8, ``hier_boxes`` (ΣL, 12) float64, ``hier_syms`` (ΣS', 8) float64,
+  ``hier_leaf_parts`` (ΣL,) int64 (part index of each leaf, −1 for none) and the per-hierarchy
+  lengths ``hier_ops_count``, ``hier_boxes_count``, ``hier_syms_count`` (H,) int64.
+* ``extra/<name>`` — any further arrays (later issues: meshes, codes…), kept as they are.
+
+Loading never unpickles (``allow_pickle=False``). Writing goes to a temporary file in the
+target folder and is renamed into place.
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from ..dataset import DataSet, Shape
+from ..errors import GeometryError, GrassFormatError, HierarchyError
+from ..hierarchy import Hierarchy
+
+FORMAT = "grass-studio-dataset"
+VERSION = 1
+_REQUIRED = ("schema", "parts", "parts_count", "hier_shape", "hier_ops", "hier_boxes", "hier_syms",
+             "hier_leaf_parts", "hier_ops_count", "hier_boxes_count", "hier_syms_count")
+
+
+def is_native(path: str | Path) -> bool:
+    p = Path(path)
+    if not p.is_file() or not zipfile.is_zipfile(p):
+        return False
+    try:
+        with zipfile.ZipFile(p) as z:
+            return "schema.npy" in z.namelist()
+    except (zipfile.BadZipFile, OSError):
+        return False
+
+
+def save_dataset(ds: DataSet, path: str | Path) -> Path:
+    """Write ``ds`` to ``path`` (``.npz`` is appended if missing); returns the path written."""
+    path = Path(path)
+    if path.suffix != ".npz":
+        path = path.with_name(path.name + ".npz")
+    shapes_meta, parts, parts_count = [], [], []
+    hs, ops, boxes, syms, leaf_parts, oc, bc, sc = [], [], [], [], [], [], [], []
+    for i, s in enumerate(ds.shapes):
+        shapes_meta.append({"name": s.name, "category": s.category, "subclass": s.subclass,
+                            "labels": s.labels, "metadata": s.metadata})
+        if s.parts is None:
+            parts_count.append(-1)
+        else:
+            parts.append(s.parts)
+            parts_count.append(len(s.parts))
+        for h in s.hierarchies:
+            o, b, y = h.to_ops()
+            hs.append(i)
+            ops.append(o.astype(np.int8))
+            boxes.append(b)
+            syms.append(y)
+            leaf_parts.append([-1 if n.part is None else n.part for n in h.leaves()])
+            oc.append(len(o))
+            bc.append(len(b))
+            sc.append(len(y))
+    schema = {"format": FORMAT, "version": VERSION, "name": ds.name, "metadata": ds.metadata,
+              "shapes": shapes_meta}
+    arrays = {
+        "schema": np.array(json.dumps(schema)),
+        "parts": np.concatenate(parts) if parts else np.zeros((0, 12)),
+        "parts_count": np.array(parts_count, dtype=np.int64),
+        "hier_shape": np.array(hs, dtype=np.int64),
+        "hier_ops": np.concatenate(ops) if ops else np.zeros(0, np.int8),
+        "hier_boxes": np.concatenate(boxes) if boxes else np.zeros((0, 12)),
+        "hier_syms": np.concatenate(syms) if syms else np.zeros((0, 8)),
+        "hier_leaf_parts": np.concatenate([np.array(x, dtype=np.int64) for x in leaf_parts]) if leaf_parts else np.zeros(0, np.int64),
+        "hier_ops_count": np.array(oc, dtype=np.int64),
+        "hier_boxes_count": np.array(bc, dtype=np.int64),
+        "hier_syms_count": np.array(sc, dtype=np.int64),
+    }
+    for k, v in ds.extras.items():
+        arrays[f"extra/{k}"] = np.asarray(v)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez_compressed(f, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_native(path: str | Path) -> DataSet:
+    """Read a native data set; raises GrassFormatError on anything malformed."""
+    path = Path(path)
+    if not path.is_file():
+        raise GrassFormatError("file not found", path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except Exception as e:
+        raise GrassFormatError(f"not a GRASS Studio data set (.npz) ({type(e).__name__}: {e})", path) from None
+    missing = [k for k in _REQUIRED if k not in arrays]
+    if missing:
+        raise GrassFormatError(f"missing array(s) {', '.join(missing)}", path)
+    try:
+        schema = json.loads(str(arrays["schema"][()]))
+    except (ValueError, TypeError) as e:
+        raise GrassFormatError(f"schema is not valid JSON ({e})", path) from None
+    if not isinstance(schema, dict) or schema.get("format") != FORMAT:
+        raise GrassFormatError(f"not a {FORMAT} file", path)
+    version = schema.get("version")
+    if not isinstance(version, int) or version < 1:
+        raise GrassFormatError(f"bad schema version {version!r}", path)
+    if version > VERSION:
+        raise GrassFormatError(f"schema version {version} is newer than this GRASS Studio reads ({VERSION}); upgrade", path)
+    metas = schema.get("shapes")
+    if not isinstance(metas, list):
+        raise GrassFormatError("schema lacks the shape list", path)
+    n = len(metas)
+
+    def arr(name, ndim, cols=None, kind="fi"):
+        a = arrays[name]
+        if a.ndim != ndim or (cols is not None and a.shape[1] != cols) or a.dtype.kind not in kind:
+            raise GrassFormatError(f"array {name!r} has shape {a.shape} and dtype {a.dtype}", path)
+        return a
+
+    parts = arr("parts", 2, 12, "f")
+    parts_count = arr("parts_count", 1, kind="i")
+    if len(parts_count) != n:
+        raise GrassFormatError(f"parts_count has {len(parts_count)} entries for {n} shapes", path)
+    if np.any(parts_count < -1) or parts_count[parts_count > 0].sum() != len(parts):
+        raise GrassFormatError("parts_count does not add up to the stored parts", path)
+    h_shape = arr("hier_shape", 1, kind="i")
+    counts = {k: arr(f"hier_{k}_count", 1, kind="i") for k in ("ops", "boxes", "syms")}
+    h_ops = arr("hier_ops", 1, kind="i")
+    h_boxes = arr("hier_boxes", 2, 12, "f")
+    h_syms = arr("hier_syms", 2, 8, "f")
+    h_leaf = arr("hier_leaf_parts", 1, kind="i")
+    nh = len(h_shape)
+    for k, c in counts.items():
+        if len(c) != nh or np.any(c < 0):
+            raise GrassFormatError(f"hier_{k}_count does not match the {nh} hierarchies", path)
+    if (counts["ops"].sum() != len(h_ops) or counts["boxes"].sum() != len(h_boxes)
+            or counts["syms"].sum() != len(h_syms) or len(h_leaf) != len(h_boxes)):
+        raise GrassFormatError("hierarchy array lengths do not add up", path)
+    if nh and (h_shape.min() < 0 or h_shape.max() >= n):
+        raise GrassFormatError("a hierarchy refers to a shape that does not exist", path)
+
+    shapes = []
+    p0 = 0
+    for i, m in enumerate(metas):
+        if not isinstance(m, dict) or not isinstance(m.get("name"), str):
+            raise GrassFormatError("shape entry lacks a name", path, i)
+        pc = int(parts_count[i])
+        shape_parts = None if pc < 0 else parts[p0:p0 + pc]
+        p0 += max(pc, 0)
+        try:
+            shapes.append(Shape(name=m["name"], parts=shape_parts, labels=m.get("labels"),
+                                category=m.get("category"), subclass=m.get("subclass"),
+                                metadata=m.get("metadata") or {}))
+        except GeometryError as e:
+            raise GrassFormatError(str(e), path, i) from None
+    oo = np.concatenate([[0], np.cumsum(counts["ops"])])
+    bo = np.concatenate([[0], np.cumsum(counts["boxes"])])
+    so = np.concatenate([[0], np.cumsum(counts["syms"])])
+    for j in range(nh):
+        s = int(h_shape[j])
+        try:
+            h = Hierarchy.from_ops(h_ops[oo[j]:oo[j + 1]], h_boxes[bo[j]:bo[j + 1]], h_syms[so[j]:so[j + 1]])
+        except (HierarchyError, GeometryError) as e:
+            raise GrassFormatError(f"hierarchy {j}: {e}", path, s) from None
+        leaf_parts = h_leaf[bo[j]:bo[j + 1]]
+        np_parts = -1 if shapes[s].parts is None else len(shapes[s].parts)
+        for leaf, p in zip(h.leaves(), leaf_parts.tolist()):
+            if p >= 0:
+                if p >= max(np_parts, 0):
+                    raise GrassFormatError(f"hierarchy {j}: leaf refers to part {p} of {max(np_parts, 0)}", path, s)
+                leaf.part = p
+        shapes[s].hierarchies.append(h)
+    extras = {k[len("extra/"):]: v for k, v in arrays.items() if k.startswith("extra/")}
+    return DataSet(shapes=shapes, name=str(schema.get("name") or path.stem), source=str(path),
+                   metadata=schema.get("metadata") or {}, extras=extras)

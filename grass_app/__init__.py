@@ -1,0 +1,1 @@
+"""GRASS Studio desktop app (PySide6 + pyvistaqt). Talks to :mod:`core` only."""
