@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..dataset import DataSet, Shape
-from ..errors import GeometryError, GrassFormatError, HierarchyError
+from ..errors import GeometryError, GrassFormatError, GrassWriteError, HierarchyError
 from ..hierarchy import Hierarchy
 
 FORMAT = "grass-studio-dataset"
@@ -78,7 +78,6 @@ def save_dataset(ds: DataSet, path: str | Path) -> Path:
     schema = {"format": FORMAT, "version": VERSION, "name": ds.name, "metadata": ds.metadata,
               "shapes": shapes_meta}
     arrays = {
-        "schema": np.array(json.dumps(schema)),
         "parts": np.concatenate(parts) if parts else np.zeros((0, 12)),
         "parts_count": np.array(parts_count, dtype=np.int64),
         "hier_shape": np.array(hs, dtype=np.int64),
@@ -91,7 +90,15 @@ def save_dataset(ds: DataSet, path: str | Path) -> Path:
         "hier_syms_count": np.array(sc, dtype=np.int64),
     }
     for k, v in ds.extras.items():
-        arrays[f"extra/{k}"] = np.asarray(v)
+        a = np.asarray(v)
+        if a.dtype.kind not in "biufcSU":
+            raise GrassWriteError(f"extra array {k!r} has dtype {a.dtype}; only plain numbers and strings are stored")
+        arrays[f"extra/{k}"] = a
+    try:
+        schema_json = json.dumps(schema)
+    except (TypeError, ValueError) as e:
+        raise GrassWriteError(f"metadata is not JSON-serialisable: {e}") from None
+    arrays["schema"] = np.array(schema_json)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:

@@ -1,0 +1,54 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import scipy.io as sio
+
+from core.cli import main
+from core.formats import load_dataset, save_dataset
+
+
+def run_grass(*args):
+    return subprocess.run([sys.executable, "-m", "core", *map(str, args)], capture_output=True, text=True, timeout=120)
+
+
+def test_info_json_on_shared_chairs(grass_chairs):
+    r = run_grass("info", grass_chairs, "--json")
+    assert r.returncode == 0, r.stderr
+    info = json.loads(r.stdout)
+    assert info["shapes"] == 300
+    ops = sio.loadmat(grass_chairs / "op_data.mat")["ops"]
+    syms = sio.loadmat(grass_chairs / "sym_data.mat")["syms"]
+    counts = {"reflection": 0, "rotation": 0, "translation": 0}
+    leaves = []
+    for i in range(ops.shape[1]):
+        leaves.append(int((ops[:, i] == 0).sum()))
+        for j in range(int((ops[:, i] == 2).sum())):
+            t = syms[0, 10 * i + j]
+            counts["reflection" if t > 0.85 else "rotation" if t < -0.85 else "translation"] += 1
+    assert info["symmetry_nodes"] == counts
+    assert info["adjacency_nodes"] == int((ops == 1).sum())
+    assert info["leaf_boxes_mean"] == np.mean(leaves)
+    assert info["expanded_boxes_mean"] > info["leaf_boxes_mean"]
+    for key in ("leaf_boxes_min", "leaf_boxes_max", "expanded_boxes_min", "expanded_boxes_max"):
+        assert key in info
+
+
+def test_info_text_and_other_formats(grass_chairs, tmp_path, capsys):
+    assert main(["info", str(grass_chairs / "trainingData_chair.mat")]) == 0
+    out = capsys.readouterr().out
+    assert "shapes            300" in out and "SYM nodes" in out
+    native = save_dataset(load_dataset(grass_chairs), tmp_path / "chairs.npz")
+    assert main(["info", str(native), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["shapes"] == 300
+
+
+def test_bad_paths_exit_non_zero_without_traceback(tmp_path):
+    bad = tmp_path / "box_data.mat"
+    bad.write_text("nope")
+    for path in (tmp_path / "missing", bad, tmp_path):
+        r = run_grass("info", path, "--json")
+        assert r.returncode != 0
+        assert "Traceback" not in r.stderr and "error:" in r.stderr
+        assert r.stdout == ""
