@@ -158,6 +158,7 @@ class MainWindow(QtWidgets.QMainWindow):
             mesh = pv.PolyData(v, faces)
             self.plotter.add_mesh(mesh, color=PALETTE[leaf % len(PALETTE)], opacity=0.85,
                                   show_edges=True, edge_color="black", reset_camera=False)
+        self.plotter.view_vector((1.0, 0.8, 1.6), viewup=(0.0, 1.0, 0.0))  # 3/4 view, +y up
         self.plotter.reset_camera()
         self.plotter.render()
 
