@@ -51,6 +51,10 @@ BOX_FACES = np.array(
     dtype=np.int64,
 )
 
+#: The six faces as quads (corner indices, outward), for drawing box outlines.
+BOX_QUADS = np.array([[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]],
+                     dtype=np.int64)
+
 _AXIS_EPS = 1e-9
 
 

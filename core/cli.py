@@ -21,6 +21,88 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_counts(text: str | None):
+    if text is None:
+        return None
+    try:
+        if "=" in text:
+            return {k.strip(): int(v) for k, v in (kv.split("=") for kv in text.split(","))}
+        return int(text)
+    except ValueError:
+        raise GrassError(f"--per-category takes a number or category=number pairs, got {text!r}") from None
+
+
+def _cmd_dataset_make(args: argparse.Namespace) -> int:
+    import time
+
+    from tqdm import tqdm
+
+    from .formats import save_dataset
+    from .procedural.dataset import make_dataset
+
+    cats = [c.strip() for c in args.categories.split(",")] if args.categories else None
+    t0 = time.perf_counter()
+    bar = tqdm(total=0, unit="shape", disable=args.quiet, file=sys.stderr)
+
+    def progress(done, total):
+        bar.total = total
+        bar.n = done
+        bar.refresh()
+
+    ds = make_dataset(cats, _parse_counts(args.per_category), args.hierarchies, args.seed,
+                      workers=args.workers, progress=progress)
+    bar.close()
+    path = save_dataset(ds, args.out)
+    dt = time.perf_counter() - t0
+    n_h = sum(len(s.hierarchies) for s in ds)
+    print(f"wrote {path}: {len(ds)} shapes, {n_h} hierarchies (all valid) in {dt:.1f} s", file=sys.stderr)
+    return 0
+
+
+def _cmd_dataset_render(args: argparse.Namespace) -> int:
+    from .formats import load_dataset
+    from .render import render_shape
+
+    ds = load_dataset(args.path)
+    if not 0 <= args.index < len(ds):
+        raise GrassError(f"--index {args.index} is out of range: the data set has {len(ds)} shapes")
+    shape = ds[args.index]
+    meshes = None
+    if shape.metadata.get("generator"):
+        from .procedural.dataset import shape_meshes
+
+        meshes = shape_meshes(shape)
+    if shape.parts is not None:  # the flat parts: colors match the meshes part for part
+        boxes, colors = shape.part_boxes(), None
+    elif shape.hierarchy is not None:  # expanded hierarchy: members share their generator's color
+        ex = shape.hierarchy.expand()
+        boxes, colors = [e.box for e in ex], [e.leaf for e in ex]
+    else:
+        raise GrassError(f"shape {shape.name} has neither parts nor a hierarchy to draw")
+    title = shape.name + (f" ({shape.subclass})" if shape.subclass else "")
+    render_shape(args.out, meshes=meshes, boxes=boxes, colors=colors, size=tuple(args.size), title=title)
+    print(f"wrote {args.out}", file=sys.stderr)
+    return 0
+
+
+def _cmd_dataset_check(args: argparse.Namespace) -> int:
+    from .formats import load_dataset
+    from .structure.evaluate import evaluate_analysis
+
+    res = evaluate_analysis(load_dataset(args.path))
+    if not res:
+        raise GrassError(f"{args.path}: no shapes with generator ground truth to check against")
+    if args.json:
+        json.dump(res, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    print(f"{'category':<12}{'shapes':>7}{'sym P':>8}{'sym R':>8}{'adj F1':>8}{'boxes=':>8}")
+    for cat, r in res.items():
+        print(f"{cat:<12}{r['shapes']:>7}{r['symmetry_precision']:>8.3f}{r['symmetry_recall']:>8.3f}"
+              f"{r['adjacency_f1']:>8.3f}{r['congruent_boxes_equal']:>8.3f}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="grass", description="GRASS Studio: shape-structure tools.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -28,6 +110,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("path", help="data set path")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_cmd_info)
+
+    ds = sub.add_parser("dataset", help="make, render and check procedural data sets")
+    dsub = ds.add_subparsers(dest="dataset_command", required=True, metavar="ACTION")
+    p = dsub.add_parser("make", help="generate and analyse the procedural data set")
+    p.add_argument("--out", required=True, help="output .npz path")
+    p.add_argument("--categories", help="comma-separated (default: all five)")
+    p.add_argument("--per-category", help="shapes per category: N, or chair=500,bike=200,… (default: the paper's)")
+    p.add_argument("--hierarchies", type=int, default=20, help="training hierarchies per shape (default 20)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=None, help="processes (default: CPU count, at most 4)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_dataset_make)
+    p = dsub.add_parser("render", help="draw a shape's part meshes beside its boxes (PNG, off-screen)")
+    p.add_argument("path")
+    p.add_argument("--index", type=int, required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--size", type=int, nargs=2, default=(900, 420), metavar=("W", "H"))
+    p.set_defaults(func=_cmd_dataset_render)
+    p = dsub.add_parser("check", help="measure the structure analysis against the generator's ground truth")
+    p.add_argument("path")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_dataset_check)
     return parser
 
 
@@ -37,6 +141,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except GrassError as e:
+        print(f"grass {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
         print(f"grass {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

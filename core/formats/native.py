@@ -11,7 +11,9 @@ Schema, version 1
 * ``parts`` (ΣP, 12) float64 flat part boxes of all shapes; ``parts_count`` (S,) int64, −1 for
   a shape without flat parts.
 * Hierarchies, in GRASS ops form, concatenated: ``hier_shape`` (H,) int64 (owning shape),
-  ``hier_ops`` (ΣT,) int8, ``hier_boxes`` (ΣL, 12) float64, ``hier_syms`` (ΣS', 8) float64,
+  ``hier_ops`` (ΣT,) int8, ``hier_boxes`` (ΣL,) int64 rows of ``box_table`` (B, 12) float64,
+  ``hier_syms`` (ΣS',) int64 rows of ``sym_table`` (Y, 8) float64 (the 20 hierarchies of a
+  shape share their leaf boxes, so the tables store each distinct vector once),
   ``hier_leaf_parts`` (ΣL,) int64 (part index of each leaf, −1 for none) and the per-hierarchy
   lengths ``hier_ops_count``, ``hier_boxes_count``, ``hier_syms_count`` (H,) int64.
 * ``extra/<name>`` — any further arrays (later issues: meshes, codes…), kept as they are.
@@ -35,7 +37,7 @@ from ..hierarchy import Hierarchy
 
 FORMAT = "grass-studio-dataset"
 VERSION = 1
-_REQUIRED = ("schema", "parts", "parts_count", "hier_shape", "hier_ops", "hier_boxes", "hier_syms",
+_REQUIRED = ("schema", "parts", "parts_count", "hier_shape", "hier_ops", "hier_boxes", "hier_syms", "box_table", "sym_table",
              "hier_leaf_parts", "hier_ops_count", "hier_boxes_count", "hier_syms_count")
 
 
@@ -77,13 +79,19 @@ def save_dataset(ds: DataSet, path: str | Path) -> Path:
             sc.append(len(y))
     schema = {"format": FORMAT, "version": VERSION, "name": ds.name, "metadata": ds.metadata,
               "shapes": shapes_meta}
+    all_boxes = np.concatenate(boxes) if boxes else np.zeros((0, 12))
+    all_syms = np.concatenate(syms) if syms else np.zeros((0, 8))
+    box_table, box_index = np.unique(all_boxes, axis=0, return_inverse=True)
+    sym_table, sym_index = np.unique(all_syms, axis=0, return_inverse=True)
     arrays = {
         "parts": np.concatenate(parts) if parts else np.zeros((0, 12)),
         "parts_count": np.array(parts_count, dtype=np.int64),
         "hier_shape": np.array(hs, dtype=np.int64),
         "hier_ops": np.concatenate(ops) if ops else np.zeros(0, np.int8),
-        "hier_boxes": np.concatenate(boxes) if boxes else np.zeros((0, 12)),
-        "hier_syms": np.concatenate(syms) if syms else np.zeros((0, 8)),
+        "box_table": box_table.reshape(-1, 12),
+        "sym_table": sym_table.reshape(-1, 8),
+        "hier_boxes": box_index.reshape(-1).astype(np.int64),
+        "hier_syms": sym_index.reshape(-1).astype(np.int64),
         "hier_leaf_parts": np.concatenate([np.array(x, dtype=np.int64) for x in leaf_parts]) if leaf_parts else np.zeros(0, np.int64),
         "hier_ops_count": np.array(oc, dtype=np.int64),
         "hier_boxes_count": np.array(bc, dtype=np.int64),
@@ -155,8 +163,15 @@ def load_native(path: str | Path) -> DataSet:
     h_shape = arr("hier_shape", 1, kind="i")
     counts = {k: arr(f"hier_{k}_count", 1, kind="i") for k in ("ops", "boxes", "syms")}
     h_ops = arr("hier_ops", 1, kind="i")
-    h_boxes = arr("hier_boxes", 2, 12, "f")
-    h_syms = arr("hier_syms", 2, 8, "f")
+    box_table = arr("box_table", 2, 12, "f")
+    sym_table = arr("sym_table", 2, 8, "f")
+    h_box_idx = arr("hier_boxes", 1, kind="i")
+    h_sym_idx = arr("hier_syms", 1, kind="i")
+    for name, idx, table in (("hier_boxes", h_box_idx, box_table), ("hier_syms", h_sym_idx, sym_table)):
+        if len(idx) and (idx.min() < 0 or idx.max() >= len(table)):
+            raise GrassFormatError(f"{name} refers to rows missing from its table", path)
+    h_boxes = box_table[h_box_idx]
+    h_syms = sym_table[h_sym_idx]
     h_leaf = arr("hier_leaf_parts", 1, kind="i")
     nh = len(h_shape)
     for k, c in counts.items():

@@ -6,6 +6,7 @@ generator function per sub-class with :func:`register`.
 """
 from __future__ import annotations
 
+import importlib
 from typing import Callable
 
 import numpy as np
@@ -41,8 +42,9 @@ def register(category: str, subclass: str):
     return deco
 
 
-def _load_all() -> None:
-    from . import airplane, bike, candelabra, chair, excavator  # noqa: F401  (registration)
+def _load(category: str) -> None:
+    """Import the category's module, which registers its generators."""
+    importlib.import_module(f"{__name__}.{category}")
 
 
 def subclass_of(category: str, index: int) -> str:
@@ -58,7 +60,7 @@ def generate(category: str, index: int, seed: int = 0) -> GeneratedShape:
     """Shape ``index`` of ``category`` for ``seed`` — the same every time."""
     if category not in SUBCLASSES:
         raise ValueError(f"unknown category {category!r}; choose from {', '.join(CATEGORIES)}")
-    _load_all()
+    _load(category)
     sub = subclass_of(category, index)
     fn = _GENERATORS.get((category, sub))
     if fn is None:

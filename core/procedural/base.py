@@ -17,6 +17,7 @@ import trimesh
 
 from scipy.spatial import cKDTree
 
+from ..structure.symmetry_detect import canonical_groups
 from ..symmetry import Symmetry, SymmetryKind
 from .primitives import mirrored, place, rot
 
@@ -160,6 +161,7 @@ class ShapeBuilder:
         parts = [Part(trimesh.Trimesh((p.mesh.vertices - center) * scale, p.mesh.faces, process=False), p.label)
                  for p in self.parts]
         truths = _complete_orbits(parts, [_normalised(t.symmetry, center, scale) for t in self.symmetries])
+        truths = canonical_groups(truths)
         return GeneratedShape(self.category, self.subclass, parts, truths, sorted(self.edges), dict(self.params))
 
 

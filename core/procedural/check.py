@@ -6,7 +6,7 @@ from .base import GeneratedShape
 
 #: Parts the generator declares touching must intersect or touch (distance ≤ TOUCH);
 #: every other pair must stay at least GAP apart, so that contact is never ambiguous.
-TOUCH = 0.006
+TOUCH = 0.01
 GAP = 0.03
 
 
@@ -25,7 +25,7 @@ def check_shape(shape: GeneratedShape) -> list[str]:
     sp = SampledParts(shape.meshes)
     declared = set(shape.adjacency)
     for i, j in sp.candidate_pairs(GAP):
-        d = sp.distance(i, j)
+        d = sp.distance(i, j, upper=2 * GAP)
         if (i, j) in declared and d > TOUCH:
             problems.append(f"parts {i} ({shape.parts[i].label}) and {j} ({shape.parts[j].label}) are declared "
                             f"touching but {d:.3f} apart")

@@ -48,10 +48,17 @@ class SampledParts:
     def __len__(self) -> int:
         return len(self.points)
 
-    def distance(self, i: int, j: int) -> float:
-        """Approximate surface distance between parts i and j (exact up to the sampling)."""
+    def distance(self, i: int, j: int, upper: float = np.inf) -> float:
+        """Approximate surface distance between parts i and j (exact up to the sampling); only
+        distances below ``upper`` are exact, larger ones come back as ``inf``."""
         a, b = (i, j) if len(self.points[i]) <= len(self.points[j]) else (j, i)
-        d, _ = self.trees[b].query(self.points[a], k=1)
+        pts = self.points[a]
+        if np.isfinite(upper):  # only points near b's bounds can be within ``upper`` of b
+            inside = np.all((pts >= self.lo[b] - upper) & (pts <= self.hi[b] + upper), axis=1)
+            pts = pts[inside]
+            if len(pts) == 0:
+                return float("inf")
+        d, _ = self.trees[b].query(pts, k=1, distance_upper_bound=upper)
         return float(d.min())
 
     def candidate_pairs(self, margin: float) -> list[tuple[int, int]]:

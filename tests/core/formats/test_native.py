@@ -76,7 +76,8 @@ def _schema(path):
     (lambda p: _rewrite(p, parts_count=np.array([3, -1], dtype=np.int64)), "parts_count"),
     (lambda p: _rewrite(p, hier_ops=np.array([0, 0, 1, 0, 2, 1, 0, 1, 1, 0, 0, 1], dtype=np.int8)), "hierarchy"),
     (lambda p: _rewrite(p, hier_shape=np.array([0, 0, 7], dtype=np.int64)), "shape that does not exist"),
-    (lambda p: _rewrite(p, hier_boxes=np.full((6, 12), np.nan)), "non-finite"),
+    (lambda p: _rewrite(p, box_table=np.full((5, 12), np.nan)), "non-finite"),
+    (lambda p: _rewrite(p, hier_boxes=np.array([0, 1, 2, 3, 4, 99])), "missing from its table"),
     (lambda p: _rewrite(p, hier_leaf_parts=np.array([0, 9, 0, 1, 2, -1], dtype=np.int64)), "part 9"),
     (lambda p: _rewrite(p, parts=np.zeros((4, 11))), "'parts'"),
 ])

@@ -1,0 +1,82 @@
+"""Off-screen pictures of shapes (no Qt): part meshes beside their boxes.
+
+Uses pyvista's off-screen plotter (EGL/OSMesa where there is no X server). Imported lazily by
+the commands that draw; ``import core`` never loads VTK rendering.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .box import BOX_QUADS, OrientedBox
+
+#: tab10, the palette parts and boxes share across the project.
+PALETTE = np.array([
+    [31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189],
+    [140, 86, 75], [227, 119, 194], [127, 127, 127], [188, 189, 34], [23, 190, 207],
+]) / 255.0
+
+VIEW = (1.0, 0.8, 1.6)  # 3/4 view from the front-left-top, +y up
+
+
+def color(i: int) -> np.ndarray:
+    return PALETTE[i % len(PALETTE)]
+
+
+def _polydata(vertices, faces):
+    import pyvista as pv
+
+    faces = np.asarray(faces)
+    f = np.hstack([np.full((len(faces), 1), faces.shape[1]), faces]).ravel()
+    return pv.PolyData(np.asarray(vertices, float), f)
+
+
+def box_polydata(box: OrientedBox):
+    """A box as six quads (pyvista PolyData)."""
+    return _polydata(box.corners(), BOX_QUADS)
+
+
+def render_shape(out: str | Path, meshes=None, boxes: list[OrientedBox] | None = None,
+                 colors: list[int] | None = None, size=(900, 420), title: str | None = None) -> Path:
+    """Write a PNG: part meshes (left) beside boxes (right); either may be None (one panel).
+
+    meshes: list of trimesh.Trimesh; boxes: list of boxes; colors: palette index per item
+    (defaults to item order). Written to a temp file and renamed.
+    """
+    import pyvista as pv
+
+    panels = [p for p in (("mesh", meshes), ("box", boxes)) if p[1] is not None]
+    if not panels:
+        raise ValueError("nothing to draw")
+    pl = pv.Plotter(off_screen=True, window_size=list(size), shape=(1, len(panels)), border=False)
+    try:
+        for k, (kind, items) in enumerate(panels):
+            pl.subplot(0, k)
+            pl.set_background("white")
+            for i, item in enumerate(items):
+                c = color(colors[i] if colors is not None else i)
+                if kind == "mesh":
+                    pl.add_mesh(_polydata(item.vertices, item.faces), color=c, smooth_shading=False)
+                else:
+                    pl.add_mesh(box_polydata(item), color=c, opacity=0.75, show_edges=True, edge_color="black")
+            pl.view_vector(VIEW, viewup=(0.0, 1.0, 0.0))
+            pl.reset_camera()
+            if title and k == 0:
+                pl.add_text(title, font_size=10, color="black")
+        if len(panels) == 2:
+            pl.link_views()
+        out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".png", dir=out.parent)
+        os.close(fd)
+        try:
+            pl.screenshot(tmp)
+            os.replace(tmp, out)
+        finally:
+            Path(tmp).unlink(missing_ok=True)
+    finally:
+        pl.close()
+    return out
