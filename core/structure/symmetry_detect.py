@@ -13,7 +13,9 @@ Conventions (the ground truth of the procedural generators follows the same ones
 * a reflective pair both of whose parts lie in one orbit of a rotation or translation is
   implied by that orbit and not reported (e.g. opposite legs of a swivel base, outer slats);
 * nesting comes out by itself: a mirror that maps one rotational group onto another reports
-  the member pairs between the two groups.
+  the member pairs between the two groups;
+* the search is bounded: at most MAX_PARTS parts, classes of more than MAX_CLASS congruent
+  parts are skipped (a pile of identical bricks has no meaningful groups to report).
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ from .surface import SampledParts
 
 MAX_PARTS = 512
 MAX_ROTATION_CLASS = 24  # congruence classes larger than this skip the O(n³) circle search
+MAX_CLASS = 64  # larger classes of congruent parts (e.g. hundreds of equal bricks) are not searched
 MAX_FOLD = 32
 
 
@@ -153,7 +156,7 @@ def detect_symmetries(boxes: list[OrientedBox], samples: SampledParts | None = N
     if n < 2:
         return []
     m = _Matcher(boxes, tol, samples)
-    classes = [c for c in m.classes() if len(c) >= 2]
+    classes = [c for c in m.classes() if 2 <= len(c) <= MAX_CLASS]
     translations = _translations(m, classes)
     rotations = _rotations(m, classes)
     reflections = _reflections(m, classes, rotations + translations)

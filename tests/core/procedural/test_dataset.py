@@ -1,0 +1,83 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from core.formats import load_dataset, save_dataset
+from core.procedural import CATEGORIES, SUBCLASSES, generate
+from core.procedural.dataset import build_shape, make_dataset, shape_meshes
+from core.structure.evaluate import evaluate_analysis
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """Every sub-class twice, 4 hierarchies per shape, built with 2 worker processes."""
+    counts = {c: 2 * len(SUBCLASSES[c]) for c in CATEGORIES}
+    ds = make_dataset(per_category=counts, hierarchies=4, seed=0, workers=2)
+    path = save_dataset(ds, tmp_path_factory.mktemp("ds") / "small.npz")
+    return ds, path
+
+
+def test_counts_subclasses_and_hierarchies(small):
+    ds, _ = small
+    cats = ds.categories()
+    for c in CATEGORIES:
+        assert cats[c] == {s: 2 for s in SUBCLASSES[c]}
+    for s in ds:
+        assert len(s.hierarchies) == 4
+        assert len(s.labels) == len(s.parts)
+        for h in s.hierarchies:
+            assert h.expanded_count() == len(s.parts)
+            assert all(leaf.part is not None for leaf in h.leaves())
+
+
+def test_round_trip_and_info(small):
+    ds, path = small
+    back = load_dataset(path)
+    assert [s.name for s in back] == [s.name for s in ds]
+    for a, b in zip(ds, back):
+        assert a.subclass == b.subclass and a.labels == b.labels and np.array_equal(a.parts, b.parts)
+        assert all(x == y for x, y in zip(a.hierarchies, b.hierarchies))
+        assert a.metadata == b.metadata
+    r = subprocess.run([sys.executable, "-m", "core", "info", str(path), "--json"], capture_output=True, text=True)
+    info = json.loads(r.stdout)
+    assert info["shapes"] == len(ds)
+    for c in CATEGORIES:
+        assert info["categories"][c]["count"] == 2 * len(SUBCLASSES[c])
+        assert info["categories"][c]["subclasses"] == {s: 2 for s in SUBCLASSES[c]}
+
+
+def test_analysis_meets_ground_truth(small):
+    ds, _ = small
+    res = evaluate_analysis(ds)
+    for cat, r in res.items():
+        assert r["symmetry_precision"] >= 0.95 and r["symmetry_recall"] >= 0.95, (cat, r)
+        assert r["adjacency_f1"] >= 0.95, (cat, r)
+        assert r["congruent_boxes_equal"] >= 0.95, (cat, r)
+
+
+def test_meshes_rebuild_exactly_and_make_is_deterministic(small):
+    ds, _ = small
+    s = ds[3]
+    g = generate(s.category, s.metadata["generator"]["index"], s.metadata["generator"]["seed"])
+    assert all(np.array_equal(m.vertices, p.mesh.vertices) for m, p in zip(shape_meshes(s), g.parts))
+    again = build_shape(s.category, s.metadata["generator"]["index"], 0, 4)
+    assert np.array_equal(again.parts, s.parts) and all(x == y for x, y in zip(again.hierarchies, s.hierarchies))
+
+
+def test_render_writes_a_picture(small, tmp_path):
+    _, path = small
+    out = tmp_path / "shape.png"
+    r = subprocess.run([sys.executable, "-m", "core", "dataset", "render", str(path), "--index", "0",
+                        "--out", str(out), "--size", "400", "200"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    from PIL import Image
+
+    im = np.asarray(Image.open(out).convert("RGB"))
+    assert im.shape == (200, 400, 3)
+    assert (im < 200).any(axis=2).mean() > 0.02  # something was drawn on the white background
+    bad = subprocess.run([sys.executable, "-m", "core", "dataset", "render", str(path), "--index", "9999",
+                          "--out", str(out)], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "out of range" in bad.stderr and "Traceback" not in bad.stderr

@@ -1,0 +1,146 @@
+import time
+
+import numpy as np
+import pytest
+import trimesh
+
+from core.box import OrientedBox, boxes_from_array
+from core.errors import GeometryError
+from core.formats import read_training_data
+from core.hierarchy import Hierarchy, NodeType
+from core.procedural import generate
+from core.procedural import primitives as P
+from core.procedural.base import ShapeBuilder
+from core.structure.analyze import analyze_boxes, analyze_meshes
+from core.structure.symmetry_detect import Tolerance
+from core.structure.synthesis import (DisconnectedShapeError, synthesize_hierarchies, validate_hierarchy)
+from core.symmetry import SymmetryKind
+
+
+def _orbits(analysis, kind):
+    return {frozenset(o) for s in analysis.symmetries if s.kind == kind for o in s.orbits}
+
+
+def _truth(shape, kind):
+    return {frozenset(o) for s in shape.symmetries if s.kind == kind for o in s.orbits}
+
+
+@pytest.mark.parametrize("index", range(10))
+def test_chairs_analysis_matches_ground_truth(index):
+    g = generate("chair", index, seed=3)
+    a = analyze_meshes(g.meshes)
+    assert set(a.adjacency) == set(g.adjacency)
+    for kind in ("reflection", "rotation", "translation"):
+        assert _orbits(a, kind) == _truth(g, kind), (g.subclass, kind)
+
+
+def _two_wheels() -> ShapeBuilder:
+    """A frame with two mirrored wheels of 6 spokes each: a mirrored pair of rotational groups."""
+    b = ShapeBuilder("bike", "tricycle")
+    frame = b.add(P.box([0.05, 0.05, 0.82]), "frame")
+    hub = b.add(P.place(P.cylinder_z(0.06, 0.1), None, [0, 0, 0.45]), "hub", touches=[frame])
+    spoke = b.add(P.rod([0, 0.05, 0.45], [0, 0.4, 0.45], 0.012, 8), "spoke", touches=[hub])
+    b.rotate([spoke], 6, axis=[0, 0, 1], point=[0, 0, 0.45])
+    b.mirror([hub] + list(range(spoke, spoke + 6)), normal=[0, 0, 1])
+    return b
+
+
+def test_nested_mirrored_rotational_groups():
+    g = _two_wheels().finish()
+    a = analyze_meshes(g.meshes)
+    rot = _orbits(a, "rotation")
+    refl = _orbits(a, "reflection")
+    assert len(rot) == 2 and all(len(o) == 6 for o in rot)
+    assert rot == _truth(g, "rotation")
+    assert refl == _truth(g, "reflection") and len(refl) == 7  # hub pair + 6 spoke pairs across wheels
+    assert set(a.adjacency) == set(g.adjacency)
+    hs = synthesize_hierarchies(a.boxes, a.adjacency, a.symmetries, 30, seed=1)
+    nested = 0
+    for h in hs:
+        validate_hierarchy(h, a.boxes, 1e-3)
+        for n in h.post_order():
+            if n.type is NodeType.SYM and n.symmetry.kind is SymmetryKind.REFLECTION:
+                inner = [m for m in Hierarchy(n.child).post_order() if m.type is NodeType.SYM]
+                nested += any(m.symmetry.kind is SymmetryKind.ROTATION for m in inner)
+    assert nested > 0  # some hierarchies mirror a whole rotational group
+
+
+def test_synthesis_is_valid_seeded_and_varied():
+    g = generate("chair", 8, seed=0)
+    a = analyze_meshes(g.meshes)
+    hs = synthesize_hierarchies(a.boxes, a.adjacency, a.symmetries, 20, seed=5)
+    assert len(hs) == 20
+    for h in hs:
+        validate_hierarchy(h, a.boxes, 1e-3)
+        assert len(h.expand()) == len(g.parts)
+    again = synthesize_hierarchies(a.boxes, a.adjacency, a.symmetries, 20, seed=5)
+    assert all(x == y for x, y in zip(hs, again))
+    assert len({h.describe() for h in hs}) > 5
+    assert any(h.count(NodeType.SYM) for h in hs)
+
+
+def test_validation_catches_a_wrong_hierarchy():
+    g = generate("chair", 3, seed=0)
+    a = analyze_meshes(g.meshes)
+    h = synthesize_hierarchies(a.boxes, a.adjacency, a.symmetries, 1, seed=0)[0]
+    with pytest.raises(Exception, match="expands to"):
+        validate_hierarchy(h, a.boxes[:-1], 1e-3)
+
+
+def test_disconnected_parts_are_reported():
+    meshes = [P.box([0.1, 0.1, 0.1]), P.place(P.box([0.1, 0.2, 0.3]), None, [2, 0, 0])]
+    a = analyze_meshes(meshes)
+    assert a.adjacency == [] and a.symmetries == []
+    with pytest.raises(DisconnectedShapeError, match="2 separate components"):
+        synthesize_hierarchies(a.boxes, a.adjacency, a.symmetries, 3)
+
+
+def test_single_part_is_a_valid_result():
+    a = analyze_meshes([P.frustum(0.05, 0.02, 0.4)])
+    hs = synthesize_hierarchies(a.boxes, a.adjacency, a.symmetries, 2)
+    assert len(hs) == 2 and hs[0].root.type is NodeType.BOX
+
+
+def test_bad_inputs_give_typed_errors():
+    with pytest.raises(GeometryError, match="no parts"):
+        analyze_meshes([])
+    nan = trimesh.Trimesh([[0, 0, np.nan], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]], process=False)
+    with pytest.raises(GeometryError, match="part 1: .*non-finite"):
+        analyze_meshes([P.box([1, 1, 1]), nan])
+    empty = trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), int), process=False)
+    with pytest.raises(GeometryError, match="part 0: empty"):
+        analyze_meshes([empty])
+    with pytest.raises(GeometryError, match="at most"):
+        analyze_boxes([OrientedBox.axis_aligned([i, 0, 0], [0.5, 0.5, 0.5]) for i in range(600)])
+
+
+def test_five_hundred_parts_finish_quickly():
+    cube = P.box([0.104, 0.104, 0.104])
+    meshes = [P.place(cube, None, [0.1 * (i % 10), 0.1 * ((i // 10) % 10), 0.1 * (i // 100)]) for i in range(500)]
+    t = time.perf_counter()
+    a = analyze_meshes(meshes)
+    hs = synthesize_hierarchies(a.boxes, a.adjacency, a.symmetries, 1)
+    assert time.perf_counter() - t < 60  # bounded, no hang (typically a few seconds)
+    assert len(a.adjacency) > 0 and hs[0].expanded_count() == 500
+
+
+def test_reflective_pairs_of_real_chairs_are_recovered(grass_chairs):
+    records = read_training_data(grass_chairs / "trainingData_chair.mat")
+    total = found = 0
+    for parts, h in records[::3]:
+        boxes = boxes_from_array(parts)
+        centers = np.array([b.center for b in boxes])
+        truth = set()
+        for n in h.post_order():
+            if n.type is NodeType.SYM and n.symmetry.kind is SymmetryKind.REFLECTION:
+                ex = Hierarchy(n).expand()
+                for g, m in zip([e for e in ex if e.members[0] == 0], [e for e in ex if e.members[0] == 1]):
+                    p = int(np.argmin(np.linalg.norm(centers - g.box.center, axis=1)))
+                    q = int(np.argmin(np.linalg.norm(centers - m.box.center, axis=1)))
+                    if p != q:
+                        truth.add(frozenset((p, q)))
+        a = analyze_boxes(boxes, Tolerance.loose())  # the flat boxes only: no hierarchy read
+        total += len(truth)
+        found += len(truth & _orbits(a, "reflection"))
+    assert total > 100
+    assert found / total >= 0.9
