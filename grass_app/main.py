@@ -173,13 +173,18 @@ class MainWindow(QtWidgets.QMainWindow):
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="grass-studio", description="GRASS Studio")
-    parser.add_argument("path", nargs="?", help="a GRASS folder, trainingData .mat or native .npz data set")
+    parser.add_argument("path", nargs="?",
+                        help="a GRASS folder, trainingData .mat or native .npz data set (default: the shipped one)")
     args = parser.parse_args(argv)
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
     win = MainWindow()
     win.show()
     if args.path:
         win.open_path(args.path)
+    else:
+        from core.assets import DEFAULT_DATASET
+
+        win.open_path(DEFAULT_DATASET)  # a missing file comes back as a dialog with the command to make it
     return app.exec()
 
 

@@ -59,45 +59,57 @@ def components(n: int, adjacency, symmetries: list[DetectedSymmetry]) -> list[li
     return sorted(groups.values())
 
 
-def synthesize_one(boxes: list[OrientedBox], adjacency, symmetries: list[DetectedSymmetry],
-                   rng: np.random.Generator) -> Hierarchy | None:
-    """One random hierarchy, or None if this run got stuck (caller retries)."""
-    n = len(boxes)
+def merge_options(items: list, adj: list[set], maps) -> tuple[list[tuple[int, int]], list[tuple]]:
+    """The mergeable subsets among current items (objects with ``.parts``): adjacent pairs
+    ``(a, b)`` and symmetry merges ``(symmetry, generator item, [image items])``."""
+    owner = {}
+    for idx, it in enumerate(items):
+        for p in it.parts:
+            owner[p] = idx
+    adj_opts = set()
+    for idx, it in enumerate(items):
+        for p in it.parts:
+            for q in adj[p]:
+                o = owner[q]
+                if o != idx:
+                    adj_opts.add((min(idx, o), max(idx, o)))
+    sym_opts = []
+    for s, pm in maps:
+        for idx, it in enumerate(items):
+            images = []
+            ok = True
+            for m in pm:
+                if not all(p in m for p in it.parts):
+                    ok = False
+                    break
+                img = frozenset(m[p] for p in it.parts)
+                o = owner.get(next(iter(img)))
+                if o is None or o == idx or items[o].parts != img:
+                    ok = False
+                    break
+                images.append(o)
+            if ok and len(set(images)) == len(images):
+                sym_opts.append((s, idx, images))
+    return sorted(adj_opts), sym_opts
+
+
+def adjacency_sets(n: int, adjacency) -> list[set]:
     adj = [set() for _ in range(n)]
     for i, j in adjacency:
         adj[i].add(j)
         adj[j].add(i)
+    return adj
+
+
+def synthesize_one(boxes: list[OrientedBox], adjacency, symmetries: list[DetectedSymmetry],
+                   rng: np.random.Generator) -> Hierarchy | None:
+    """One random hierarchy, or None if this run got stuck (caller retries)."""
+    n = len(boxes)
+    adj = adjacency_sets(n, adjacency)
     maps = [(s, s.part_maps()) for s in symmetries]
     items = [_Item(BoxNode(boxes[i], part=i), frozenset([i])) for i in range(n)]
     while len(items) > 1:
-        owner = {}
-        for idx, it in enumerate(items):
-            for p in it.parts:
-                owner[p] = idx
-        adj_opts = set()
-        for idx, it in enumerate(items):
-            for p in it.parts:
-                for q in adj[p]:
-                    o = owner[q]
-                    if o != idx:
-                        adj_opts.add((min(idx, o), max(idx, o)))
-        sym_opts = []
-        for s, pm in maps:
-            for idx, it in enumerate(items):
-                images = []
-                ok = True
-                for m in pm:
-                    if not all(p in m for p in it.parts):
-                        ok = False
-                        break
-                    img = frozenset(m[p] for p in it.parts)
-                    o = owner.get(next(iter(img)))
-                    if o is None or o == idx or items[o].parts != img:
-                        ok = False
-                        break
-                    images.append(o)
-                if ok and len(set(images)) == len(images):
-                    sym_opts.append((s, idx, images))
+        adj_opts, sym_opts = merge_options(items, adj, maps)
         if not adj_opts and not sym_opts:
             return None
         if sym_opts and (not adj_opts or rng.random() < SYMMETRY_BIAS):
@@ -107,8 +119,7 @@ def synthesize_one(boxes: list[OrientedBox], adjacency, symmetries: list[Detecte
             new = _Item(SymNode(it.node, s.symmetry), covered)
             drop = {idx, *images}
         else:
-            opts = sorted(adj_opts)
-            a, b = opts[int(rng.integers(len(opts)))]
+            a, b = adj_opts[int(rng.integers(len(adj_opts)))]
             if rng.random() < 0.5:
                 a, b = b, a
             new = _Item(AdjNode(items[a].node, items[b].node), items[a].parts | items[b].parts)

@@ -1,0 +1,58 @@
+"""Typed configuration of the autoencoder and its training, saved as JSON beside checkpoints."""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, fields
+
+
+@dataclass
+class ModelConfig:
+    feature_size: int = 80  # n, the code size (§4)
+    hidden_size: int = 100  # the hidden layer of every two-layer module (§4)
+    symmetry_size: int = 8  # m (§4)
+    max_depth: int = 16  # free decoding: deepest node
+    max_nodes: int = 96  # free decoding: nodes per tree
+
+
+@dataclass
+class LossWeights:
+    """Defaults: boxes and symmetry parameters are in shape units (extent 1.4), so their squared
+    errors are small numbers; node types are a 3-way cross entropy of order 1, weighted lower so
+    that geometry is not drowned; KL is weighted low (β-VAE style) so that codes stay informative
+    while the prior becomes usable for sampling. Subtree reconstructions count as much as the whole
+    tree's, per node, which keeps local reconstructions good for hierarchy inference."""
+
+    box: float = 1.0
+    symmetry: float = 0.5
+    node_type: float = 0.05
+    kl: float = 0.002
+    subtree: float = 1.0  # weight of the decodes that start from internal nodes' codes
+
+
+@dataclass
+class TrainConfig:
+    model: ModelConfig = field(default_factory=ModelConfig)
+    loss: LossWeights = field(default_factory=LossWeights)
+    epochs: int = 150
+    batch_size: int = 256
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+    lr_decay_every: int = 50
+    lr_decay: float = 0.5
+    seed: int = 0
+    validation_fraction: float = 0.0
+    hierarchies_per_shape: int = 0  # 0: all of each shape's hierarchies every epoch; else sample this many
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), indent=2)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        d = dict(d)
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown config keys: {sorted(unknown)}")
+        model = ModelConfig(**d.pop("model", {}))
+        loss = LossWeights(**d.pop("loss", {}))
+        return cls(model=model, loss=loss, **d)

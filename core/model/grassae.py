@@ -1,0 +1,237 @@
+"""GRASS's recursive autoencoder (§4) with the VAE sampler (§5), batched over nodes and trees.
+
+Modules (plain ``nn.Module``s; n = feature size, h = hidden size, m = 8):
+
+* ``box_enc`` 12 → h → n, ``box_dec`` n → h → 12;
+* ``adj_enc`` 2n → h → n, ``adj_dec`` n → h → 2n;
+* ``sym_enc`` (n + m) → h → n, ``sym_dec`` n → h → (n + m) (tanh on the code part);
+* ``node_cls`` n → h → 3 (BOX / ADJ / SYM);
+* the sampler ``f_mu``, ``f_logvar`` n → h → n (encoder side) and ``root_dec`` n → n, which maps a
+  latent sample into the decoders' code space.
+
+Codes pass through tanh; box and symmetry outputs are linear.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from ..errors import GrassError
+from ..hierarchy import AdjNode, BoxNode, Hierarchy, SymNode
+from .config import LossWeights, ModelConfig
+from .params import param_to_box, param_to_symmetry
+from .plan import ADJ, BOX, SYM, Batch
+
+
+class CodeError(GrassError, ValueError):
+    """A code cannot be decoded (non-finite values or wrong size)."""
+
+
+def _mlp(i: int, h: int, o: int, out_act: bool) -> nn.Sequential:
+    layers = [nn.Linear(i, h), nn.Tanh(), nn.Linear(h, o)]
+    if out_act:
+        layers.append(nn.Tanh())
+    return nn.Sequential(*layers)
+
+
+class GrassAE(nn.Module):
+    def __init__(self, config: ModelConfig | None = None):
+        super().__init__()
+        self.config = c = config or ModelConfig()
+        n, h, m = c.feature_size, c.hidden_size, c.symmetry_size
+        self.box_enc = _mlp(12, h, n, True)
+        self.box_dec = _mlp(n, h, 12, False)
+        self.adj_enc = _mlp(2 * n, h, n, True)
+        self.adj_dec = _mlp(n, h, 2 * n, True)
+        self.sym_enc = _mlp(n + m, h, n, True)
+        self.sym_dec = _mlp(n, h, n + m, False)  # [tanh(code) | symmetry parameters]
+        self.node_cls = _mlp(n, h, 3, False)
+        self.f_mu = _mlp(n, h, n, False)
+        self.f_logvar = _mlp(n, h, n, False)
+        self.root_dec = nn.Sequential(nn.Linear(n, n), nn.Tanh())
+
+    @property
+    def n(self) -> int:
+        return self.config.feature_size
+
+    def split_sym(self, out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return torch.tanh(out[:, : self.n]), out[:, self.n:]
+
+    # --- encoding ------------------------------------------------------------------------------
+    def encode_nodes(self, b: Batch) -> torch.Tensor:
+        """Codes (N, n) of every node of the batch, level by level (one product per level/type)."""
+        codes = torch.zeros(len(b.types), self.n)
+        boxes = torch.from_numpy(b.boxes)
+        syms = torch.from_numpy(b.syms)
+        codes[b.box_nodes] = self.box_enc(boxes[b.box_nodes])
+        for adj, left, right, sym, child in b.enc_levels:
+            if len(adj):
+                codes[adj] = self.adj_enc(torch.cat([codes[left], codes[right]], dim=1))
+            if len(sym):
+                codes[sym] = self.sym_enc(torch.cat([codes[child], syms[sym]], dim=1))
+        return codes
+
+    def latent(self, root_codes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.f_mu(root_codes), self.f_logvar(root_codes).clamp(-12.0, 6.0)
+
+    # --- teacher-forced decoding and the loss -----------------------------------------------------
+    def forward(self, b: Batch, weights: LossWeights) -> dict[str, torch.Tensor]:
+        """The training losses of a batch (what DistributedDataParallel calls)."""
+        return self.loss(b, weights)
+
+    def loss(self, b: Batch, weights: LossWeights, sample: bool = True) -> dict[str, torch.Tensor]:
+        codes = self.encode_nodes(b)
+        mu, logvar = self.latent(codes[b.roots])
+        z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar) if sample else mu
+        icodes = torch.zeros(len(b.inst_node), self.n)
+        icodes[b.starts_root] = self.root_dec(z)
+        if len(b.starts_sub):
+            icodes[b.starts_sub] = codes[b.inst_node[b.starts_sub]]
+        sym_pred = []
+        for adj_par, lk, rk, sym_par, sk in b.dec_levels:
+            if len(adj_par):
+                out = self.adj_dec(icodes[adj_par])
+                icodes[lk] = out[:, : self.n]
+                icodes[rk] = out[:, self.n:]
+            if len(sym_par):
+                code, param = self.split_sym(self.sym_dec(icodes[sym_par]))
+                icodes[sk] = code
+                sym_pred.append(param)
+        w_inst = torch.from_numpy(np.where(b.inst_root, 1.0, weights.subtree).astype(np.float32))
+        boxes_t = torch.from_numpy(b.boxes[b.inst_node[b.box_inst]])
+        box_err = ((self.box_dec(icodes[b.box_inst]) - boxes_t) ** 2).sum(1)
+        wb = w_inst[b.box_inst]
+        out = {"box": (wb * box_err).sum() / wb.sum()}
+        if sym_pred:
+            sp = torch.cat(sym_pred)
+            st = torch.from_numpy(b.syms[b.inst_node[b.sym_inst_order]])
+            ws = w_inst[b.sym_inst_order]
+            out["symmetry"] = (ws * ((sp - st) ** 2).sum(1)).sum() / ws.sum()
+        else:
+            out["symmetry"] = torch.zeros(())
+        target = torch.from_numpy(b.types[b.inst_node])
+        ce = F.cross_entropy(self.node_cls(icodes), target, reduction="none")
+        out["node_type"] = (w_inst * ce).sum() / w_inst.sum()
+        out["kl"] = -0.5 * torch.mean(torch.sum(1 + logvar - mu**2 - logvar.exp(), dim=1))
+        out["total"] = (weights.box * out["box"] + weights.symmetry * out["symmetry"]
+                        + weights.node_type * out["node_type"] + weights.kl * out["kl"])
+        return out
+
+    # --- inference -------------------------------------------------------------------------------
+    @torch.no_grad()
+    def recon_errors(self, b: Batch) -> np.ndarray:
+        """Per tree (B,): mean squared error per leaf of the teacher-forced decode that starts from
+        the tree's own root code (no sampling) — the score of hierarchy inference."""
+        codes = self.encode_nodes(b)
+        icodes = torch.zeros(len(b.inst_node), self.n)
+        icodes[b.starts_root] = codes[b.inst_node[b.starts_root]]
+        err = torch.zeros(b.n_trees, dtype=torch.float64)
+        cnt = torch.zeros(b.n_trees, dtype=torch.float64)
+        tree = torch.from_numpy(b.inst_tree)
+        for adj_par, lk, rk, sym_par, sk in b.dec_levels:
+            if len(adj_par):
+                out = self.adj_dec(icodes[adj_par])
+                icodes[lk] = out[:, : self.n]
+                icodes[rk] = out[:, self.n:]
+            if len(sym_par):
+                code, param = self.split_sym(self.sym_dec(icodes[sym_par]))
+                icodes[sk] = code
+                e = ((param - torch.from_numpy(b.syms[b.inst_node[sym_par]])) ** 2).sum(1).double()
+                err.index_add_(0, tree[sym_par], e)
+        bi = b.box_inst
+        e = ((self.box_dec(icodes[bi]) - torch.from_numpy(b.boxes[b.inst_node[bi]])) ** 2).sum(1).double()
+        err.index_add_(0, tree[bi], e)
+        cnt.index_add_(0, tree[bi], torch.ones(len(bi), dtype=torch.float64))
+        return (err / cnt.clamp(min=1)).numpy()
+
+    @torch.no_grad()
+    def encode(self, b: Batch) -> tuple[np.ndarray, np.ndarray]:
+        """(root means (B, n), node codes (N, n)) as numpy, no sampling."""
+        codes = self.encode_nodes(b)
+        mu, _ = self.latent(codes[b.roots])
+        return mu.numpy(), codes.numpy()
+
+    @torch.no_grad()
+    def decode(self, z, start_from_latent: bool = True) -> list[Hierarchy]:
+        """Free decoding of codes z (B, n): the node classifier picks each node's module; depth and
+        node count are capped (ModelConfig.max_depth / max_nodes); non-finite codes raise CodeError.
+        ``start_from_latent=False`` decodes internal node codes (skipping ``root_dec``)."""
+        z = torch.as_tensor(np.asarray(z, dtype=np.float32))
+        if z.ndim == 1:
+            z = z[None]
+        if z.ndim != 2 or z.shape[1] != self.n:
+            raise CodeError(f"codes must have shape (B, {self.n}), got {tuple(z.shape)}")
+        if not torch.isfinite(z).all():
+            raise CodeError("codes have non-finite values (NaN or inf)")
+        c = self.config
+        frontier = self.root_dec(z) if start_from_latent else z
+        bsz = len(z)
+        f_tree = np.arange(bsz)
+        f_node = np.arange(bsz)  # node ids in the global record
+        kinds = [None] * bsz
+        kids: list[tuple] = [()] * bsz
+        payload: list = [None] * bsz
+        count = np.ones(bsz, np.int64)
+        depth = 0
+        while len(f_node):
+            logits = self.node_cls(frontier)
+            t = logits.argmax(1).numpy()
+            if depth >= c.max_depth - 1:
+                t[:] = BOX
+            add = np.where(t == ADJ, 2, np.where(t == SYM, 1, 0))
+            for q in np.nonzero(add)[0]:  # node budget per tree, in frontier order
+                if count[f_tree[q]] + add[q] > c.max_nodes:
+                    t[q], add[q] = BOX, 0
+                else:
+                    count[f_tree[q]] += add[q]
+            is_box, is_adj, is_sym = t == BOX, t == ADJ, t == SYM
+            if is_box.any():
+                bp = self.box_dec(frontier[is_box]).numpy().astype(float)
+                for q, v in zip(np.nonzero(is_box)[0], bp):
+                    kinds[f_node[q]], payload[f_node[q]] = BOX, v
+            new_codes, new_tree, new_node = [], [], []
+            if is_adj.any():
+                out = self.adj_dec(frontier[is_adj])
+                for q, (l_code, r_code) in zip(np.nonzero(is_adj)[0], zip(out[:, : self.n], out[:, self.n:])):
+                    li, ri = len(kinds), len(kinds) + 1
+                    kinds.extend([None, None]), kids.extend([(), ()]), payload.extend([None, None])
+                    kinds[f_node[q]], kids[f_node[q]] = ADJ, (li, ri)
+                    new_codes += [l_code, r_code]
+                    new_tree += [f_tree[q], f_tree[q]]
+                    new_node += [li, ri]
+            if is_sym.any():
+                child, params = self.split_sym(self.sym_dec(frontier[is_sym]))
+                params = params.numpy().astype(float)
+                for q, cc, p in zip(np.nonzero(is_sym)[0], child, params):
+                    ci = len(kinds)
+                    kinds.append(None), kids.append(()), payload.append(None)
+                    kinds[f_node[q]], kids[f_node[q]], payload[f_node[q]] = SYM, (ci,), p
+                    new_codes.append(cc)
+                    new_tree.append(f_tree[q])
+                    new_node.append(ci)
+            if not new_codes:
+                break
+            frontier = torch.stack(new_codes)
+            f_tree, f_node = np.array(new_tree), np.array(new_node)
+            depth += 1
+        return [Hierarchy(_build(r, kinds, kids, payload)) for r in range(bsz)]
+
+
+def _build(root: int, kinds, kids, payload):
+    """Turn the decoded node records into hierarchy nodes (iteratively, children first)."""
+    order, stack = [], [root]
+    while stack:
+        i = stack.pop()
+        order.append(i)
+        stack.extend(kids[i])
+    made = {}
+    for i in reversed(order):
+        if kinds[i] == BOX:
+            made[i] = BoxNode(param_to_box(payload[i]))
+        elif kinds[i] == ADJ:
+            made[i] = AdjNode(made[kids[i][0]], made[kids[i][1]])
+        else:
+            made[i] = SymNode(made[kids[i][0]], param_to_symmetry(payload[i]))
+    return made[root]

@@ -1,0 +1,240 @@
+"""Training the autoencoder: ``grass train ae``.
+
+One checkpoint dict per epoch, ``{"epoch", "model", "optimizer", "config", "rng", "history",
+"best"}``, written to a temporary file and renamed (``last.pt``; ``best.pt`` when the validation
+loss improves), with the config also saved as ``config.json``. Resuming restores the model,
+optimizer, RNG state and history, so a resumed run continues exactly as an uninterrupted one.
+Under ``torchrun`` training is data-parallel (DistributedDataParallel, gloo on CPU); rank 0
+writes checkpoints and logs.
+"""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from ..dataset import DataSet
+from ..errors import GrassError
+from .config import TrainConfig
+from .grassae import GrassAE
+from .plan import TreePlan, collate, plan_tree
+
+CHECKPOINT_FORMAT = "grass-studio-ae"
+
+
+class CheckpointError(GrassError):
+    """A checkpoint is missing, corrupt or does not match the model."""
+
+
+def save_checkpoint(path: str | Path, state: dict) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        torch.save(state, tmp)
+        os.replace(tmp, path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: checkpoint not found")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from None
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT or "model" not in state:
+        raise CheckpointError(f"{path}: not a GRASS Studio autoencoder checkpoint")
+    return state
+
+
+def load_model(path: str | Path) -> tuple[GrassAE, TrainConfig]:
+    """The model stored in a checkpoint, in eval mode; CheckpointError on any mismatch."""
+    state = load_checkpoint(path)
+    try:
+        cfg = TrainConfig.from_dict(json.loads(state["config"]))
+        model = GrassAE(cfg.model)
+        model.load_state_dict(state["model"])
+    except (ValueError, TypeError, KeyError, RuntimeError) as e:
+        raise CheckpointError(f"{path}: checkpoint does not match this model ({e})") from None
+    model.eval()
+    return model, cfg
+
+
+@dataclass
+class Split:
+    train: list[int]
+    validation: list[int]
+
+
+def split_shapes(ds: DataSet, fraction: float, seed: int, group: int = 1) -> Split:
+    """Shape indices for training and validation; ``group`` keeps runs of ``group`` consecutive
+    shapes together (the GRASS release's 20 variants of one chair)."""
+    n = len(ds)
+    groups = np.arange(n) // max(group, 1)
+    ug = np.unique(groups)
+    rng = np.random.default_rng([seed, 99])
+    n_val = int(round(fraction * len(ug)))
+    val_groups = set(rng.permutation(ug)[:n_val].tolist()) if n_val else set()
+    val = [i for i in range(n) if groups[i] in val_groups]
+    train = [i for i in range(n) if groups[i] not in val_groups]
+    return Split(train, val)
+
+
+def plans_for(ds: DataSet, indices: list[int], subtrees: bool = True) -> list[tuple[int, TreePlan]]:
+    out = []
+    for i in indices:
+        for h in ds[i].hierarchies:
+            out.append((i, plan_tree(h, subtrees)))
+    if not out:
+        raise GrassError("no hierarchies to train on: the data set's shapes have none")
+    return out
+
+
+def _dist() -> tuple[int, int]:
+    if "WORLD_SIZE" in os.environ and int(os.environ["WORLD_SIZE"]) > 1:
+        import torch.distributed as dist
+
+        if not dist.is_initialized():
+            dist.init_process_group("gloo")
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = False,
+          split: Split | None = None, log: Callable[[str], None] | None = None,
+          progress: bool = True) -> dict:
+    """Train; returns the final checkpoint state. ``split`` defaults to a validation fraction of
+    ``cfg.validation_fraction`` by shape."""
+    out = Path(out_dir)
+    rank, world = _dist()
+    torch.manual_seed(cfg.seed)
+    split = split or split_shapes(ds, cfg.validation_fraction, cfg.seed)
+    train_plans = plans_for(ds, split.train)
+    val_plans = plans_for(ds, split.validation, subtrees=True) if split.validation else []
+    model = GrassAE(cfg.model)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(cfg.lr_decay_every, 1), gamma=cfg.lr_decay)
+    start, history, best = 0, [], None
+    if resume and (out / "last.pt").is_file():
+        state = load_checkpoint(out / "last.pt")
+        saved = TrainConfig.from_dict(json.loads(state["config"]))
+        if saved.model != cfg.model:
+            raise CheckpointError(f"{out / 'last.pt'}: the run was made with another model config ({saved.model})")
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        torch.set_rng_state(state["rng"])
+        start, history, best = state["epoch"], state["history"], state.get("best")
+    net = model
+    if world > 1:
+        from torch.nn.parallel import DistributedDataParallel
+
+        net = DistributedDataParallel(model, find_unused_parameters=True)
+    tb = _tensorboard(out) if rank == 0 else None
+    state = None
+    for epoch in range(start, cfg.epochs):
+        t0 = time.perf_counter()
+        model.train()
+        order = np.random.default_rng([cfg.seed, epoch]).permutation(len(train_plans))
+        if cfg.hierarchies_per_shape:
+            order = _one_per_shape(order, train_plans, cfg.hierarchies_per_shape, cfg.seed, epoch)
+        batches = [order[k:k + cfg.batch_size] for k in range(0, len(order), cfg.batch_size)]
+        batches = batches[rank::world]
+        sums: dict[str, float] = {}
+        bar = _bar(len(batches), f"epoch {epoch + 1}/{cfg.epochs}", progress and rank == 0)
+        for idx in batches:
+            b = collate([train_plans[i][1] for i in idx])
+            losses = net(b, cfg.loss)
+            opt.zero_grad(set_to_none=True)
+            losses["total"].backward()
+            opt.step()
+            for k, v in losses.items():
+                sums[k] = sums.get(k, 0.0) + float(v.detach())
+            if bar is not None:
+                bar.set_postfix({k: f"{v:.4f}" for k, v in losses.items() if k != "total"}, refresh=False)
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+        sched.step()
+        rec = {"epoch": epoch + 1, "seconds": time.perf_counter() - t0}
+        rec.update({f"train_{k}": v / max(len(batches), 1) for k, v in sums.items()})
+        if val_plans:
+            rec["val_total"] = evaluate_loss(model, [p for _, p in val_plans], cfg)
+        history.append(rec)
+        improved = "val_total" in rec and (best is None or rec["val_total"] < best)
+        if improved:
+            best = rec["val_total"]
+        state = {"format": CHECKPOINT_FORMAT, "epoch": epoch + 1, "model": model.state_dict(),
+                 "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "config": cfg.to_json(),
+                 "rng": torch.get_rng_state(), "history": history, "best": best}
+        if rank == 0:
+            save_checkpoint(out / "last.pt", state)
+            if improved:
+                save_checkpoint(out / "best.pt", state)
+            _write_text(out / "config.json", cfg.to_json())
+            if tb is not None:
+                for k, v in rec.items():
+                    if k != "epoch":
+                        tb.add_scalar(k, v, epoch + 1)
+            if log:
+                log(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in rec.items()))
+    if tb is not None:
+        tb.close()
+    if state is None:  # nothing left to train: hand back what was there
+        state = load_checkpoint(out / "last.pt")
+    return state
+
+
+@torch.no_grad()
+def evaluate_loss(model: GrassAE, plans: list[TreePlan], cfg: TrainConfig, batch_size: int = 512) -> float:
+    model.eval()
+    total, n = 0.0, 0
+    for k in range(0, len(plans), batch_size):
+        chunk = plans[k:k + batch_size]
+        total += float(model.loss(collate(chunk), cfg.loss, sample=False)["total"]) * len(chunk)
+        n += len(chunk)
+    model.train()
+    return total / max(n, 1)
+
+
+def _one_per_shape(order, plans, k, seed, epoch):
+    rng = np.random.default_rng([seed, epoch, 1])
+    by_shape: dict[int, list[int]] = {}
+    for i in order:
+        by_shape.setdefault(plans[i][0], []).append(int(i))
+    picked = [j for v in by_shape.values() for j in rng.permutation(v)[:k]]
+    return np.array(rng.permutation(picked), dtype=np.int64)
+
+
+def _bar(total, desc, enabled):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, leave=False, unit="batch")
+
+
+def _tensorboard(out: Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except Exception:  # tensorboard is optional
+        return None
+    return SummaryWriter(str(out / "tb"))
+
+
+def _write_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
