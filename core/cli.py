@@ -103,6 +103,101 @@ def _cmd_dataset_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _model_path(arg: str | None):
+    from pathlib import Path
+
+    from .assets import DEFAULT_MODEL
+
+    p = Path(arg) if arg else DEFAULT_MODEL
+    if not p.is_file():
+        hint = "" if arg else f"; train one with: grass train ae --data assets/default_dataset.npz --out runs/ae"
+        raise GrassError(f"model checkpoint {p} not found{hint}")
+    return p
+
+
+def _cmd_train_ae(args: argparse.Namespace) -> int:
+    import torch
+
+    from .formats import load_dataset
+    from .model.config import TrainConfig
+    from .model.train import Split, train
+
+    torch.set_num_threads(max(1, args.threads or torch.get_num_threads()))
+    ds = load_dataset(args.data)
+    cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed, lr=args.lr,
+                      validation_fraction=args.val_fraction)
+    split = None
+    if args.indices:
+        idx = _indices(args.indices, len(ds))
+        rest = [i for i in range(len(ds)) if i not in set(idx)]
+        split = Split(idx, rest if args.val_rest else [])
+    state = train(ds, cfg, args.out, resume=args.resume, split=split,
+                  log=lambda m: print(m, file=sys.stderr), progress=not args.quiet)
+    print(f"trained {state['epoch']} epochs; checkpoint {args.out}/last.pt", file=sys.stderr)
+    return 0
+
+
+def _indices(text: str, n: int) -> list[int]:
+    try:
+        a, _, b = text.partition(":")
+        lo = int(a) if a else 0
+        hi = int(b) if b else n
+    except ValueError:
+        raise GrassError(f"--indices takes A:B, got {text!r}") from None
+    if not (0 <= lo < hi <= n):
+        raise GrassError(f"--indices {text} is outside 0:{n}")
+    return list(range(lo, hi))
+
+
+def _cmd_infer(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import torch
+
+    from .model.infer import hierarchy_json, infer_hierarchy
+    from .model.train import load_model
+    from .segmented import load_boxes_json, load_parts
+    from .structure.analyze import analyze_boxes, analyze_meshes
+
+    torch.set_num_threads(2)
+    model, _ = load_model(_model_path(args.model))
+    path = Path(args.path)
+    if path.suffix.lower() == ".json":
+        a = analyze_boxes(load_boxes_json(path))
+    else:
+        meshes, _names = load_parts(path)
+        a = analyze_meshes(meshes)
+    inferred = infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries)
+    if args.json:
+        json.dump(hierarchy_json(inferred), sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print(inferred.hierarchy.describe())
+    return 0
+
+
+def _cmd_eval_recon(args: argparse.Namespace) -> int:
+    import torch
+
+    from .formats import load_dataset
+    from .model.evaluate import eval_recon
+    from .model.train import load_model
+
+    torch.set_num_threads(2)
+    model, _ = load_model(_model_path(args.model))
+    ds = load_dataset(args.data)
+    idx = _indices(args.indices, len(ds)) if args.indices else list(range(len(ds)))
+    res = eval_recon(model, ds, idx)
+    if args.json:
+        json.dump(res, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print(f"{res['shapes']} shapes")
+        for k in ("topology_exact", "box_count_exact", "center_error", "box_chamfer"):
+            print(f"{k:<16}" + "  ".join(f"{r} {v:.4f}" for r, v in res[k].items()))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="grass", description="GRASS Studio: shape-structure tools.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -132,6 +227,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("path")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_dataset_check)
+
+    tr = sub.add_parser("train", help="train models")
+    tsub = tr.add_subparsers(dest="train_command", required=True, metavar="MODEL")
+    p = tsub.add_parser("ae", help="the recursive autoencoder (with its VAE sampler)")
+    p.add_argument("--data", required=True, help="data set (native .npz, GRASS folder or trainingData .mat)")
+    p.add_argument("--out", required=True, help="run folder (checkpoints, config.json, TensorBoard logs)")
+    p.add_argument("--epochs", type=int, default=150)
+    p.add_argument("--batch-size", type=int, default=256)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--val-fraction", type=float, default=0.0, help="shapes held out for validation (best.pt)")
+    p.add_argument("--indices", help="train on shapes A:B only")
+    p.add_argument("--val-rest", action="store_true", help="with --indices: validate on the other shapes")
+    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd_train_ae)
+
+    p = sub.add_parser("infer", help="infer the hierarchy of a segmented mesh or a JSON box layout")
+    p.add_argument("path", help="OBJ / GLB / PLY / STL (parts = groups or scene nodes, else connected components) "
+                                "or JSON {\"boxes\": [[12 numbers], …]}")
+    p.add_argument("--model", help="checkpoint (default: the pretrained one in assets/)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_infer)
+
+    ev = sub.add_parser("eval", help="evaluate models")
+    esub = ev.add_subparsers(dest="eval_command", required=True, metavar="WHAT")
+    p = esub.add_parser("recon", help="reconstruction with given and inferred hierarchies")
+    p.add_argument("--model", help="checkpoint (default: the pretrained one in assets/)")
+    p.add_argument("--data", required=True)
+    p.add_argument("--indices", help="shapes A:B")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_eval_recon)
     return parser
 
 

@@ -36,8 +36,18 @@ def _merge(items, opt, kind):
     return _Item(SymNode(items[idx].node, s.symmetry), covered), {idx, *images}
 
 
-def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency, symmetries: list[DetectedSymmetry]) -> Hierarchy:
-    """The inferred hierarchy; its leaves carry their part index."""
+@dataclass
+class InferredHierarchy:
+    hierarchy: Hierarchy
+    node_parts: dict[int, frozenset]  # id(node) → the input parts its subtree covers
+
+    def parts_of(self, node) -> frozenset:
+        return self.node_parts[id(node)]
+
+
+def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
+                    symmetries: list[DetectedSymmetry]) -> InferredHierarchy:
+    """The inferred hierarchy (leaves carry their part index) and the parts under each node."""
     n = len(boxes)
     if n == 0:
         raise HierarchyError("no parts to infer a hierarchy for")
@@ -56,6 +66,7 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency, symmetr
         return plan_cache[key]
 
     keep: list = []  # keep candidate nodes alive so that id() keys stay unique
+    node_parts = {id(it.node): it.parts for it in items}
     while len(items) > 1:
         adj_opts, sym_opts = merge_options(items, adj, maps)
         firsts = [("adj", o) for o in adj_opts] + [("sym", o) for o in sym_opts]
@@ -100,5 +111,24 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency, symmetr
         score[alone] = errs[~second][alone]
         best = int(np.argmin(score))
         new, drop = firsts_made[best]
+        node_parts[id(new.node)] = new.parts
         items = [it for k, it in enumerate(items) if k not in drop] + [new]
-    return Hierarchy(items[0].node)
+    return InferredHierarchy(Hierarchy(items[0].node), node_parts)
+
+
+def hierarchy_json(inferred: InferredHierarchy) -> dict:
+    """Nested JSON: nodes have ``type`` and ``children``; BOX leaves ``part`` and ``box``; SYM
+    nodes ``symmetry`` (kind), ``fold`` and ``members`` (every part the group covers)."""
+    def build(node):
+        if not node.children:
+            return {"type": "BOX", "part": node.part, "box": node.box.to_vector().round(6).tolist()}
+        out = {"type": node.type.name, "children": [build(c) for c in node.children]}
+        if node.type.name == "SYM":
+            out.update({"symmetry": node.symmetry.kind.value, "fold": node.symmetry.fold,
+                        "members": sorted(inferred.node_parts[id(node)])})
+        return out
+
+    import sys
+
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 10_000))
+    return build(inferred.hierarchy.root)

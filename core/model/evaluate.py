@@ -1,0 +1,59 @@
+"""``grass eval recon``: encode, free-decode and compare, with given and with inferred hierarchies."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..box import boxes_from_array
+from ..dataset import DataSet, Shape
+from ..structure.analyze import analyze_boxes
+from ..structure.symmetry_detect import DetectedSymmetry
+from .grassae import GrassAE
+from .infer import infer_hierarchy
+from .metrics import box_chamfer, center_error, topology_equal
+from .plan import collate, plan_tree
+
+
+def layout_of(shape: Shape):
+    """(boxes, adjacency, symmetries) of a shape's flat parts: the stored analysis of a procedural
+    shape, else the box-only analysis of its parts."""
+    boxes = boxes_from_array(shape.parts)
+    meta = shape.metadata
+    if "adjacency" in meta and "symmetries" in meta:
+        return boxes, [tuple(e) for e in meta["adjacency"]], [DetectedSymmetry.from_json(d) for d in meta["symmetries"]]
+    a = analyze_boxes(boxes)
+    return boxes, a.adjacency, a.symmetries
+
+
+def reconstruct(model: GrassAE, hierarchies):
+    mu, _ = model.encode(collate([plan_tree(h, subtrees=False) for h in hierarchies]))
+    return model.decode(mu)
+
+
+def eval_recon(model: GrassAE, ds: DataSet, indices: list[int]) -> dict:
+    shapes = [ds[i] for i in indices if ds[i].hierarchy is not None]
+    if not shapes:
+        raise ValueError("no shapes with hierarchies in the selection")
+    out = {}
+    given = [s.hierarchy for s in shapes]
+    dec = reconstruct(model, given)
+    out["given"] = _scores(given, dec, [h.expanded_boxes() for h in given])
+    with_parts = [s for s in shapes if s.parts is not None]
+    if with_parts:
+        inferred = []
+        for s in with_parts:
+            boxes, adj, syms = layout_of(s)
+            inferred.append(infer_hierarchy(model, boxes, adj, syms).hierarchy)
+        dec = reconstruct(model, inferred)
+        out["inferred"] = _scores(inferred, dec, [boxes_from_array(s.parts) for s in with_parts])
+    keys = ("topology_exact", "box_count_exact", "center_error", "box_chamfer")
+    return {k: {route: out[route][k] for route in out} for k in keys} | {"shapes": len(shapes)}
+
+
+def _scores(inputs, decoded, targets) -> dict:
+    topo = [topology_equal(a, b) for a, b in zip(inputs, decoded)]
+    count = [len(t) == b.expanded_count() for t, b in zip(targets, decoded)]
+    dboxes = [b.expanded_boxes() for b in decoded]
+    cerr = [center_error(t, d) for t, d in zip(targets, dboxes)]
+    cham = [box_chamfer(t, d, seed=i) for i, (t, d) in enumerate(zip(targets, dboxes))]
+    return {"topology_exact": float(np.mean(topo)), "box_count_exact": float(np.mean(count)),
+            "center_error": float(np.mean(cerr)), "box_chamfer": float(np.mean(cham))}

@@ -1,0 +1,120 @@
+"""Reading a user's segmented shape: one mesh per part, or GRASS part boxes from JSON.
+
+* OBJ: parts are the file's ``o`` / ``g`` groups (read here: trimesh splits OBJ files by material
+  only); a file without groups falls back to connected components.
+* GLB / GLTF: parts are the scene's geometry nodes (with their transforms).
+* PLY / STL / OFF (one mesh): parts are its connected components.
+* JSON ``{"boxes": [[12 numbers], …]}``: GRASS part boxes, no surfaces.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from .box import OrientedBox
+from .errors import GeometryError, GrassFormatError
+
+MESH_SUFFIXES = {".obj", ".glb", ".gltf", ".ply", ".stl", ".off"}
+
+
+def load_boxes_json(path: str | Path) -> list[OrientedBox]:
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise GrassFormatError(f"not a readable JSON file ({e})", path) from None
+    boxes = data.get("boxes") if isinstance(data, dict) else None
+    if not isinstance(boxes, list) or not boxes:
+        raise GrassFormatError('expected {"boxes": [[12 numbers], …]} with at least one box', path)
+    out = []
+    for i, b in enumerate(boxes):
+        try:
+            out.append(OrientedBox.from_vector(np.asarray(b, dtype=float)))
+        except (GeometryError, ValueError, TypeError) as e:
+            raise GrassFormatError(f"box {i}: {e}", path) from None
+    return out
+
+
+def _read_obj_groups(path: Path) -> list[tuple[str, trimesh.Trimesh]]:
+    verts: list[list[float]] = []
+    groups: list[tuple[str, list[list[int]]]] = [("", [])]
+    with open(path, "r", errors="replace") as f:
+        for lineno, line in enumerate(f, 1):
+            parts = line.split()
+            if not parts:
+                continue
+            tag = parts[0]
+            try:
+                if tag == "v":
+                    verts.append([float(x) for x in parts[1:4]])
+                elif tag in ("o", "g"):
+                    name = " ".join(parts[1:]) or f"part{len(groups)}"
+                    if groups[-1][1] or groups[-1][0] == "":
+                        groups.append((name, []))
+                    else:
+                        groups[-1] = (name, groups[-1][1])
+                elif tag == "f":
+                    idx = []
+                    for tok in parts[1:]:
+                        k = int(tok.split("/")[0])
+                        idx.append(k - 1 if k > 0 else len(verts) + k)
+                    for j in range(1, len(idx) - 1):  # fan-triangulate polygons
+                        groups[-1][1].append([idx[0], idx[j], idx[j + 1]])
+            except (ValueError, IndexError):
+                raise GrassFormatError(f"line {lineno}: malformed '{tag}' statement", path) from None
+    v = np.asarray(verts, dtype=float).reshape(-1, 3)
+    out = []
+    for name, faces in groups:
+        if not faces:
+            continue
+        fa = np.asarray(faces, dtype=np.int64)
+        if fa.min() < 0 or fa.max() >= len(v):
+            raise GrassFormatError(f"group {name!r}: a face refers to a vertex that does not exist", path)
+        used, inv = np.unique(fa, return_inverse=True)
+        out.append((name, trimesh.Trimesh(v[used], inv.reshape(-1, 3), process=False)))
+    return out
+
+
+def load_parts(path: str | Path) -> tuple[list[trimesh.Trimesh], list[str]]:
+    """Part meshes and their names from a segmented mesh file (see the module docstring)."""
+    path = Path(path)
+    if not path.is_file():
+        raise GrassFormatError("file not found", path)
+    suffix = path.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        raise GrassFormatError(f"unsupported mesh format {suffix!r} (use {', '.join(sorted(MESH_SUFFIXES))})", path)
+    if suffix == ".obj":
+        named = _read_obj_groups(path)
+        if len(named) > 1:
+            return [m for _, m in named], [n for n, _ in named]
+        meshes = [m for _, m in named]
+    else:
+        try:
+            loaded = trimesh.load(str(path), process=False)
+        except Exception as e:
+            raise GrassFormatError(f"not a readable {suffix[1:].upper()} file ({type(e).__name__}: {e})", path) from None
+        if isinstance(loaded, trimesh.Scene):
+            meshes, names = [], []
+            for node in loaded.graph.nodes_geometry:
+                transform, geom = loaded.graph[node]
+                g = loaded.geometry.get(geom)
+                if isinstance(g, trimesh.Trimesh) and len(g.faces):
+                    m = g.copy()
+                    m.apply_transform(transform)
+                    meshes.append(m)
+                    names.append(str(node))
+            if len(meshes) > 1:
+                return meshes, names
+        elif isinstance(loaded, trimesh.Trimesh):
+            meshes = [loaded]
+        else:
+            raise GrassFormatError("the file holds no triangle mesh", path)
+    if not meshes or sum(len(m.faces) for m in meshes) == 0:
+        raise GrassFormatError("the file holds no triangles", path)
+    whole = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
+    comps = whole.split(only_watertight=False)
+    comps = [c for c in comps if len(c.faces)]
+    return comps, [f"component{i}" for i in range(len(comps))]
