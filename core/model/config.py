@@ -37,7 +37,7 @@ class TrainConfig:
     batch_size: int = 256
     lr: float = 1e-3
     weight_decay: float = 1e-5
-    lr_decay_every: int = 50
+    lr_decay_every: int = 0  # 0: a third of the epochs
     lr_decay: float = 0.5
     seed: int = 0
     validation_fraction: float = 0.0

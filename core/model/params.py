@@ -37,10 +37,14 @@ def symmetry_to_param(s: Symmetry) -> np.ndarray:
     if s.kind is SymmetryKind.TRANSLATION:
         out[1:4] = s.direction
         out[4:7] = (s.fold - 1) * s.direction
+    elif s.kind is SymmetryKind.REFLECTION:
+        d = _canonical_sign(s.direction)
+        out[1:4] = d
+        out[4:7] = (s.point @ d) * d  # the plane's point nearest the origin
     else:
         d = _canonical_sign(s.direction)
         out[1:4] = d
-        out[4:7] = s.point - (s.point @ d) * d
+        out[4:7] = s.point - (s.point @ d) * d  # the axis' point nearest the origin
     return out
 
 

@@ -124,7 +124,8 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
     val_plans = plans_for(ds, split.validation, subtrees=True) if split.validation else []
     model = GrassAE(cfg.model)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=max(cfg.lr_decay_every, 1), gamma=cfg.lr_decay)
+    step = cfg.lr_decay_every or max(cfg.epochs // 3, 1)
+    sched = torch.optim.lr_scheduler.StepLR(opt, step_size=step, gamma=cfg.lr_decay)
     start, history, best = 0, [], None
     if resume and (out / "last.pt").is_file():
         state = load_checkpoint(out / "last.pt")

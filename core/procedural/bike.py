@@ -54,6 +54,10 @@ def cat(vfs):
 
 
 def _cross(a, b):
+    if a.ndim == 1 and b.ndim == 1:
+        a0, a1, a2 = a
+        b0, b1, b2 = b
+        return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
     return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
                      a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
 
@@ -96,8 +100,8 @@ def loft(rings, closed: bool = False, cap0=None, cap1=None, outward: bool | None
     m, n = r.shape[:2]
     v = r.reshape(-1, 3)
     if not closed:
-        v = np.concatenate([v, np.asarray(r[0].mean(0) if cap0 is None else cap0, float)[None],
-                            np.asarray(r[-1].mean(0) if cap1 is None else cap1, float)[None]])
+        v = np.concatenate([v, np.asarray(r[0].sum(0) / n if cap0 is None else cap0, float)[None],
+                            np.asarray(r[-1].sum(0) / n if cap1 is None else cap1, float)[None]])
     f = _loft_faces(m, n, closed)
     if outward is None:
         outward = _signed_volume(v, f) > 0
@@ -187,9 +191,11 @@ def polytube(path, radii, n: int = 8):
     u, _ = _basis(tang[0])
     c, s = _trig(n)
     rings = np.empty((len(path), n, 3))
-    for i, (p, t, r) in enumerate(zip(path, tang, radii)):
-        u = _unit(u - (u @ t) * t)
-        rings[i] = p + r * (c * u + s * _cross(t, u))
+    for i in range(len(path)):
+        t = tang[i]
+        u = u - (u @ t) * t
+        u = u / np.sqrt(u @ u)
+        rings[i] = path[i] + radii[i] * (c * u + s * _cross(t, u))
     return loft(rings, outward=True)
 
 
@@ -223,16 +229,19 @@ def box_at(center, size):
     return obox(center, np.eye(3), 0.5 * np.asarray(size, float))
 
 
+_RR: dict = {}
+
+
 def rrect(center, u, w, a: float, b: float, r: float, n_corner: int = 3):
     """(4·n_corner, 3) points of a rounded rectangle (half sizes a along u, b along w, corner r)."""
     r = min(r, 0.95 * a, 0.95 * b)
-    pts = []
-    for k, (sx, sy) in enumerate(((1, 1), (-1, 1), (-1, -1), (1, -1))):
-        a0 = k * np.pi / 2
-        for j in range(n_corner):
-            t = a0 + (np.pi / 2) * j / (n_corner - 1)
-            pts.append((sx * (a - r) + r * np.cos(t), sy * (b - r) + r * np.sin(t)))
-    pts = np.asarray(pts)
+    tmpl = _RR.get(n_corner)
+    if tmpl is None:
+        t = np.concatenate([k * np.pi / 2 + (np.pi / 2) * np.arange(n_corner) / (n_corner - 1) for k in range(4)])
+        sg = np.repeat(np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], float), n_corner, axis=0)
+        tmpl = _RR[n_corner] = (sg, np.stack([np.cos(t), np.sin(t)], 1))
+    sg, cs = tmpl
+    pts = sg * np.array([a - r, b - r]) + r * cs
     return np.asarray(center, float) + pts[:, :1] * u + pts[:, 1:] * w
 
 
@@ -467,7 +476,7 @@ def _pedal_bike(rng: np.random.Generator, mtb: bool) -> ShapeBuilder:
 
     # --- fender geometry (before the seat, which must clear the rear one)
     wf = 2 * rt + 0.03
-    z_ring, t_ring = 0.062, 0.005
+    z_ring, t_ring = (0.078 if mtb else 0.062), 0.005
     zgap = z_ring - t_ring / 2
     if mtb:
         rc = U(0.07, 0.085)
@@ -481,7 +490,8 @@ def _pedal_bike(rng: np.random.Generator, mtb: bool) -> ShapeBuilder:
         r0 = th_b - np.radians(U(5, 20))
         while r0 < th_b - 0.02:  # keep the front end clear of the chainring
             q = A_r + Rfe * _p(np.cos(r0), np.sin(r0))
-            if np.hypot(max(np.linalg.norm((q - BB)[:2]) - rc, 0.0), max(zgap - wf / 2, 0.0)) >= clr + 0.004:
+            if (np.hypot(max(np.linalg.norm((q - BB)[:2]) - rc, 0.0), max(zgap - wf / 2, 0.0)) >= clr + 0.004
+                    and _seg_dist(q, ST_top - 0.02 * st_dir, ST_top + 0.3 * st_dir) - r_st >= clr + 0.006):
                 break
             r0 += 0.03
         r1 = np.radians(U(190, 215))
@@ -499,10 +509,10 @@ def _pedal_bike(rng: np.random.Generator, mtb: bool) -> ShapeBuilder:
         if cen[1] + 0.05 * sh - low_y >= clr + 0.006 or post_len > 0.4:
             break
         post_len += 0.02
-    b.add(part(tube(ST_top - 0.07 * st_dir, P_top, r_st - 0.003), saddle(cen, sl, sw, sn, sh)), "seat", touches=[frame])
+    b.add(part(tube(ST_top - 0.02 * st_dir, P_top, r_st - 0.003), saddle(cen, sl, sw, sn, sh)), "seat", touches=[frame])
 
     # --- crank (spindle, two arms, chainring) and mirrored pedals
-    zc = 0.088 if mtb else 0.085
+    zc = 0.098 if mtb else 0.085
     alpha = np.radians(U(-35, 35))
     arm_end = BB + U(0.165, 0.175) * _p(np.cos(alpha), np.sin(alpha))
     cb = Bars(6)
@@ -538,22 +548,26 @@ def _pedal_bike(rng: np.random.Generator, mtb: bool) -> ShapeBuilder:
         b.add(part(fvf), "fender", touches=[fork])
         b.add(part(_fender(A_r, Rfe, r0, r1, wf)), "fender", touches=[frame])
 
-    # --- basket on the handlebar (city bikes)
+    # --- basket on the handlebar (city bikes), on a bracket ahead of the steering axis
     if want_basket:
         db, wz = U(0.24, 0.32), U(0.28, 0.34)
-        x0 = C[0] + 0.004
-        y_top = C[1] + U(0.0, 0.03)
+        y_top = C[1] + U(-0.01, 0.02)
         tyre_top = A_f[1] + (Rfe + 0.004 if fenders else R)
         hb = min(U(0.18, 0.26), y_top - tyre_top - clr - 0.006)
-        # the rear wall stays clear of the steerer / head tube axis
-        wall = np.array([_p(x0 - 0.004, y_top - hb), _p(x0 - 0.004, y_top)])
-        if hb >= 0.12 and _pts_seg_dist(wall, Q(s_c), Q(s_st)) - r_ht >= clr + 0.004:
+        x0 = C[0] + 0.012
+        while _pts_seg_dist(np.array([_p(x0, y_top - hb), _p(x0, y_top)]), Q(s_c), Q(s_st)) - r_ht < clr + 0.006:
+            x0 += 0.01
+        if hb >= 0.12 and x0 - C[0] < 0.16:
             t = 0.008
             cx, ym = x0 + db / 2, y_top - hb / 2
             bp = [box_at(_p(cx, y_top - hb + t / 2), [db, t, wz]), box_at(_p(x0 + t / 2, ym), [t, hb, wz]),
                   box_at(_p(x0 + db - t / 2, ym), [t, hb, wz]), box_at(_p(cx, ym, wz / 2 - t / 2), [db, hb, t]),
                   box_at(_p(cx, ym, -wz / 2 + t / 2), [db, hb, t])]
-            b.add(part(bp), "basket", touches=[handle])
+            br = Bars(6)
+            for sgn in (-1, 1):
+                p_bar = bar[6 + sgn * 2] if not mtb else C
+                br.add(p_bar, _p(x0 + 0.006, p_bar[1], p_bar[2]), 0.006)
+            b.add(part(bp, br.vf()), "basket", touches=[handle])
     return b
 
 
@@ -565,3 +579,380 @@ def bicycle(rng: np.random.Generator) -> ShapeBuilder:
 @register("bike", "mountain-bike")
 def mountain_bike(rng: np.random.Generator) -> ShapeBuilder:
     return _pedal_bike(rng, mtb=True)
+
+
+# --- motorcycle -------------------------------------------------------------------------------
+def _cast_wheel(center, R, rt, hub_half, k, rng, discs=(), sprocket=None):
+    """A motorcycle wheel as one VF: fat torus tyre, rim, hub, k cast spokes, brake discs."""
+    c = np.asarray(center, float)
+    rim_R = R - 2 * rt - 0.006
+    parts = [torus_z(c, R - rt, rt, 24, 8), torus_z(c, rim_R, 0.016, 24, 6), disc_z(c, 0.055, -hub_half, hub_half, 12)]
+    ang = rng.uniform(0, 2 * np.pi) + 2 * np.pi * np.arange(k) / k
+    rad = np.stack([np.cos(ang), np.sin(ang), np.zeros(k)], 1)
+    tan_ = np.stack([-np.sin(ang), np.cos(ang), np.zeros(k)], 1)
+    sweep = rng.uniform(-0.25, 0.25)  # curved-looking (offset) cast spokes
+    parts.append(tubes(c + 0.045 * rad, c + (rim_R + 0.006) * rad + sweep * 0.1 * tan_, 0.013, 0.01, n=6))
+    for zc_, rd in discs:
+        parts.append(disc_z(c, rd, zc_ - 0.003, zc_ + 0.003, 20))
+    if sprocket is not None:
+        parts.append(disc_z(c, sprocket[1], sprocket[0] - 0.004, sprocket[0] + 0.004, 16))
+    return parts
+
+
+def _crankcase(x0, x1, y0, y1, half_w, n_corner=3):
+    """Engine crankcase: a rounded block lofted along z, bevelled at the sides."""
+    cx, cy, a, bb = 0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * (x1 - x0), 0.5 * (y1 - y0)
+    rings = []
+    for z, s in ((-half_w, 0.85), (-half_w + 0.025, 1.0), (half_w - 0.025, 1.0), (half_w, 0.85)):
+        rings.append(rrect(_p(cx, cy, z), _X, _Y, a * s, bb * s, 0.05 * s, n_corner))
+    return loft(rings)
+
+
+def _finned_cylinder(base, axis, half, height, fins: int):
+    """A square air-cooled cylinder barrel with cooling fins, from base along axis."""
+    axis = _unit(axis)
+    side = _unit(_cross(_Z, axis))
+    rings = []
+    for i in range(2 * fins + 1):
+        t = height * i / (2 * fins)
+        hw = half * (1.22 if i % 2 else 1.0)
+        for dt in ((-0.006, 0.006) if i % 2 else (0.0,)):
+            rings.append(rrect(base + (t + dt) * axis, side, _Z, hw, hw * 1.05, 0.25 * hw, 2))
+    return loft(rings)
+
+
+@register("bike", "motorcycle")
+def motorcycle(rng: np.random.Generator) -> ShapeBuilder:
+    U = rng.uniform
+    b = ShapeBuilder("bike", "motorcycle")
+    R_r, rr, R_f, rf = U(0.30, 0.33), U(0.06, 0.085), U(0.30, 0.335), U(0.045, 0.058)
+    wb = U(1.38, 1.55)
+    ha, off = np.radians(U(62, 67)), U(0.03, 0.05)
+    L = wb + R_f + R_r + 0.1
+    clr = _clearance(L)
+    A_r, A_f = _p(0, R_r), _p(wb, R_f)
+    h = _p(-np.cos(ha), np.sin(ha))  # steering axis (up, back)
+    nf = _p(np.sin(ha), np.cos(ha))  # forward, perpendicular to it
+
+    def Q(s):  # on the steering axis
+        return A_f - off * nf + s * h
+
+    def lg(s):  # on the fork legs' line (through the axle, parallel to the axis)
+        return A_f + s * h
+
+    # --- layout in the side plane
+    z_fl = rf + U(0.05, 0.065)  # fork legs
+    s_lc = R_f + U(0.15, 0.22)  # lower and upper triple clamps
+    s_uc = s_lc + U(0.14, 0.18)
+    PV = _p(U(0.5, 0.58), U(0.3, 0.36))  # swing-arm pivot
+    z_sa = rr + 0.045  # swing arm
+    HT_bot, HT_top = Q(s_lc + 0.02), Q(s_uc - clr - 0.035)  # the head tube stops clear of the bars
+    rail_rear = _p(PV[0] - 0.03, HT_top[1] - U(0.08, 0.14))
+    seat_min_y = 2 * R_r + clr + 0.03  # the seat pan stays clear of the rear tyre
+    tail = _p(U(-0.08, 0.06), max(rail_rear[1] + U(-0.02, 0.05), seat_min_y - 0.02))
+    cradle_bot = U(0.13, 0.17)  # crankcase bottom
+
+    def rail_y(x):  # top rails: from the head down to rail_rear
+        return np.interp(x, [rail_rear[0], HT_top[0]], [rail_rear[1], HT_top[1]])
+
+    def sub_y(x):  # subframe under the seat: from rail_rear to the tail
+        return np.interp(x, [tail[0], rail_rear[0]], [tail[1], rail_rear[1]])
+
+    # --- engine: crankcase and one or two finned cylinders under the tank
+    eng_x0 = PV[0] + 0.02
+    lcc, hcc, wcc = U(0.38, 0.48), U(0.22, 0.28), U(0.13, 0.16)
+
+    def front_ok(x1):  # crankcase front and the header ahead of it clear the front tyre
+        return min(np.linalg.norm(_p(x1 + 0.08, y) - A_f) for y in (cradle_bot - 0.04, cradle_bot + hcc)) - R_f >= clr + 0.01
+    while not front_ok(eng_x0 + lcc) and lcc > 0.26:
+        lcc -= 0.01
+    eng_x1 = eng_x0 + lcc
+    top_y = cradle_bot + hcc
+    ep = [_crankcase(eng_x0, eng_x1, cradle_bot, top_y, wcc)]
+    vtwin = rng.random() < 0.4
+    gammas = [np.radians(U(28, 36)), -np.radians(U(28, 36))] if vtwin else [np.radians(U(8, 28))]
+    cyl_half = U(0.065, 0.085) * (0.9 if vtwin else 1.0)
+    heads = []
+    for k, g in enumerate(gammas):
+        ax = _p(np.sin(g), np.cos(g))
+        fwd = -_unit(_cross(_Z, ax))  # the cylinder's forward side
+        base = _p(eng_x0 + lcc * (0.62 if k == 0 else 0.3), top_y - 0.03)
+        hc = U(0.2, 0.3)
+        while hc > 0.03:  # the head stays clear of the rails/tank and of the front tyre
+            tip = base + (hc + 0.08) * ax
+            corners = [tip + sgn * cyl_half * 1.25 * fwd for sgn in (-1, 1)]
+            if (max(c_[1] - rail_y(c_[0]) for c_ in corners) <= -0.035 - clr
+                    and min(np.linalg.norm(c_ - A_f) for c_ in corners) - R_f >= clr + 0.03):
+                break
+            hc -= 0.01
+        ep.append(_finned_cylinder(base, ax, cyl_half, hc, 4))
+        head_c = base + (hc + 0.035) * ax
+        ep.append(obox(head_c, [fwd, ax, _Z], [cyl_half * 1.2, 0.04, cyl_half * 1.25]))
+        heads.append((head_c, ax, fwd))
+
+    # --- frame: head tube, twin top rails, cradle, subframe, swing arm, pivot, shocks
+    fr = Bars(8)
+    fr.add(Q(s_lc + 0.008), HT_top, 0.034)
+    z_r = U(0.05, 0.07)
+    cradle = []
+    for sgn in (-1, 1):
+        zz = sgn * z_r * _Z
+        fr.add(HT_top + sgn * 0.025 * _Z, rail_rear + zz, 0.022)
+        fr.add(rail_rear + zz, PV + zz, 0.022)
+        fr.add(rail_rear + zz + 0.02 * _X, tail + zz, 0.016)
+        fr.add(PV + sgn * (z_sa - 0.01) * _Z, A_r + sgn * z_sa * _Z, 0.024)  # swing arm
+        p_front = _p(eng_x1 + 0.035, cradle_bot + 0.45 * hcc) + zz
+        cradle.append(polytube(np.array([HT_bot + sgn * 0.02 * _Z, 0.5 * (HT_bot + sgn * 0.02 * _Z + p_front), p_front,
+                                         _p(eng_x1 - 0.02, cradle_bot + 0.015) + zz,
+                                         _p(eng_x0 + 0.03, cradle_bot + 0.015) + zz, PV + zz]), 0.02, n=8))
+    brace = PV + 0.1 * (A_r - PV)
+    fr.add(brace - (z_sa - 0.01) * _Z, brace + (z_sa - 0.01) * _Z, 0.02)
+    fr.add(PV - (z_sa + 0.01) * _Z, PV + (z_sa + 0.01) * _Z, 0.02)  # pivot spindle
+    if rng.random() < 0.6:  # twin rear shocks from the swing arm up to the subframe
+        for sgn in (-1, 1):
+            p0 = A_r + 0.22 * (PV - A_r) + sgn * z_sa * _Z
+            x1 = p0[0] + U(0.0, 0.06)
+            p1 = _p(x1, sub_y(x1), sgn * z_sa)
+            fr.add(p0, p1, 0.022)
+            fr.add(p1 - sgn * (z_sa - z_r + 0.01) * _Z, p1 + sgn * 0.01 * _Z, 0.012)
+    frame = b.add(part(fr.vf(), cradle), "frame")
+    engine = b.add(part(ep), "engine", touches=[frame])
+
+    # --- rear wheel; fork (sliders, stanchions, triple clamps, stem, headlight); front wheel
+    k_sp = int(rng.choice([3, 5, 6]))
+    hub_f, hub_r = z_fl + 0.01, z_sa + 0.012
+    b.add(part(_cast_wheel(A_r, R_r, rr, hub_r, k_sp, rng, discs=[(-(hub_r - 0.03), U(0.1, 0.12))],
+                           sprocket=(hub_r - 0.03, U(0.09, 0.11)))), "wheel", touches=[frame])
+    fb = Bars(10)
+    s_sl = U(0.26, 0.32)
+    for sgn in (-1, 1):
+        zz = sgn * z_fl * _Z
+        fb.add(lg(-0.03) + zz, lg(s_sl) + zz, 0.033)
+        fb.add(lg(s_sl - 0.06) + zz, lg(s_uc + 0.02) + zz, 0.022)
+    fb.add(Q(s_lc - 0.01), Q(s_uc + 0.01), 0.018)
+    fv = [fb.vf()]
+    for s_ in (s_lc, s_uc):
+        fv.append(obox(Q(s_) + 0.5 * off * nf, [nf, h, _Z], [0.5 * off + 0.04, 0.016, z_fl + 0.035]))
+    if rng.random() < 0.85:
+        lr = U(0.075, 0.095)
+        lc = Q(s_lc + 0.04) + (off + 0.1) * nf
+        fv.append(loft([circle(lc + x * _X, _Y, _Z, r, n=12) for x, r in
+                        ((-0.07, 0.5 * lr), (-0.02, 0.95 * lr), (0.03, lr), (0.035, 0.9 * lr))]))
+        fv.append(tube(Q(s_lc + 0.04) + off * nf, lc - 0.05 * _X, 0.015))
+    fork = b.add(part(fv), "fork", touches=[frame])
+    dual_disc = rng.random() < 0.6
+    rd = U(0.13, 0.155)
+    discs_f = [(-(hub_f - 0.025), rd)] + ([(hub_f - 0.025, rd)] if dual_disc else [])
+    b.add(part(_cast_wheel(A_f, R_f, rf, hub_f, k_sp, rng, discs=discs_f)), "wheel", touches=[fork])
+
+    # --- tank on the top rails (clear of the top clamp), seat from the tank to the tail
+    tank_len, tank_h, tank_w = U(0.42, 0.55), U(0.16, 0.22), U(0.13, 0.17)
+    tank_x1 = Q(s_uc)[0] - 0.5 * off * np.cos(ha) - 0.04 - clr - 0.01
+    tank_x0 = tank_x1 - tank_len
+    rings = []
+    for t in np.linspace(0, 1, 7):
+        x = tank_x0 + t * tank_len
+        prof = np.sin(np.pi * (0.12 + 0.8 * t)) ** 0.6
+        hh, ww = tank_h * (0.55 + 0.45 * prof), tank_w * (0.6 + 0.4 * prof)
+        rings.append(rrect(_p(x, rail_y(x) - 0.015 + 0.5 * hh), _Z, _Y, ww, 0.5 * hh, 0.6 * min(ww, 0.5 * hh), 3))
+    tank = b.add(part(loft(rings)), "tank", touches=[frame])
+    tank_top = max(r_[:, 1].max() for r_ in rings)
+    seat_x1 = tank_x0 + 0.03
+    seat_x0 = max(tail[0] + 0.02, seat_x1 - U(0.55, 0.75))
+    sw = U(0.11, 0.14)
+    rings = []
+    for t in np.linspace(0, 1, 6):
+        x = seat_x0 + t * (seat_x1 - seat_x0)
+        y0 = max(sub_y(x), rail_y(x) if x > rail_rear[0] else 0.0, seat_min_y) - 0.012
+        th = U(0.07, 0.1) if t < 0.8 else 0.07
+        rings.append(rrect(_p(x, y0 + 0.5 * th), _Z, _Y, sw * (0.8 + 0.2 * np.sin(np.pi * t)), 0.5 * th, 0.03, 3))
+    b.add(part(loft(rings)), "seat", touches=[frame, tank])
+
+    # --- handlebar on risers from the top clamp, clear of the tank
+    w = U(0.33, 0.42)
+    top = Q(s_uc) + 0.5 * off * nf + 0.016 * h
+    riser = max(U(0.06, 0.16), tank_top - top[1] + clr + 0.04)
+    sweep, rise = U(0.05, 0.18), U(0.0, 0.08)
+    zs = np.linspace(-w, w, 11)
+    u = np.clip((np.abs(zs) / w - 0.2) / 0.8, 0, 1)
+    sm = u * u * (3 - 2 * u)
+    bar = np.stack([top[0] - sweep * sm, top[1] + riser + rise * sm, zs], 1)
+    hbv = Bars(8)
+    for sgn in (-1, 1):
+        hbv.add(top + sgn * 0.05 * _Z - 0.01 * _Y, _p(top[0], top[1] + riser, sgn * 0.05), 0.016)
+        end, prev = bar[0 if sgn < 0 else -1], bar[1 if sgn < 0 else -2]
+        d = _unit(end - prev)
+        hbv.add(end - 0.13 * d, end + 0.01 * d, 0.02)
+    b.add(part(hbv.vf(), polytube(bar, 0.013, n=8)), "handlebar", touches=[fork])
+
+    # --- exhaust: header from the front cylinder head, down and under the engine, back to a
+    # muffler outside the rear wheel's hub; a bracket holds it on the pivot spindle
+    head_c, ax, fwd = heads[0]
+    z_p = U(0.06, 0.09)
+    r_h, r_m = 0.022, U(0.045, 0.065)
+    port = head_c + 0.03 * fwd + z_p * _Z
+    z_m = max(rr, hub_r) + clr + r_m + 0.012
+    m_x0, m_x1 = PV[0] - U(0.0, 0.08), U(-0.08, 0.1)
+    m_y0 = U(0.22, 0.3)
+    m_y1 = m_y0 + U(0.05, 0.15)
+    low_y = cradle_bot - 0.04
+    path = np.array([port - 0.02 * fwd, port + 0.05 * fwd, _p(eng_x1 + 0.07, 0.6 * port[1] + 0.4 * low_y, z_p),
+                     _p(eng_x1 + 0.02, low_y, z_p + 0.02), _p(0.5 * (eng_x0 + eng_x1), low_y, 0.5 * (z_p + z_m)),
+                     _p(eng_x0 - 0.02, 0.5 * (low_y + m_y0), z_m), _p(m_x0 + 0.05, m_y0, z_m)])
+    m0, m1 = _p(m_x0, m_y0, z_m), _p(m_x1, m_y1, z_m)
+    mdir = _unit(m1 - m0)
+    ex = b.add(part(polytube(path, r_h, n=8), tube(m0 - 0.02 * mdir, m1, r_m * 0.85, r_m, n=12),
+                    tube(m0 + 0.18 * mdir, PV + (z_sa + 0.005) * _Z, 0.012, n=6)), "exhaust", touches=[engine, frame])
+    if rng.random() < 0.4:  # twin exhausts
+        b.mirror([ex])
+
+    # --- front mudguard, bracketed sideways to the fork legs
+    with_fender = rng.random() < 0.6
+    if with_fender:
+        Rm = R_f + clr + 0.006
+        th_e = np.arctan2(h[1], h[0])
+        th0, th1 = th_e - np.radians(U(40, 65)), th_e + np.radians(U(35, 60))
+        dt = [(HT_bot, _p(eng_x1 + 0.035, cradle_bot + 0.45 * hcc)), (_p(eng_x1 + 0.035, cradle_bot + 0.45 * hcc),
+                                                                      _p(eng_x1 - 0.02, cradle_bot))]
+        fits = False
+        while th1 > th_e + 0.15 and not fits:  # trim the rear end clear of the cradle, engine and header
+            arc = _arc(A_f, Rm + 0.003, th_e, th1, 30)
+            d_fr = min(_pts_seg_dist(arc, a_, b_) for a_, b_ in dt) - 0.022 - 0.01
+            d_en = np.linalg.norm(arc - _p(eng_x1 + 0.07, cradle_bot + 0.5 * hcc), axis=1).min() - 0.5 * hcc - 0.03
+            fits = min(d_fr, d_en) >= clr + 0.006
+            th1 -= 0.0 if fits else 0.05
+    if with_fender and fits:
+        wf = 2 * rf + 0.04
+        st = Bars(6)
+        for sgn in (-1, 1):
+            st.add(A_f + Rm * h + sgn * (0.5 * wf - 0.004) * _Z, A_f + Rm * h + sgn * z_fl * _Z, 0.008)
+        b.add(part(_fender(A_f, Rm, th0, th1, wf, 0.005), st.vf()), "fender", touches=[fork])
+    return b
+
+
+# --- tricycle -----------------------------------------------------------------------------------
+@register("bike", "tricycle")
+def tricycle(rng: np.random.Generator) -> ShapeBuilder:
+    """A child's tricycle: big front wheel with pedals on its hub, two small spoked rear wheels
+    on an axle. Each rear wheel's spokes are a rotation group about the axle; the rear wheel and
+    its spokes are mirrored across z = 0 (a mirrored pair of rotational groups)."""
+    U = rng.uniform
+    b = ShapeBuilder("bike", "tricycle")
+    Rf, rf = U(0.19, 0.25), U(0.025, 0.034)
+    Rr, rr = U(0.12, 0.16), U(0.02, 0.028)
+    zr = U(0.19, 0.25)  # rear wheel plane
+    xf = U(0.5, 0.64)
+    tau, off = np.radians(U(10, 22)), U(0.0, 0.025)
+    A_f, A_r = _p(xf, Rf), _p(0, Rr)
+    L = max(xf + Rf + Rr + 0.02, 2 * (zr + rr) + 0.02)
+    clr = _clearance(L)
+    h = _p(-np.sin(tau), np.cos(tau))
+    nf = _p(np.cos(tau), np.sin(tau))
+
+    def Q(s):
+        return A_f - off * nf + s * h
+
+    # --- fork: crown above the tyre, straight blades to the hub, steerer
+    r_b, crown_h = 0.012, 0.032
+    z_b = rf + 0.02 + r_b
+    s_c = np.sqrt((Rf + clr + 0.012 + U(0, 0.02) + crown_h / 2) ** 2 - off ** 2)
+    ht_len, r_ht = U(0.08, 0.13), 0.022
+    s_hb = s_c + 0.006
+    r_stem = 0.014
+    s_st = s_hb + ht_len + clr + r_stem + U(0.01, 0.05)
+    fb = Bars(8)
+    for sgn in (-1, 1):
+        fb.add(Q(s_c) + sgn * z_b * _Z, A_f + sgn * z_b * _Z, r_b)
+    fb.add(Q(s_c - 0.01), Q(s_st), 0.012)
+    fork_vf = [fb.vf(), disc_z(Q(s_c), crown_h / 2, -z_b - 0.012, z_b + 0.012, 10)]
+
+    # --- frame: head tube, arched main tube down to the rear axle, axle with hubs, step plate
+    r_mt = U(0.018, 0.024)
+    P0 = Q(s_hb + 0.55 * ht_len)
+    keep = Rf + clr + r_mt + 0.008  # the main tube stays clear of the front tyre
+    phi = np.radians(U(118, 140))
+    P_end = _p(0.0, Rr + U(0.05, 0.1))
+    rad_mid = keep + U(0.0, 0.05)
+    while True:
+        P_mid = A_f + rad_mid * _p(np.cos(phi), np.sin(phi))
+        main = np.concatenate([_bezier(P0, 0.5 * (P0 + P_mid) + _p(0, 0.03), P_mid, 5),
+                               _bezier(P_mid, _p(P_mid[0] - 0.05, P_end[1] + 0.02), P_end, 6)[1:]])
+        if np.linalg.norm(main - A_f, axis=1).min() >= keep or rad_mid > 0.6:
+            break
+        rad_mid += 0.01
+    main = np.concatenate([main, [A_r + 0.004 * _Y]])
+    k = int(rng.choice([3, 4, 5], p=[0.45, 0.45, 0.1]))
+    r_s = 0.0055
+    dz = U(0.012, 0.03)  # dished spokes: the hub sits inboard of the rim
+    z_hub = zr - dz
+    r_hub = max(0.026, (clr + 0.006 + 2 * r_s) / (2 * 0.88 * np.sin(np.pi / k)) + 0.002)
+    rim_R = Rr - 2 * rr
+    while rim_R - r_hub < 0.05 and k > 3:  # a small wheel takes fewer spokes
+        k -= 1
+        r_hub = max(0.026, (clr + 0.006 + 2 * r_s) / (2 * 0.88 * np.sin(np.pi / k)) + 0.002)
+    fr = Bars(10)
+    fr.add(Q(s_hb), Q(s_hb + ht_len), r_ht)
+    fr.add(A_r - (zr + 0.02) * _Z, A_r + (zr + 0.02) * _Z, 0.012)
+    fv = [polytube(main, r_mt, n=10)]
+    for sgn in (-1, 1):
+        fv.append(disc_z(A_r, r_hub, sgn * z_hub - 0.022, sgn * z_hub + 0.022, 12))
+    if rng.random() < 0.6:  # a step plate behind the axle
+        pz = zr - rr - clr - 0.01
+        fv.append(box_at(A_r + _p(-U(0.06, 0.09), 0.012), [U(0.14, 0.2), 0.012, 2 * pz]))
+    frame = b.add(part(fr.vf(), fv), "frame")
+    fork = b.add(part(fork_vf), "fork", touches=[frame])
+
+    # --- front wheel: tyre, plate, hub long enough for the cranks; mirrored pedals on it
+    z_arm = z_b + r_b + clr + 0.014
+    fw = [torus_z(A_f, Rf - rf, rf, 24, 8), disc_z(A_f, Rf - 1.6 * rf, -0.012, 0.012, 20),
+          disc_z(A_f, 0.02, -(z_arm + 0.012), z_arm + 0.012, 10), disc_z(A_f, 0.045, -z_b + 0.004, z_b - 0.004, 14)]
+    front = b.add(part(fw), "wheel", touches=[fork])
+    alpha = np.radians(U(-60, 60))
+    lc = U(0.07, 0.09)
+    arm_end = A_f + lc * _p(np.cos(alpha), np.sin(alpha))
+    pw = U(0.05, 0.07)
+    pedal = b.add(part(tube(A_f + z_arm * _Z, arm_end + z_arm * _Z, 0.01, n=6),
+                       tube(arm_end + (z_arm - 0.008) * _Z, arm_end + (z_arm + 0.02) * _Z, 0.007, n=6),
+                       box_at(arm_end + (z_arm + 0.016 + pw / 2) * _Z, [0.075, 0.022, pw])), "pedal", touches=[front])
+    b.mirror([pedal])
+
+    # --- handlebar and seat
+    a_s, l_s = np.radians(U(20, 60)), U(0.03, 0.07)
+    top = Q(s_st - 0.012)
+    C = top + l_s * _p(np.cos(a_s), np.sin(a_s))
+    w, sweep, rise = U(0.17, 0.24), U(0.04, 0.11), U(0.03, 0.1)
+    zs = np.linspace(-w, w, 11)
+    u = np.clip((np.abs(zs) / w - 0.25) / 0.75, 0, 1)
+    sm = u * u * (3 - 2 * u)
+    bar = np.stack([C[0] - sweep * sm, C[1] + rise * sm, zs], 1)
+    hb_ = Bars(8)
+    hb_.add(top, C, r_stem)
+    for end, prev in ((bar[0], bar[1]), (bar[-1], bar[-2])):
+        d = _unit(end - prev)
+        hb_.add(end - 0.09 * d, end + 0.01 * d, 0.017)
+    b.add(part(hb_.vf(), polytube(bar, 0.011, n=8)), "handlebar", touches=[fork])
+    # seat post from the main tube's low run, up to a wide saddle (maybe with a backrest)
+    i_s = int(np.argmin(np.abs(main[:, 0] - U(0.12, 0.22))))
+    ps = main[i_s]
+    sl, sw, sh = U(0.17, 0.21), U(0.15, 0.19), U(0.05, 0.07)
+    y_s = max(U(0.36, 0.46), ps[1] + 0.08)
+    y_s = max(y_s, 2 * Rr + clr + 0.02) if sw / 2 > zr - rr - clr - 0.01 else y_s
+    cen = _p(ps[0] - 0.015, y_s)
+    sv = [tube(ps - 0.01 * _Y, cen + 0.01 * _Y, 0.013, n=8), saddle(cen, sl, sw, 0.6 * sw, sh)]
+    if rng.random() < 0.4:
+        sv.append(obox(cen + _p(-0.5 * sl + 0.01, 0.09 + sh * 0.5), [_unit(_p(-0.25, 1)), _unit(_p(1, 0.25)), _Z],
+                       [0.07, 0.01, 0.4 * sw]))
+    b.add(part(sv), "seat", touches=[frame])
+
+    # --- rear wheels: tyre with an inboard rim ring (chiral, so its mirror is no translate);
+    # k dished spokes from the hub to the rim, rotated about the axle; then wheel + spokes mirrored
+    wheel = b.add(part(torus_z(A_r + zr * _Z, Rr - rr, rr, 24, 8),
+                       torus_z(A_r + zr * _Z, rim_R - 0.002, 0.008, 24, 4, z_offset=-0.006)), "wheel")
+    a0 = U(0, 2 * np.pi)
+    lead = U(0.15, 0.35)  # spokes leave the hub ahead of where they meet the rim (no mirror plane)
+    p0 = A_r + _p(0.88 * r_hub * np.cos(a0 + lead), 0.88 * r_hub * np.sin(a0 + lead), z_hub)
+    p1 = A_r + _p((rim_R + 0.004) * np.cos(a0), (rim_R + 0.004) * np.sin(a0), zr)
+    spoke = b.add(part(tube(p0, p1, r_s, n=6)), "spoke", touches=[wheel, frame])
+    members = b.rotate([spoke], k, axis=(0.0, 0.0, 1.0), point=A_r + zr * _Z)
+    b.mirror([wheel] + [m[0] for m in members])
+    return b

@@ -22,7 +22,6 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from ..symmetry import Symmetry
 from . import register
 from .base import ShapeBuilder
 
@@ -119,34 +118,32 @@ def _base_profile(rng, rb, hb, r_top):
 
 
 def _stem_profile(rng, y0, y1, rs, collars=(), n_knops=1):
-    """A turned stem from y0 to y1 (radius rs, slightly tapered) with bulging knops and, at each
-    collar (y, radius, half height), a disc the arms grow out of."""
-    feats = [(y, r, h, "collar") for y, r, h in collars]
-    free = []  # room for knops between collars and ends
-    edges = [y0 + 0.06 * (y1 - y0)] + sorted(y for y, r, h, _ in feats) + [y1 - 0.04 * (y1 - y0)]
-    for a, b_ in zip(edges[:-1], edges[1:]):
-        free.append((a, b_))
-    free.sort(key=lambda ab: ab[0] - ab[1])
-    for a, b_ in free[:n_knops]:
-        margin = 0.0
-        for y, r, h, _ in feats:
-            margin = max(margin, h) if abs(y - a) < 1e-9 or abs(y - b_) < 1e-9 else margin
-        lo, hi = a + margin + 0.02 * (y1 - y0), b_ - margin - 0.02 * (y1 - y0)
-        if hi - lo > 0.06 * (y1 - y0):
-            c = rng.uniform(lo + 0.35 * (hi - lo), hi - 0.35 * (hi - lo))
-            hk = min(0.3 * (hi - lo), rng.uniform(0.03, 0.06) * (y1 - y0) + 0.01)
+    """A turned stem from y0 to y1 (radius rs, slightly tapered) with ``n_knops`` bulging knops
+    in the longest free stretches and, at each collar (y, radius, half height), a disc the arms
+    grow out of."""
+    h = y1 - y0
+    feats = [(y, r, hh, "collar") for y, r, hh in collars]
+    stops = [y0 + 0.06 * h]
+    for y, r, hh in sorted(collars):
+        stops += [y - 1.3 * hh, y + 1.3 * hh]
+    stops.append(y1 - 0.04 * h)
+    free = sorted(zip(stops[::2], stops[1::2]), key=lambda ab: ab[0] - ab[1])  # longest first
+    for lo, hi in free[:n_knops]:
+        lo, hi = lo + 0.02 * h, hi - 0.02 * h
+        if hi - lo > 0.06 * h:
+            hk = min(0.3 * (hi - lo), rng.uniform(0.03, 0.06) * h + 0.01)
+            c = rng.uniform(lo + hk, hi - hk)
             feats.append((c, rs * rng.uniform(1.7, 2.4), hk, "knop"))
-    pts = [(0.0, y0), (1.3 * rs, y0), (rs, y0 + 0.03 * (y1 - y0))]
-    for y, r, h, kind in sorted(feats):
-        rr = rs * (1 - 0.15 * (y - y0) / (y1 - y0))
+    pts = [(0.0, y0), (1.3 * rs, y0), (rs, y0 + 0.03 * h)]
+    for y, r, hh, kind in sorted(feats):
+        rr = rs * (1 - 0.15 * (y - y0) / h)
         if kind == "collar":
-            pts += [(rr, y - h - 0.3 * h), (r, y - h), (r, y + h), (rr, y + h + 0.3 * h)]
+            pts += [(rr, y - 1.3 * hh), (r, y - hh), (r, y + hh), (rr, y + 1.3 * hh)]
         else:
-            pts += [(rr, y - h), (0.6 * r + 0.4 * rr, y - 0.65 * h), (r, y - 0.15 * h), (r, y + 0.15 * h),
-                    (0.6 * r + 0.4 * rr, y + 0.65 * h), (rr, y + h)]
+            pts += [(rr, y - hh), (0.6 * r + 0.4 * rr, y - 0.65 * hh), (r, y - 0.15 * hh), (r, y + 0.15 * hh),
+                    (0.6 * r + 0.4 * rr, y + 0.65 * hh), (rr, y + hh)]
     rt = rs * 0.85
-    pts += [(rt, y1 - 0.02 * (y1 - y0)), (1.15 * rt, y1), (0.0, y1)]
-    return pts
+    return pts + [(rt, y1 - 0.02 * h), (1.15 * rt, y1), (0.0, y1)]
 
 
 def _cup_profile(rc, hc, flare):
@@ -189,14 +186,20 @@ def _arm_path(rng, r0, ya, reach, y_end, swirl, n=11):
     return np.stack([pts[:, 0] * np.cos(ang), pts[:, 1], pts[:, 0] * np.sin(ang)], 1)
 
 
-def _ring(b: ShapeBuilder, rng, stem, k, path, r_arm, rc, hc, rd, hd):
-    """k arms about the stem with a cup and candle each: arm 0 along ``path`` (ending 0.012
-    inside its cup's bottom), then rotated with its cup and candle about the stem (one rotation
-    group, three orbits). Returns the top of the candles."""
+def _ring(b: ShapeBuilder, rng, stem, k, path, phase, r_arm, rc, hc, rd, hd):
+    """k arms about the stem with a cup and candle each: arm 0 along ``path`` (built towards +x,
+    turned by ``phase`` about the stem; it ends 0.012 inside its cup's bottom), then copied with
+    its cup and candle — rotated about the stem (one rotation group, three orbits of k), or for
+    k = 2 mirrored across the vertical plane through the stem across the arm (a planar arm)."""
+    path = _phased(path, phase)
     radius = r_arm * np.linspace(1.15, 0.85, len(path))
-    arm = b.add(_part(_tube(path, radius, 8)), "arm", touches=[stem])
+    across = np.array([np.sin(phase), 0.0, np.cos(phase)])  # normal of the arm's plane
+    arm = b.add(_part(_tube(path, radius, 8, normal=across)), "arm", touches=[stem])
     cup, candle, top = _holder(b, rng, path[-1] - [0, 0.012, 0], rc, hc, rd, hd, [arm], 0.022)
-    b.rotate([arm, cup, candle], k, axis=Y, point=(0.0, 0.0, 0.0))
+    if k == 2:
+        b.mirror([arm, cup, candle], normal=(np.cos(phase), 0.0, -np.sin(phase)))
+    else:
+        b.rotate([arm, cup, candle], k, axis=Y, point=(0.0, 0.0, 0.0))
     return top
 
 
@@ -240,7 +243,7 @@ GAP = 0.036
 @register("candelabra", "with-arms")
 def with_arms(rng) -> ShapeBuilder:
     b = ShapeBuilder("candelabra", "with-arms")
-    k = int(rng.choice([2, 3, 4, 5, 6], p=[0.3, 0.3, 0.2, 0.1, 0.1]))
+    k = int(rng.choice([2, 3, 4, 5, 6], p=[0.35, 0.3, 0.15, 0.1, 0.1]))
     rs = rng.uniform(0.022, 0.035)
     r_arm, rc, hc = rng.uniform(0.011, 0.017), rng.uniform(0.032, 0.045), rng.uniform(0.075, 0.1)
     rd, hd = rc * rng.uniform(0.6, 0.75), rng.uniform(0.14, 0.3)
@@ -249,7 +252,7 @@ def with_arms(rng) -> ShapeBuilder:
     ya = rng.uniform(0.38, 0.6)
     r_hub = _hub_radius(k, r_arm, rs, GAP)
     hh = max(1.6 * r_arm, 0.02)
-    swirl = rng.uniform(0.2, 0.4) * rng.choice([-1, 1]) if rng.random() < 0.35 else 0.0
+    swirl = rng.uniform(0.2, 0.4) * rng.choice([-1, 1]) if rng.random() < 0.35 and k > 2 else 0.0
     path = _arm_path(rng, r_hub - 0.01, ya, reach, ya + rng.uniform(0.0, 0.2), swirl)
     top_kind = str(rng.choice(["candle", "finial", "none"], p=[0.5, 0.3, 0.2]))
     rc_top = rc * rng.uniform(1.15, 1.3)
@@ -257,7 +260,7 @@ def with_arms(rng) -> ShapeBuilder:
     base = b.add(_part(_revolve(_base_profile(rng, rb, hb, 1.3 * rs), 16)), "base")
     stem = b.add(_part(_revolve(_stem_profile(rng, hb - 0.01, y_top, rs, [(ya, r_hub, hh)], int(rng.integers(1, 3))), 16)),
                  "stem", touches=[base])
-    _ring(b, rng, stem, k, path, r_arm, rc, hc, rd, hd)
+    _ring(b, rng, stem, k, path, -np.pi / 2 if k == 2 else 0.0, r_arm, rc, hc, rd, hd)  # a pair spreads left–right
     _top(b, rng, stem, y_top, rs, rc_top, hc * rng.uniform(1.1, 1.25), rd * rng.uniform(1.15, 1.3),
          hd * rng.uniform(1.15, 1.4), top_kind)
     return b
@@ -266,8 +269,8 @@ def with_arms(rng) -> ShapeBuilder:
 @register("candelabra", "two-level")
 def two_level(rng) -> ShapeBuilder:
     b = ShapeBuilder("candelabra", "two-level")
-    k1 = int(rng.choice([2, 3, 4, 5], p=[0.15, 0.4, 0.3, 0.15]))
-    k2 = int(rng.choice([2, 3], p=[0.55, 0.45]))
+    k1 = int(rng.choice([2, 3, 4, 5], p=[0.3, 0.4, 0.2, 0.1]))
+    k2 = int(rng.choice([2, 3], p=[0.65, 0.35]))
     rs = rng.uniform(0.022, 0.032)
     rb, hb = rng.uniform(0.13, 0.2), rng.uniform(0.05, 0.09)
     # lower ring: the wider one
@@ -282,20 +285,21 @@ def two_level(rng) -> ShapeBuilder:
     hub1, hub2 = _hub_radius(k1, ra1, rs, GAP), _hub_radius(k2, ra2, rs, GAP)
     hh1, hh2 = max(1.6 * ra1, 0.02), max(1.6 * ra2, 0.018)
     swirl = rng.uniform(0.2, 0.35) * rng.choice([-1, 1]) if rng.random() < 0.3 else 0.0
-    p1 = _arm_path(rng, hub1 - 0.01, ya1, reach1, ya1 + rng.uniform(0.0, 0.15), swirl)
-    rel = _arm_path(rng, hub2 - 0.01, 0.0, reach2, rng.uniform(0.0, 0.12), swirl)
-    rel = _phased(rel, np.pi / max(k1, k2))
+    p1 = _arm_path(rng, hub1 - 0.01, ya1, reach1, ya1 + rng.uniform(0.0, 0.15), swirl if k1 > 2 else 0.0)
+    rel = _arm_path(rng, hub2 - 0.01, 0.0, reach2, rng.uniform(0.0, 0.12), swirl if k2 > 2 else 0.0)
+    phase1 = -np.pi / 2 if k1 == 2 else 0.0
+    phase2 = phase1 + np.pi / max(k1, k2)  # the upper arms between the lower ones
     need = _clear_above(p1, 1.15 * ra1, reach2 + 1.4 * rc2, GAP) - (rel[:, 1].min() - 1.2 * ra2 - 0.012)
     ya2 = max(ya1 + rng.uniform(0.12, 0.25), need, ya1 + hh1 + hh2 + 0.02)
     p2 = rel + [0.0, ya2, 0.0]
     top_kind = "candle" if rng.random() < 0.75 else "finial"
-    rc_top = rc1 * rng.uniform(1.05, 1.2)
+    rc_top = rc1 * rng.uniform(1.12, 1.25)
     y_top = max(ya2 + hh2 + rng.uniform(0.05, 0.2), _clear_above(p2, 1.15 * ra2, 1.4 * rc_top, GAP) + 0.012)
     base = b.add(_part(_revolve(_base_profile(rng, rb, hb, 1.3 * rs), 16)), "base")
     stem = b.add(_part(_revolve(_stem_profile(rng, hb - 0.01, y_top, rs, [(ya1, hub1, hh1), (ya2, hub2, hh2)],
                                               int(rng.integers(1, 3))), 16)), "stem", touches=[base])
-    _ring(b, rng, stem, k1, p1, ra1, rc1, hc1, rd1, hd1)
-    _ring(b, rng, stem, k2, p2, ra2, rc2, hc2, rd2, hd2)
+    _ring(b, rng, stem, k1, p1, phase1, ra1, rc1, hc1, rd1, hd1)
+    _ring(b, rng, stem, k2, p2, phase2, ra2, rc2, hc2, rd2, hd2)
     _top(b, rng, stem, y_top, rs, rc_top, hc1 * rng.uniform(1.1, 1.2), rc_top * rng.uniform(0.62, 0.72),
          hd1 * rng.uniform(1.2, 1.45), top_kind)
     return b
@@ -331,9 +335,9 @@ def without_arms(rng) -> ShapeBuilder:
     y_bar = rng.uniform(0.28, 0.48)
     half = (n - 1) * step / 2 + rng.uniform(0.04, 0.08)
     zs = np.linspace(-half, half, 7)
-    ends = [_revolve([(0, -1.0), (1.0, -0.6), (1.0, 0.6), (0, 1.0)], 8)]  # knobs at the bar's ends
-    knob = 1.5 * r_bar
-    knobs = [(np.array([[0, 0, 0]]) + e[0] * knob + [0, y_bar, sz * (half + 0.6 * knob)], e[1]) for e in ends for sz in (-1, 1)]
+    knob = 1.5 * r_bar  # turned knobs on the bar's ends
+    ball = [(0, y_bar - knob), (knob, y_bar - 0.6 * knob), (knob, y_bar + 0.6 * knob), (0, y_bar + knob)]
+    knobs = [_revolve(ball, 8, (0.0, 0.0, sz * (half + 0.6 * knob))) for sz in (-1, 1)]
     bar = b.add(_part(_tube(np.stack([np.zeros(7), np.full(7, y_bar), zs], 1), r_bar, 10, normal=X), *knobs), "arm")
     if central:
         rb, hb = rng.uniform(0.12, 0.18), rng.uniform(0.04, 0.08)
@@ -342,14 +346,12 @@ def without_arms(rng) -> ShapeBuilder:
               touches=[base, bar])
     else:  # two feet, each a turned foot with a post, at a gap between the holders; mirrored
         zf = step * ((n - 1) / 2 - 0.5)
-        rb, hb = rng.uniform(0.07, 0.11), rng.uniform(0.035, 0.06)
+        rb, hb = min(rng.uniform(0.07, 0.11), zf - 0.7 * GAP), rng.uniform(0.035, 0.06)
         foot = _join([_revolve(_base_profile(rng, rb, hb, 1.3 * r_post), 14, (0, 0, zf)),
                       _revolve(_stem_profile(rng, hb - 0.01, y_bar, r_post, (), 1), 12, (0, 0, zf))])
         f0 = b.add(_part(foot), "base", touches=[bar])
         b.mirror([f0], normal=Z)
     cup, candle, _ = _holder(b, rng, (0.0, y_bar + r_bar - 0.01, -(n - 1) * step / 2), rc, hc, rd, rng.uniform(0.14, 0.3),
                              [bar], 0.022)
-    b.translate([cup, candle], n, step=(0.0, 0.0, step))
-    if central:  # the row, bar and stem are symmetric about z = 0 as a whole
-        b.declare(Symmetry.reflection(Z, (0.0, 0.0, 0.0)))
+    b.translate([cup, candle], n, step=(0.0, 0.0, step))  # (its mirror pairs are implied by the row)
     return b

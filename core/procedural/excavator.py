@@ -25,6 +25,7 @@ import numpy as np
 import trimesh
 from scipy.spatial import ConvexHull
 
+from ..symmetry import Symmetry
 from . import primitives as P
 from . import register
 from .base import ShapeBuilder
@@ -40,8 +41,11 @@ _TOPO: dict = {}
 
 
 def _cross(a, b):
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
+    c = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    c[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    c[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    c[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return c
 
 
 def _topo(s_n, m, closed):
@@ -62,20 +66,25 @@ def _topo(s_n, m, closed):
 
 
 def _loft(rings, closed=False, caps=None):
-    """Closed piece through rings (S, M, 3) of corresponding points — or a batch (B, S, M, 3) of
-    alike pieces; open ends are capped with a fan about the ring centroid (or ``caps``)."""
+    """Closed piece through rings (S, M, 3) of corresponding points — or one piece made of a batch
+    (B, S, M, 3) of alike rings; open ends are capped with a fan about the ring centroid (or
+    ``caps``), or joined when ``closed``."""
     r = np.asarray(rings, float)
-    if r.ndim == 4:
-        pieces = [_loft(ri, closed) for ri in r]
-        return _join(pieces)
-    s_n, m = r.shape[:2]
-    v = r.reshape(-1, 3)
+    batch = r.ndim == 4
+    if not batch:
+        r = r[None]
+    n_b, s_n, m = r.shape[:3]
+    v = r.reshape(n_b, s_n * m, 3)
     if not closed:
-        v = np.vstack([v, caps if caps is not None else (r[0].mean(0), r[-1].mean(0))])
+        ends = np.stack([r[:, 0].sum(1), r[:, -1].sum(1)], 1) / m if caps is None else np.asarray(caps, float)[None]
+        v = np.concatenate([v, ends], 1)
     f = _topo(s_n, m, closed)
-    t = v[f]
-    vol = np.einsum("ij,ij->", t[:, 0], _cross(t[:, 1], t[:, 2]))
-    return v, (f if vol >= 0 else f[:, ::-1])
+    t = v[0][f]
+    if np.einsum("ij,ij->", t[:, 0], _cross(t[:, 1], t[:, 2])) < 0:
+        f = f[:, ::-1]
+    if batch:
+        f = (f[None] + (np.arange(n_b) * v.shape[1])[:, None, None]).reshape(-1, 3)
+    return v.reshape(-1, 3), f
 
 
 def _join(pieces):
@@ -100,7 +109,9 @@ def _moved(piece, rotation=None, translation=(0.0, 0.0, 0.0)):
 
 
 def _frames(path, normal):
-    t = np.gradient(path, axis=0)
+    t = np.empty_like(path)
+    t[1:-1] = path[2:] - path[:-2]
+    t[0], t[-1] = path[1] - path[0], path[-1] - path[-2]
     t /= np.sqrt((t * t).sum(1))[:, None]
     n = np.asarray(normal, float)
     w = n - (t @ n)[:, None] * t
@@ -122,15 +133,19 @@ def _bar(path, width, thick, normal=Z):
     return _loft(rings)
 
 
+_CS = {n: np.stack([np.cos(2 * np.pi * np.arange(n) / n), np.sin(2 * np.pi * np.arange(n) / n)], 1) for n in (8, 10, 12, 16)}
+
+
 def _cyl(p0, p1, r, n=12):
     p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
     d = p1 - p0
+    d = d / np.sqrt(d @ d)
     ref = np.eye(3)[int(np.argmin(np.abs(d)))]
-    w = ref - (ref @ d) / (d @ d) * d
-    w /= np.linalg.norm(w)
-    u = np.cross(d / np.linalg.norm(d), w)
-    phi = 2 * np.pi * np.arange(n) / n
-    ring = r * (np.cos(phi)[:, None] * w + np.sin(phi)[:, None] * u)
+    w = ref - (ref @ d) * d
+    w = w / np.sqrt(w @ w)
+    u = np.array([d[1] * w[2] - d[2] * w[1], d[2] * w[0] - d[0] * w[2], d[0] * w[1] - d[1] * w[0]])
+    cs = _CS[n]
+    ring = r * (cs[:, :1] * w + cs[:, 1:] * u)
     return _loft(np.stack([p0 + ring, p1 + ring]))
 
 
@@ -250,10 +265,11 @@ def _dig_arm(b: ShapeBuilder, rng, foot, s, dims, body, keep_out, y_floor, gap):
         nrm = np.array([-d[1], d[0]])
         sp = np.stack([tip - 0.2 * ls * d, tip + 0.4 * ls * d + bow * nrm, tip + ls * d])
         stick_path = _xy(sp[:, 0], sp[:, 1], s, f[0])
-        stick_p = _bar(stick_path, ws, np.array([1.0, 0.85, 0.65]) * ts)
-        bucket_p = (bv @ (flip @ P.rot(Z, a3 + np.pi / 2 + curl)).T + stick_path[-1], bf)
-        low = bucket_p[0][:, 1].min() < y_floor
-        if not low and all(_gap(p[0], lo, hi) >= gap for p in (stick_p, bucket_p) for lo, hi in keep_out):
+        r_s = 0.5 * np.hypot(ws, ts)
+        stick_box = np.concatenate([stick_path - r_s, stick_path + r_s])  # bounds of the stick
+        bucket_v = bv @ (flip @ P.rot(Z, a3 + np.pi / 2 + curl)).T + stick_path[-1]
+        low = bucket_v[:, 1].min() < y_floor
+        if not low and all(_gap(v, lo, hi) >= gap for v in (stick_box, bucket_v) for lo, hi in keep_out):
             break
         if low and ls > ls_min:
             ls *= 0.94  # a shorter stick first, then swing it out
@@ -261,8 +277,8 @@ def _dig_arm(b: ShapeBuilder, rng, foot, s, dims, body, keep_out, y_floor, gap):
             a3 += np.radians(6.0)
     else:  # pragma: no cover - the ranges are chosen so that a clear pose exists
         raise RuntimeError("excavator arm: no clear pose")
-    stick = b.add(_part(stick_p), "stick", touches=[boom])
-    bucket = b.add(_part(bucket_p), "bucket", touches=[stick])
+    stick = b.add(_part(_bar(stick_path, ws, np.array([1.0, 0.85, 0.65]) * ts)), "stick", touches=[boom])
+    bucket = b.add(_part((bucket_v, bf)), "bucket", touches=[stick])
     return boom, stick, bucket
 
 
@@ -392,7 +408,7 @@ def tracked(rng) -> ShapeBuilder:
     if rng.random() < 0.2:  # road wheels on the outer face of the track frame: a translational row
         rw = rng.uniform(0.16, 0.22) * ht
         k = int(min(rng.integers(3, 6), 1 + (xb - xa) // (2 * rw + gap)))
-        if k >= 2:
+        if k >= 3:
             zw = zt + 0.35 * wt
             wheel = b.add(_part(_cyl([xa, rw + 0.02 * ht, zw - 0.06 * sc], [xa, rw + 0.02 * ht, zw + 0.08 * sc], rw, 12)),
                           "wheel", touches=[track])
@@ -402,7 +418,7 @@ def tracked(rng) -> ShapeBuilder:
     keep = [(np.array([-lt / 2 - tb, -tb, -zt - wt]), np.array([lt / 2 + tb, track_top, zt + wt]))]
     if rng.random() < 0.25:  # dozer blade on push arms into the car body
         x_face = lt / 2 + rng.uniform(0.35, 0.55) * sc
-        bp = _blade(x_face, 1.0, zt + wt / 2, -0.5 * tb, rng.uniform(0.5, 0.65) * ht, 0.09 * sc,
+        bp = _blade(x_face, 1.0, zt + wt / 2, -0.5 * tb, rng.uniform(0.65, 0.85) * ht, 0.12 * sc,
                     zt - wt / 2 - 0.15 * sc, 0.9 * cb, 0.45 * ht)
         b.add(_part(bp), "blade", touches=[track, track_r])
         keep.append(_bounds(bp))
@@ -438,6 +454,8 @@ def wheeled(rng) -> ShapeBuilder:
     tyre = b.add(_part(_moved(_tyre(big_r, tread, hw), None, [x0, big_r, zw])), "wheel", touches=[chassis])
     row = [m[0] for m in b.translate([tyre], n_axle, step=[step, 0, 0])]
     b.mirror(row, normal=Z)
+    if n_axle == 2:  # a row of two is a front–back mirror pair as well (the conventions report pairs so)
+        b.declare(Symmetry.reflection(X, (0.0, 0.0, 0.0)))
     x_back, x_front = x0 - big_r, -x0 + big_r
     keep = [(np.array([x_back, 0.0, -zw - hw]), np.array([x_front, 2 * big_r, zw + hw])),
             (np.array([-lc / 2, y0, -wc]), np.array([lc / 2, y1, wc]))]

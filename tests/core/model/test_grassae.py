@@ -1,0 +1,82 @@
+import numpy as np
+import pytest
+import torch
+
+from core.formats import read_grass_folder
+from core.hierarchy import NodeType
+from core.model.config import LossWeights, ModelConfig
+from core.model.grassae import CodeError, GrassAE
+from core.model.params import param_to_box, param_to_symmetry, symmetry_to_param
+from core.model.plan import collate, plan_tree
+from core.model.reference import reference_loss
+from core.symmetry import Symmetry
+
+
+@pytest.fixture(scope="module")
+def trees(grass_chairs):
+    return read_grass_folder(grass_chairs)[::7]
+
+
+def test_batched_losses_equal_per_node_recursion(trees):
+    torch.manual_seed(0)
+    model = GrassAE()
+    w = LossWeights(subtree=0.7)
+    batched = model.loss(collate([plan_tree(h) for h in trees]), w, sample=False)
+    ref = reference_loss(model, trees, w)
+    for k in ("box", "symmetry", "node_type", "kl", "total"):
+        assert float(batched[k].detach()) == pytest.approx(float(ref[k].detach()), rel=1e-4, abs=1e-6), k
+    batched["total"].backward()
+    g_batched = [p.grad.clone() for p in model.parameters()]
+    model.zero_grad()
+    ref["total"].backward()
+    for a, b in zip(g_batched, [p.grad for p in model.parameters()]):
+        assert torch.allclose(a, b, rtol=1e-3, atol=1e-6)
+
+
+def test_free_decoding_respects_caps_and_rejects_bad_codes():
+    torch.manual_seed(1)
+    model = GrassAE(ModelConfig(max_depth=6, max_nodes=20))
+    z = np.concatenate([np.random.default_rng(0).normal(size=(500, 80)), np.full((3, 80), 100.0),
+                        -np.full((3, 80), 100.0), np.zeros((3, 80))])
+    hs = model.decode(z)
+    assert len(hs) == len(z)
+    for h in hs:
+        assert h.depth <= 6 and len(h) <= 20
+        assert len(h.expand()) >= 1
+    with pytest.raises(CodeError, match="non-finite"):
+        model.decode(np.full((2, 80), np.nan))
+    with pytest.raises(CodeError, match="shape"):
+        model.decode(np.zeros((2, 7)))
+
+
+def test_parameter_encodings_round_trip():
+    for s in (Symmetry.reflection([0, 0, -1], [0.3, 0.1, 0.05]), Symmetry.rotation([0, 1, 0], [0.1, -0.4, 0.2], 5),
+              Symmetry.translation([0, 0, 0.07], 6)):
+        back = param_to_symmetry(symmetry_to_param(s))
+        assert back.kind is s.kind and back.fold == s.fold
+        x = np.array([0.3, 0.2, -0.1])
+        images = lambda sym: sorted(tuple(np.round(r @ x + t, 9)) for r, t in sym.transforms())
+        assert images(back) == images(s)  # the same group (members may come in another order)
+    # anything finite decodes to valid geometry
+    rng = np.random.default_rng(0)
+    for v in rng.normal(size=(200, 12)) * 3:
+        b = param_to_box(v)
+        assert np.all(b.lengths >= 0)
+    for v in rng.normal(size=(200, 8)) * 3:
+        s = param_to_symmetry(v)
+        assert 2 <= s.fold <= 12
+
+
+def test_training_reduces_the_loss(trees):
+    torch.manual_seed(0)
+    model = GrassAE()
+    opt = torch.optim.Adam(model.parameters(), 3e-3)
+    b = collate([plan_tree(h) for h in trees])
+    w = LossWeights()
+    first = float(model.loss(b, w, sample=False)["total"])
+    for _ in range(30):
+        loss = model.loss(b, w)["total"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert float(model.loss(b, w, sample=False)["total"]) < 0.5 * first

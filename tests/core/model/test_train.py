@@ -1,0 +1,107 @@
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from core.formats import load_dataset
+from core.model.config import TrainConfig
+from core.model.train import CheckpointError, Split, load_checkpoint, load_model, save_checkpoint, train
+
+REPO = Path(__file__).resolve().parents[3]
+
+
+@pytest.fixture(scope="module")
+def chairs(grass_chairs):
+    ds = load_dataset(grass_chairs)
+    ds.shapes = ds.shapes[:60]
+    return ds
+
+
+def _cfg(epochs):
+    return TrainConfig(epochs=epochs, batch_size=16, seed=3)
+
+
+def test_checkpoint_layout_and_exact_resume(chairs, tmp_path):
+    split = Split(list(range(40)), list(range(40, 60)))
+    full = train(chairs, _cfg(4), tmp_path / "full", split=split, progress=False)
+    train(chairs, _cfg(2), tmp_path / "half", split=split, progress=False)
+    resumed = train(chairs, _cfg(4), tmp_path / "half", resume=True, split=split, progress=False)
+    assert resumed["epoch"] == full["epoch"] == 4
+    for k, v in full["model"].items():
+        assert torch.allclose(v, resumed["model"][k], atol=1e-6), k
+    assert [h["train_total"] for h in full["history"]] == pytest.approx([h["train_total"] for h in resumed["history"]])
+    state = load_checkpoint(tmp_path / "full" / "last.pt")
+    assert {"epoch", "model", "optimizer", "config", "history"} <= set(state)
+    assert json.loads((tmp_path / "full" / "config.json").read_text())["batch_size"] == 16
+    assert (tmp_path / "full" / "best.pt").is_file()
+    model, cfg = load_model(tmp_path / "full" / "last.pt")
+    assert cfg.epochs == 4 and not model.training
+
+
+def test_bad_checkpoints_raise_typed_errors(tmp_path, chairs):
+    with pytest.raises(CheckpointError, match="not found"):
+        load_model(tmp_path / "none.pt")
+    (tmp_path / "junk.pt").write_bytes(b"garbage")
+    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+        load_model(tmp_path / "junk.pt")
+    torch.save({"hello": 1}, tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="not a GRASS Studio"):
+        load_model(tmp_path / "other.pt")
+    train(chairs, _cfg(1), tmp_path / "run", split=Split(list(range(20)), []), progress=False)
+    state = load_checkpoint(tmp_path / "run" / "last.pt")
+    state["config"] = state["config"].replace('"feature_size": 80', '"feature_size": 64')
+    torch.save(state, tmp_path / "mismatch.pt")
+    with pytest.raises(CheckpointError, match="does not match"):
+        load_model(tmp_path / "mismatch.pt")
+
+
+def test_a_killed_write_never_leaves_a_half_checkpoint(tmp_path, monkeypatch):
+    path = tmp_path / "last.pt"
+    save_checkpoint(path, {"format": "grass-studio-ae", "model": {}, "epoch": 1})
+    before = path.read_bytes()
+
+    def killed_between_write_and_rename(src, dst):
+        raise KeyboardInterrupt("killed")
+
+    monkeypatch.setattr(os, "replace", killed_between_write_and_rename)
+    with pytest.raises(KeyboardInterrupt):
+        save_checkpoint(path, {"format": "grass-studio-ae", "model": {"w": torch.zeros(1000)}, "epoch": 2})
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["last.pt"]
+
+
+def test_killed_training_resumes_from_the_last_checkpoint(chairs, tmp_path, grass_chairs):
+    out = tmp_path / "run"
+    code = ("import sys, os\n"
+            "from core.formats import load_dataset\n"
+            "from core.model.config import TrainConfig\n"
+            "from core.model import train as T\n"
+            "ds = load_dataset(sys.argv[1]); ds.shapes = ds.shapes[:60]\n"
+            "orig = T.save_checkpoint\n"
+            "def save(path, state):\n"
+            "    orig(path, state)\n"
+            "    if state['epoch'] == 2: os._exit(9)  # killed mid-run, right after epoch 2\n"
+            "T.save_checkpoint = save\n"
+            "T.train(ds, TrainConfig(epochs=5, batch_size=16, seed=3), sys.argv[2], split=T.Split(list(range(40)), []), progress=False)\n")
+    r = subprocess.run([sys.executable, "-c", code, str(grass_chairs), str(out)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 9, r.stderr
+    assert load_checkpoint(out / "last.pt")["epoch"] == 2
+    state = train(chairs, _cfg(5), out, resume=True, split=Split(list(range(40)), []), progress=False)
+    assert state["epoch"] == 5 and len(state["history"]) == 5
+
+
+def test_torchrun_two_processes(tmp_path, grass_chairs):
+    torchrun = shutil.which("torchrun") or str(Path(sys.executable).with_name("torchrun"))
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    r = subprocess.run([torchrun, "--standalone", "--nproc_per_node=2", "-m", "core", "train", "ae", "--data",
+                        str(grass_chairs), "--out", str(tmp_path / "ddp"), "--epochs", "1", "--batch-size", "32",
+                        "--indices", "0:64", "--quiet", "--threads", "1"],
+                       capture_output=True, text=True, timeout=300, env=env, cwd=REPO)
+    assert r.returncode == 0, r.stderr[-3000:]
+    state = load_checkpoint(tmp_path / "ddp" / "last.pt")
+    assert state["epoch"] == 1
