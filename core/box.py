@@ -58,6 +58,11 @@ BOX_QUADS = np.array([[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0
 _AXIS_EPS = 1e-9
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of two (3,) vectors (np.cross has a large per-call overhead)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
 def _as_vec(x, n: int, what: str) -> np.ndarray:
     a = np.asarray(x, dtype=float)
     if a.shape != (n,):
@@ -84,7 +89,7 @@ def orthonormal_frame(a0, a1) -> np.ndarray:
     if n1 < 1e-6 * max(1.0, np.linalg.norm(a1)) or n1 < _AXIS_EPS:
         raise GeometryError("second box axis is zero or parallel to the first")
     e1 = a1 / n1
-    return np.stack([e0, e1, np.cross(e0, e1)])
+    return np.stack([e0, e1, _cross(e0, e1)])
 
 
 @dataclass(frozen=True, eq=False)
@@ -107,7 +112,7 @@ class OrientedBox:
         axes = np.asarray(self.axes, dtype=float)
         if axes.shape != (3, 3) or not np.all(np.isfinite(axes)):
             raise GeometryError(f"box axes must be a finite (3, 3) array, got shape {axes.shape}")
-        if not np.allclose(axes @ axes.T, np.eye(3), atol=1e-6) or np.linalg.det(axes) < 0:
+        if np.abs(axes @ axes.T - np.eye(3)).max() > 1e-6 or _cross(axes[0], axes[1]) @ axes[2] < 0:
             raise GeometryError("box axes must be orthonormal and right-handed (use orthonormal_frame)")
         for name, v in (("center", c), ("lengths", lengths), ("axes", axes)):
             v = v.copy()

@@ -77,7 +77,7 @@ class SymNode:
 
     def vector(self) -> np.ndarray:
         """The 8-D vector to write: ``raw`` if it still describes ``symmetry``, else computed."""
-        center = subtree_center(self.child)
+        center = subtree_center(self.child) if self.symmetry.kind is SymmetryKind.TRANSLATION else None
         if self.raw is not None:
             try:
                 if Symmetry.from_vector(self.raw, center).allclose(self.symmetry, 1e-12):
@@ -210,12 +210,14 @@ class Hierarchy:
 
     # --- GRASS ops ---------------------------------------------------------------------------
     @classmethod
-    def from_ops(cls, ops, boxes, syms) -> "Hierarchy":
+    def from_ops(cls, ops, boxes, syms, box_objects=None) -> "Hierarchy":
         """Rebuild from a post-order ops sequence.
 
         ops: (T,) ints in {0, 1, 2} (no padding); boxes: (L, 12) leaf boxes in consumption order;
-        syms: (S, 8) symmetry vectors in consumption order. Raises HierarchyError (bad sequence,
-        wrong counts) or GeometryError (bad values); callers add file and tree context.
+        syms: (S, 8) symmetry vectors in consumption order; box_objects: optionally the boxes of
+        ``boxes`` already built (loaders that share boxes between trees pass them). Raises
+        HierarchyError (bad sequence, wrong counts) or GeometryError (bad values); callers add
+        file and tree context.
         """
         ops = np.asarray(ops).reshape(-1)
         boxes = np.asarray(boxes, dtype=float).reshape(-1, 12) if len(boxes) else np.zeros((0, 12))
@@ -229,7 +231,7 @@ class Hierarchy:
                 if nb >= len(boxes):
                     raise HierarchyError(f"op {pos}: BOX consumes box {nb}, only {len(boxes)} stored")
                 try:
-                    box = OrientedBox.from_vector(boxes[nb])
+                    box = box_objects[nb] if box_objects is not None else OrientedBox.from_vector(boxes[nb])
                 except GeometryError as e:
                     raise GeometryError(f"box {nb}: {e}") from None
                 stack.append(BoxNode(box, raw=boxes[nb].copy()))
@@ -247,7 +249,9 @@ class Hierarchy:
                     raise HierarchyError(f"op {pos}: SYM consumes symmetry {ns}, only {len(syms)} stored")
                 child = stack.pop()
                 try:
-                    sym = Symmetry.from_vector(syms[ns], subtree_center(child))
+                    # only a translation's vector depends on its generator's center
+                    center = subtree_center(child) if abs(float(syms[ns][0])) < 0.15 else None
+                    sym = Symmetry.from_vector(syms[ns], center)
                 except GeometryError as e:
                     raise GeometryError(f"symmetry {ns}: {e}") from None
                 stack.append(SymNode(child, sym, raw=syms[ns].copy()))

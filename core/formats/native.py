@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..box import OrientedBox
 from ..dataset import DataSet, Shape
 from ..errors import GeometryError, GrassFormatError, GrassWriteError, HierarchyError
 from ..hierarchy import Hierarchy
@@ -172,6 +173,7 @@ def load_native(path: str | Path) -> DataSet:
             raise GrassFormatError(f"{name} refers to rows missing from its table", path)
     h_boxes = box_table[h_box_idx]
     h_syms = sym_table[h_sym_idx]
+    box_objects: dict[int, OrientedBox] = {}  # each distinct box is built once, shared by its trees
     h_leaf = arr("hier_leaf_parts", 1, kind="i")
     nh = len(h_shape)
     for k, c in counts.items():
@@ -203,7 +205,12 @@ def load_native(path: str | Path) -> DataSet:
     for j in range(nh):
         s = int(h_shape[j])
         try:
-            h = Hierarchy.from_ops(h_ops[oo[j]:oo[j + 1]], h_boxes[bo[j]:bo[j + 1]], h_syms[so[j]:so[j + 1]])
+            rows = h_box_idx[bo[j]:bo[j + 1]].tolist()
+            for r in rows:
+                if r not in box_objects:
+                    box_objects[r] = OrientedBox.from_vector(box_table[r])
+            h = Hierarchy.from_ops(h_ops[oo[j]:oo[j + 1]], h_boxes[bo[j]:bo[j + 1]], h_syms[so[j]:so[j + 1]],
+                                   box_objects=[box_objects[r] for r in rows])
         except (HierarchyError, GeometryError) as e:
             raise GrassFormatError(f"hierarchy {j}: {e}", path, s) from None
         leaf_parts = h_leaf[bo[j]:bo[j + 1]]

@@ -13,6 +13,12 @@ from trimesh import creation
 from ..symmetry import rotation_matrix
 
 
+def _round_sections(n: int) -> int:
+    """Round parts use a multiple of 4 sections: the bounding square of a regular 4k-gon is the
+    same at every tied orientation, so congruent round parts always get congruent boxes."""
+    return max(4, 4 * int(np.ceil(n / 4)))
+
+
 def _mesh(v, f) -> trimesh.Trimesh:
     return trimesh.Trimesh(vertices=np.asarray(v, float), faces=np.asarray(f, np.int64), process=False)
 
@@ -78,20 +84,20 @@ def frustum_between(p0, p1, r0: float, r1: float, sections: int = 12) -> trimesh
 def revolve(profile, sections: int = 16) -> trimesh.Trimesh:
     """Solid of revolution about +y. profile: [(radius, y), …] from the axis back to the axis."""
     pts = np.asarray(profile, float)
-    m = creation.revolve(pts, sections=sections)
+    m = creation.revolve(pts, sections=_round_sections(sections))
     # trimesh revolves about +z; turn z → y
     return place(m, rot([1.0, 0, 0], -np.pi / 2))
 
 
 def torus(major: float, minor: float, major_sections: int = 24, minor_sections: int = 8) -> trimesh.Trimesh:
     """Torus in the xy-plane (axis +z) centered at the origin (a tyre)."""
-    return creation.torus(major_radius=major, minor_radius=minor, major_sections=major_sections,
-                          minor_sections=minor_sections)
+    return creation.torus(major_radius=major, minor_radius=minor, major_sections=_round_sections(major_sections),
+                          minor_sections=_round_sections(minor_sections))
 
 
 def cylinder_z(radius: float, length: float, sections: int = 16) -> trimesh.Trimesh:
     """Cylinder along +z centered at the origin (axles, hubs, wheels)."""
-    return creation.cylinder(radius=radius, height=length, sections=sections)
+    return creation.cylinder(radius=radius, height=length, sections=_round_sections(sections))
 
 
 def hull(points) -> trimesh.Trimesh:
