@@ -1,19 +1,25 @@
 """Candelabra: with-arms, without-arms, two-level.
 
 Frame: +y up, the stem on the y axis (x = z = 0), standing on y = 0; the left–right mirror plane
-is z = 0. Turned parts (base, stem, cups, drip pans, candles) are solids of revolution about
-their own vertical axis; arms are round bars bent along S- or U-curves.
+is z = 0. Turned parts (base, stem, drip pans, candles in their cups) are solids of revolution
+about their own vertical axis; arms are round bars bent along S- or U-curves.
 
-Labels: base, stem, arm, cup, candle, drip_pan, finial.
+Labels: base, stem, arm, candle, drip_pan, finial. A ``candle`` part is a candle standing in its
+cup (the cup's socket and rim with the candle set into it).
 
-* with-arms: base, stem, k = 2–6 arms around the stem, each with a cup and a candle — the arm,
-  cup and candle rotated together about the stem (one rotation group, three orbits of k) — and
-  on top a central cup and candle, a finial or nothing.
-* without-arms: a single candlestick (base, stem, drip pan, cup, candle) or a row of 3–5
-  holders (cup and candle, a translational row) on a horizontal bar (label arm) held by one
-  central stem or by two mirrored feet.
-* two-level: base, stem, a lower ring of k1 arms and an upper ring of k2 arms (each ring with its
-  cups and candles, each a rotation group about the stem), and a top cup and candle or a finial.
+* with-arms: base, stem, k = 2–4 arms around the stem, each with a candle — the arm and candle
+  rotated together about the stem (one rotation group, two orbits of k; for k = 2 a mirror pair
+  across z = 0 instead, as the conventions report congruent pairs as reflections) — and on top
+  a central candle, a finial or nothing. 6–11 parts.
+* without-arms: a single candlestick (base, stem, optional drip pan, candle) or a row of 3–5
+  candles (a translational row) on a horizontal bar (label arm) held by one central stem or by
+  two mirrored feet. 3–8 parts.
+* two-level: base, stem, a lower ring of k1 = 2–3 arms with their candles, an upper level that
+  is either a pair of arms with candles or a ring of k2 = 3–4 candles standing on a disc turned
+  on the stem (each ring a rotation group about the stem or a mirror pair), and a top candle, a
+  finial or nothing. 9–13 parts.
+
+About 8.4 parts on average (with-arms 8.4, without-arms 5, two-level 11.8).
 
 Cups, candles and arms of different rings differ in size, so no two rings are congruent.
 """
@@ -26,7 +32,7 @@ from . import register
 from .base import ShapeBuilder
 
 X, Y, Z = np.eye(3)
-LABELS = ("base", "stem", "arm", "cup", "candle", "drip_pan", "finial")
+LABELS = ("base", "stem", "arm", "candle", "drip_pan", "finial")
 
 
 # --- fast closed meshes: pieces are (vertices, faces) pairs, outward wound ----------------------
@@ -75,9 +81,10 @@ def _part(*pieces) -> trimesh.Trimesh:
     return trimesh.Trimesh(vertices=v, faces=f, process=False)
 
 
-def _revolve(profile, n=14, at=(0.0, 0.0, 0.0)):
+def _revolve(profile, n=16, at=(0.0, 0.0, 0.0)):
     """Solid of revolution about the vertical line through ``at``; profile [(r, y), …] from the
-    axis (r = 0) round to the axis."""
+    axis (r = 0) round to the axis. Keep n a multiple of 4: the section is then as wide across x
+    as across z, so fitted boxes of turned parts do not depend on how the polygon happens to lie."""
     p = np.asarray(profile, float)
     phi = 2 * np.pi * (np.arange(n) + 0.5) / n
     inner = p[1:-1]
@@ -158,12 +165,12 @@ def _candle_profile(rd, hd):
 
 
 def _holder(b: ShapeBuilder, rng, at, rc, hc, rd, hd, below, ins):
-    """A cup whose bottom is at ``at`` (3,) and a candle set ``ins`` deep into it; the cup
-    touches ``below``. Returns (cup, candle, top of the candle)."""
-    cup = b.add(_part(_revolve(_cup_profile(rc, hc, rng.uniform(1.15, 1.4)), 14, at)), "cup", touches=below)
+    """A candle in its cup, one part (label candle): the cup's bottom at ``at`` (3,), the candle
+    set ``ins`` deep into it; it touches ``below``. Returns (part, top of the candle)."""
     base = np.asarray(at) + [0, hc - ins, 0]
-    candle = b.add(_part(_revolve(_candle_profile(rd, hd), 12, base)), "candle", touches=[cup])
-    return cup, candle, base[1] + hd + 0.85 * rd
+    part = b.add(_part(_revolve(_cup_profile(rc, hc, rng.uniform(1.15, 1.4)), 16, at),
+                       _revolve(_candle_profile(rd, hd), 12, base)), "candle", touches=below)
+    return part, base[1] + hd + 0.85 * rd
 
 
 def _finial(rng, y0, rs):
@@ -187,19 +194,19 @@ def _arm_path(rng, r0, ya, reach, y_end, swirl, n=11):
 
 
 def _ring(b: ShapeBuilder, rng, stem, k, path, phase, r_arm, rc, hc, rd, hd):
-    """k arms about the stem with a cup and candle each: arm 0 along ``path`` (built towards +x,
-    turned by ``phase`` about the stem; it ends 0.012 inside its cup's bottom), then copied with
-    its cup and candle — rotated about the stem (one rotation group, three orbits of k), or for
-    k = 2 mirrored across the vertical plane through the stem across the arm (a planar arm)."""
+    """k arms about the stem with a candle (in its cup) each: arm 0 along ``path`` (built towards
+    +x, turned by ``phase`` about the stem; it ends 0.012 inside its cup's bottom), then copied
+    with its candle — rotated about the stem (one rotation group, two orbits of k), or for k = 2
+    mirrored across the vertical plane through the stem across the arm (a planar arm)."""
     path = _phased(path, phase)
     radius = r_arm * np.linspace(1.15, 0.85, len(path))
     across = np.array([np.sin(phase), 0.0, np.cos(phase)])  # normal of the arm's plane
     arm = b.add(_part(_tube(path, radius, 8, normal=across)), "arm", touches=[stem])
-    cup, candle, top = _holder(b, rng, path[-1] - [0, 0.012, 0], rc, hc, rd, hd, [arm], 0.022)
+    candle, top = _holder(b, rng, path[-1] - [0, 0.012, 0], rc, hc, rd, hd, [arm], 0.022)
     if k == 2:
-        b.mirror([arm, cup, candle], normal=(np.cos(phase), 0.0, -np.sin(phase)))
+        b.mirror([arm, candle], normal=(np.cos(phase), 0.0, -np.sin(phase)))
     else:
-        b.rotate([arm, cup, candle], k, axis=Y, point=(0.0, 0.0, 0.0))
+        b.rotate([arm, candle], k, axis=Y, point=(0.0, 0.0, 0.0))
     return top
 
 
@@ -226,7 +233,7 @@ def _min_reach(k, rc, gap):
 
 def _top(b: ShapeBuilder, rng, stem, y_top, rs, rc, hc, rd, hd, kind):
     if kind == "candle":
-        return _holder(b, rng, (0.0, y_top - 0.012, 0.0), rc, hc, rd, hd, [stem], 0.022)[2]
+        return _holder(b, rng, (0.0, y_top - 0.012, 0.0), rc, hc, rd, hd, [stem], 0.022)[1]
     if kind == "finial":
         m = _finial(rng, y_top - 0.01, rs)
         b.add(_part(m), "finial", touches=[stem])
@@ -243,7 +250,7 @@ GAP = 0.036
 @register("candelabra", "with-arms")
 def with_arms(rng) -> ShapeBuilder:
     b = ShapeBuilder("candelabra", "with-arms")
-    k = int(rng.choice([2, 3, 4, 5, 6], p=[0.35, 0.3, 0.15, 0.1, 0.1]))
+    k = int(rng.choice([2, 3, 4], p=[0.4, 0.4, 0.2]))
     rs = rng.uniform(0.022, 0.035)
     r_arm, rc, hc = rng.uniform(0.011, 0.017), rng.uniform(0.032, 0.045), rng.uniform(0.075, 0.1)
     rd, hd = rc * rng.uniform(0.6, 0.75), rng.uniform(0.14, 0.3)
@@ -269,8 +276,9 @@ def with_arms(rng) -> ShapeBuilder:
 @register("candelabra", "two-level")
 def two_level(rng) -> ShapeBuilder:
     b = ShapeBuilder("candelabra", "two-level")
-    k1 = int(rng.choice([2, 3, 4, 5], p=[0.3, 0.4, 0.2, 0.1]))
-    k2 = int(rng.choice([2, 3], p=[0.65, 0.35]))
+    k1 = int(rng.choice([2, 3], p=[0.55, 0.45]))
+    on_disc = rng.random() < 0.5  # the upper ring: candles standing on a disc, or a pair of arms
+    k2 = int(rng.choice([3, 4], p=[0.6, 0.4])) if on_disc else 2
     rs = rng.uniform(0.022, 0.032)
     rb, hb = rng.uniform(0.13, 0.2), rng.uniform(0.05, 0.09)
     # lower ring: the wider one
@@ -279,27 +287,46 @@ def two_level(rng) -> ShapeBuilder:
     # upper ring: smaller cups, shorter candles, thinner arms
     ra2, rc2, hc2 = ra1 * rng.uniform(0.75, 0.9), rc1 * rng.uniform(0.75, 0.88), hc1 * rng.uniform(0.85, 0.95)
     rd2, hd2 = rc2 * rng.uniform(0.6, 0.72), hd1 * rng.uniform(0.7, 0.85)
-    reach2 = max(rng.uniform(0.14, 0.22), _min_reach(k2, rc2, GAP))
-    reach1 = max(reach2 + 1.4 * (rc1 + rc2) + rng.uniform(1.5, 3.0) * GAP + rng.uniform(0.0, 0.1), _min_reach(k1, rc1, GAP))
-    ya1 = rng.uniform(0.3, 0.45)
-    hub1, hub2 = _hub_radius(k1, ra1, rs, GAP), _hub_radius(k2, ra2, rs, GAP)
-    hh1, hh2 = max(1.6 * ra1, 0.02), max(1.6 * ra2, 0.018)
-    swirl = rng.uniform(0.2, 0.35) * rng.choice([-1, 1]) if rng.random() < 0.3 else 0.0
-    p1 = _arm_path(rng, hub1 - 0.01, ya1, reach1, ya1 + rng.uniform(0.0, 0.15), swirl if k1 > 2 else 0.0)
-    rel = _arm_path(rng, hub2 - 0.01, 0.0, reach2, rng.uniform(0.0, 0.12), swirl if k2 > 2 else 0.0)
-    phase1 = -np.pi / 2 if k1 == 2 else 0.0
-    phase2 = phase1 + np.pi / max(k1, k2)  # the upper arms between the lower ones
-    need = _clear_above(p1, 1.15 * ra1, reach2 + 1.4 * rc2, GAP) - (rel[:, 1].min() - 1.2 * ra2 - 0.012)
-    ya2 = max(ya1 + rng.uniform(0.12, 0.25), need, ya1 + hh1 + hh2 + 0.02)
-    p2 = rel + [0.0, ya2, 0.0]
-    top_kind = "candle" if rng.random() < 0.75 else "finial"
+    top_kind = str(rng.choice(["candle", "finial", "none"], p=[0.6, 0.3, 0.1]))
     rc_top = rc1 * rng.uniform(1.12, 1.25)
-    y_top = max(ya2 + hh2 + rng.uniform(0.05, 0.2), _clear_above(p2, 1.15 * ra2, 1.4 * rc_top, GAP) + 0.012)
+    if on_disc:  # the candles' radius on the disc keeps them clear of one another and of the top one
+        reach2 = max(rng.uniform(0.08, 0.14), _min_reach(k2, rc2, GAP), 1.4 * (rc2 + rc_top) + 1.5 * GAP)
+        r_disc = reach2 + rng.uniform(1.0, 1.5) * rc2
+        hh_d = rng.uniform(0.006, 0.01)
+        outer2 = r_disc  # how far the upper level reaches out
+    else:
+        reach2 = max(rng.uniform(0.14, 0.22), _min_reach(k2, rc2, GAP))
+        outer2 = reach2 + 1.4 * rc2
+    reach1 = max(outer2 + 1.4 * rc1 + rng.uniform(1.5, 3.0) * GAP + rng.uniform(0.0, 0.1), _min_reach(k1, rc1, GAP))
+    ya1 = rng.uniform(0.3, 0.45)
+    hub1 = _hub_radius(k1, ra1, rs, GAP)
+    hh1 = max(1.6 * ra1, 0.02)
+    swirl = rng.uniform(0.2, 0.35) * rng.choice([-1, 1]) if rng.random() < 0.3 and k1 > 2 else 0.0
+    p1 = _arm_path(rng, hub1 - 0.01, ya1, reach1, ya1 + rng.uniform(0.0, 0.15), swirl)
+    phase1 = -np.pi / 2 if k1 == 2 else 0.0
+    phase2 = phase1 + np.pi / max(k1, k2)  # the upper candles between the lower ones
+    clear1 = _clear_above(p1, 1.15 * ra1, outer2, GAP)  # the upper level stays above the lower arms
+    if on_disc:
+        ya2 = max(ya1 + rng.uniform(0.14, 0.28), clear1 + 1.3 * hh_d, ya1 + hh1 + 1.3 * hh_d + 0.03)
+        collar2 = (ya2, r_disc, hh_d)
+        y_top = ya2 + 1.3 * hh_d + rng.uniform(0.06, 0.2)
+    else:
+        hub2, hh2 = _hub_radius(k2, ra2, rs, GAP), max(1.6 * ra2, 0.018)
+        rel = _arm_path(rng, hub2 - 0.01, 0.0, reach2, rng.uniform(0.0, 0.12), 0.0)
+        ya2 = max(ya1 + rng.uniform(0.12, 0.25), clear1 - (rel[:, 1].min() - 1.2 * ra2 - 0.012), ya1 + hh1 + hh2 + 0.02)
+        p2 = rel + [0.0, ya2, 0.0]
+        collar2 = (ya2, hub2, hh2)
+        y_top = max(ya2 + hh2 + rng.uniform(0.05, 0.2), _clear_above(p2, 1.15 * ra2, 1.4 * rc_top, GAP) + 0.012)
     base = b.add(_part(_revolve(_base_profile(rng, rb, hb, 1.3 * rs), 16)), "base")
-    stem = b.add(_part(_revolve(_stem_profile(rng, hb - 0.01, y_top, rs, [(ya1, hub1, hh1), (ya2, hub2, hh2)],
+    stem = b.add(_part(_revolve(_stem_profile(rng, hb - 0.01, y_top, rs, [(ya1, hub1, hh1), collar2],
                                               int(rng.integers(1, 3))), 16)), "stem", touches=[base])
     _ring(b, rng, stem, k1, p1, phase1, ra1, rc1, hc1, rd1, hd1)
-    _ring(b, rng, stem, k2, p2, phase2, ra2, rc2, hc2, rd2, hd2)
+    if on_disc:  # candles standing on the disc (the stem's upper collar), rotated about the stem
+        at = reach2 * np.array([np.cos(phase2), 0.0, -np.sin(phase2)]) + [0.0, ya2 + hh_d - 0.004, 0.0]
+        candle, _ = _holder(b, rng, at, rc2, hc2, rd2, hd2, [stem], 0.022)
+        b.rotate([candle], k2, axis=Y, point=(0.0, 0.0, 0.0))
+    else:
+        _ring(b, rng, stem, k2, p2, phase2, ra2, rc2, hc2, rd2, hd2)
     _top(b, rng, stem, y_top, rs, rc_top, hc1 * rng.uniform(1.1, 1.2), rc_top * rng.uniform(0.62, 0.72),
          hd1 * rng.uniform(1.2, 1.45), top_kind)
     return b
@@ -311,7 +338,7 @@ def without_arms(rng) -> ShapeBuilder:
     rs = rng.uniform(0.02, 0.032)
     rc, hc = rng.uniform(0.03, 0.042), rng.uniform(0.075, 0.1)
     rd = rc * rng.uniform(0.6, 0.75)
-    if rng.random() < 0.6:  # a single candlestick
+    if rng.random() < 0.5:  # a single candlestick
         rb, hb = rng.uniform(0.1, 0.17), rng.uniform(0.04, 0.08)
         y_top = rng.uniform(0.35, 0.65)
         base = b.add(_part(_revolve(_base_profile(rng, rb, hb, 1.3 * rs), 16)), "base")
@@ -347,11 +374,11 @@ def without_arms(rng) -> ShapeBuilder:
     else:  # two feet, each a turned foot with a post, at a gap between the holders; mirrored
         zf = step * ((n - 1) / 2 - 0.5)
         rb, hb = min(rng.uniform(0.07, 0.11), zf - 0.7 * GAP), rng.uniform(0.035, 0.06)
-        foot = _join([_revolve(_base_profile(rng, rb, hb, 1.3 * r_post), 14, (0, 0, zf)),
+        foot = _join([_revolve(_base_profile(rng, rb, hb, 1.3 * r_post), 16, (0, 0, zf)),
                       _revolve(_stem_profile(rng, hb - 0.01, y_bar, r_post, (), 1), 12, (0, 0, zf))])
         f0 = b.add(_part(foot), "base", touches=[bar])
         b.mirror([f0], normal=Z)
-    cup, candle, _ = _holder(b, rng, (0.0, y_bar + r_bar - 0.01, -(n - 1) * step / 2), rc, hc, rd, rng.uniform(0.14, 0.3),
-                             [bar], 0.022)
-    b.translate([cup, candle], n, step=(0.0, 0.0, step))  # (its mirror pairs are implied by the row)
+    candle, _ = _holder(b, rng, (0.0, y_bar + r_bar - 0.01, -(n - 1) * step / 2), rc, hc, rd, rng.uniform(0.14, 0.3),
+                        [bar], 0.022)
+    b.translate([candle], n, step=(0.0, 0.0, step))  # (its mirror pairs are implied by the row)
     return b

@@ -5,19 +5,25 @@ excavator digs ahead of itself (boom, stick and bucket towards +x, operator cab 
 of the upper body); a backhoe loader carries its loader bucket at the front (+x) and its digging
 arm (boom, stick, bucket) and stabilisers at the rear (−x).
 
-Labels: track, wheel, chassis, cab, counterweight, boom, stick, bucket, arm, stabilizer, blade.
+Labels: track, wheel, chassis, cab, counterweight, boom, stick, bucket, arm, blade.
+
+The running gear is one part per side, mirrored across z = 0 — the machines' left–right mirror
+pair: a track, or the side's row of tyres.
 
 * tracked: two mirrored crawler tracks (each a grousered belt loop around a track frame, with
-  half of the car body), optionally a translational row of road wheels on each track (mirrored
-  with it), the upper body (``cab``: turntable, deck, engine cover, operator cabin), optionally a
-  separate counterweight and a dozer blade, then boom, stick and bucket.
-* wheeled: a chassis with axles, 4 or 6 tyres (a translational row, mirrored), the upper body,
-  optional counterweight and rear blade, boom, stick, bucket.
-* backhoe: chassis, cab, big rear and small front wheels (mirrored pairs), a loader bucket on two
-  mirrored lift arms, a rear boom, stick and bucket, and two mirrored stabiliser legs.
+  half of the car body and, sometimes, a row of road wheels on its outer face), the upper body
+  (``cab``: turntable, deck, engine cover, operator cabin), optionally a separate counterweight
+  and a dozer blade, then boom, stick and bucket. 6–8 parts.
+* wheeled: the chassis (undercarriage frame and axles with the upper body on its turntable),
+  a wheel part on each side (2 or 3 tyres, mirrored), optional counterweight and rear blade,
+  boom, stick, bucket. 6–8 parts.
+* backhoe: the chassis (hood, body, loader tower, the stabiliser legs, and a glazed cab or an
+  open canopy), a wheel part on each side (big rear and small front tyre, mirrored), a loader
+  bucket on its lift frame (two lift arms joined by a cross tube, label arm), a rear boom, stick
+  and bucket. 8 parts.
 
-Meshes are built here directly as lofts of cross-sections (closed, outward wound, cheap); a
-shape takes a few milliseconds.
+About 7 parts on average (tracked 6.5, wheeled 6.5, backhoe 8). Meshes are built here directly
+as lofts of cross-sections (closed, outward wound, cheap); a shape takes a few milliseconds.
 """
 from __future__ import annotations
 
@@ -25,14 +31,12 @@ import numpy as np
 import trimesh
 from scipy.spatial import ConvexHull
 
-from ..symmetry import Symmetry
 from . import primitives as P
 from . import register
 from .base import ShapeBuilder
 
 X, Y, Z = np.eye(3)
-LABELS = ("track", "wheel", "chassis", "cab", "counterweight", "boom", "stick", "bucket", "arm",
-          "stabilizer", "blade")
+LABELS = ("track", "wheel", "chassis", "cab", "counterweight", "boom", "stick", "bucket", "arm", "blade")
 
 
 # --- fast closed meshes -------------------------------------------------------------------------
@@ -106,6 +110,12 @@ def _moved(piece, rotation=None, translation=(0.0, 0.0, 0.0)):
     if rotation is not None:
         v = v @ np.asarray(rotation).T
     return v + np.asarray(translation, float), f
+
+
+def _mirror_z(piece):
+    """The mirror image of a piece across z = 0 (faces re-wound outward)."""
+    v, f = piece
+    return v * [1.0, 1.0, -1.0], f[:, ::-1]
 
 
 def _frames(path, normal):
@@ -282,10 +292,12 @@ def _dig_arm(b: ShapeBuilder, rng, foot, s, dims, body, keep_out, y_floor, gap):
     return boom, stick, bucket
 
 
-def _upper(b: ShapeBuilder, rng, touches, y_base, y_bottom, length, width, scale, cw_prob, rt_max):
-    """The upper body (label cab): a turntable (radius ≤ rt_max) from y_base up to the deck at
-    y_bottom, the deck and engine cover, the operator cabin on the −z front corner; optionally a
-    separate counterweight at the rear. Slewing centre at x = 0. Returns (cab, cw or None, info)."""
+def _upper(b: ShapeBuilder, rng, touches, y_base, y_bottom, length, width, scale, cw_prob, rt_max,
+           below=(), label="cab"):
+    """The upper body (label ``label``): a turntable (radius ≤ rt_max) from y_base up to the deck
+    at y_bottom, the deck and engine cover, the operator cabin on the −z front corner, in one part
+    with the pieces ``below`` (a wheeled machine's undercarriage); optionally a separate
+    counterweight at the rear. Slewing centre at x = 0. Returns (body, cw or None, info)."""
     xf = rng.uniform(0.33, 0.45) * length
     xr = xf - length
     hh = rng.uniform(0.6, 0.8) * scale
@@ -321,7 +333,7 @@ def _upper(b: ShapeBuilder, rng, touches, y_base, y_bottom, length, width, scale
     ez = rng.uniform(0.25, 0.4) * width
     xe = ex1 - 0.08 * length
     stack = _cyl([xe, y_bottom + hh, ez], [xe, y_bottom + hh + eh + 0.35 * scale, ez], 0.05 * scale, 8)
-    cab = b.add(_part(deck, turntable, cabin, roof, engine, stack), "cab", touches=touches)
+    cab = b.add(_part(*below, deck, turntable, cabin, roof, engine, stack), label, touches=touches)
     cw = None
     if separate_cw:
         dcw = rng.uniform(0.3, 0.45) * scale
@@ -403,20 +415,18 @@ def tracked(rng) -> ShapeBuilder:
     gap = 0.32 * sc
     cb = rng.uniform(0.22, 0.28) * lt
     tr_piece, (xa, xb), track_top = _track(rng, lt, ht, wt, zt, tb, cb)
-    track = b.add(_part(tr_piece), "track")
-    row = [track]
-    if rng.random() < 0.2:  # road wheels on the outer face of the track frame: a translational row
+    pieces = [tr_piece]
+    if rng.random() < 0.35:  # road wheels on the outer face of the track frame, part of the track
         rw = rng.uniform(0.16, 0.22) * ht
-        k = int(min(rng.integers(3, 6), 1 + (xb - xa) // (2 * rw + gap)))
-        if k >= 3:
-            zw = zt + 0.35 * wt
-            wheel = b.add(_part(_cyl([xa, rw + 0.02 * ht, zw - 0.06 * sc], [xa, rw + 0.02 * ht, zw + 0.08 * sc], rw, 12)),
-                          "wheel", touches=[track])
-            row += [m[0] for m in b.translate([wheel], k, step=[(xb - xa) / (k - 1), 0, 0])]
-    track_r = b.mirror(row, normal=Z)[0]
+        k = int(np.clip(1 + (xb - xa) // (2 * rw + 0.5 * gap), 3, rng.integers(4, 7)))
+        zw = zt + 0.35 * wt
+        pieces += [_cyl([x, rw + 0.02 * ht, zw - 0.06 * sc], [x, rw + 0.02 * ht, zw + 0.08 * sc], rw, 12)
+                   for x in np.linspace(xa, xb, k)]
+    track = b.add(_part(*pieces), "track")
+    track_r = b.mirror([track], normal=Z)[0]
     b.touch(track, track_r)
     keep = [(np.array([-lt / 2 - tb, -tb, -zt - wt]), np.array([lt / 2 + tb, track_top, zt + wt]))]
-    if rng.random() < 0.25:  # dozer blade on push arms into the car body
+    if rng.random() < 0.2:  # dozer blade on push arms into the car body
         x_face = lt / 2 + rng.uniform(0.35, 0.55) * sc
         bp = _blade(x_face, 1.0, zt + wt / 2, -0.5 * tb, rng.uniform(0.65, 0.85) * ht, 0.12 * sc,
                     zt - wt / 2 - 0.15 * sc, 0.9 * cb, 0.45 * ht)
@@ -425,7 +435,7 @@ def tracked(rng) -> ShapeBuilder:
     width = 2 * (zt + wt / 2) * rng.uniform(0.9, 1.0)
     y_bottom = track_top + rng.uniform(0.45, 0.6) * sc
     cab, cw, info = _upper(b, rng, [track, track_r], 0.8 * ht, y_bottom, rng.uniform(0.85, 1.0) * lt, width, sc,
-                           cw_prob=0.35, rt_max=0.75 * cb)
+                           cw_prob=0.3, rt_max=0.75 * cb)
     keep.append((info["lo"], info["hi"]))
     _dig_arm(b, rng, info["foot"], 1.0, _arm_dims(rng, sc, lt), cab, keep, -tb + 0.05 * sc, gap)
     return b
@@ -450,26 +460,25 @@ def wheeled(rng) -> ShapeBuilder:
     frame = _loft([[[x, y0 + d, -wc + d], [x, y1 - d, -wc + d], [x, y1 - d, wc - d], [x, y0 + d, wc - d]]
                    for x, d in ((-lc / 2, 0.08 * sc), (-lc / 2 + 0.15 * sc, 0), (lc / 2 - 0.15 * sc, 0), (lc / 2, 0.08 * sc))])
     axles = [_cyl([x0 + i * step, big_r, -zw], [x0 + i * step, big_r, zw], 0.11 * sc, 10) for i in range(n_axle)]
-    chassis = b.add(_part(frame, *axles), "chassis")
-    tyre = b.add(_part(_moved(_tyre(big_r, tread, hw), None, [x0, big_r, zw])), "wheel", touches=[chassis])
-    row = [m[0] for m in b.translate([tyre], n_axle, step=[step, 0, 0])]
-    b.mirror(row, normal=Z)
-    if n_axle == 2:  # a row of two is a front–back mirror pair as well (the conventions report pairs so)
-        b.declare(Symmetry.reflection(X, (0.0, 0.0, 0.0)))
     x_back, x_front = x0 - big_r, -x0 + big_r
     keep = [(np.array([x_back, 0.0, -zw - hw]), np.array([x_front, 2 * big_r, zw + hw])),
             (np.array([-lc / 2, y0, -wc]), np.array([lc / 2, y1, wc]))]
     width = 2 * (zw + hw) * rng.uniform(0.92, 1.02)
     y_bottom = max(y1, 2 * big_r) + rng.uniform(0.33, 0.45) * sc
-    cab, cw, info = _upper(b, rng, [chassis], y1, y_bottom, rng.uniform(3.3, 3.9) * sc, width, sc, cw_prob=0.35,
-                           rt_max=zw - hw - gap)
+    # the undercarriage (frame, axles) and the upper body on its turntable: one part
+    chassis, cw, info = _upper(b, rng, [], y1, y_bottom, rng.uniform(3.3, 3.9) * sc, width, sc, cw_prob=0.3,
+                               rt_max=zw - hw - gap, below=[frame, *axles], label="chassis")
     keep.append((info["lo"], info["hi"]))
-    if rng.random() < 0.3:  # rear dozer blade
+    # the tyres of one side on their hubs: one part, mirrored to the other side
+    tyres = [_moved(_tyre(big_r, tread, hw), None, [x0 + i * step, big_r, zw]) for i in range(n_axle)]
+    side = b.add(_part(*tyres), "wheel", touches=[chassis])
+    b.mirror([side], normal=Z)
+    if rng.random() < 0.25:  # rear dozer blade
         x_face = x_back - rng.uniform(0.35, 0.5) * sc
         bp = _blade(x_face, -1.0, zw + hw, 0.05 * sc, rng.uniform(0.9, 1.1) * big_r, 0.09 * sc, 0.6 * wc,
                     -lc / 2 + 0.1 * sc, 0.5 * (y0 + y1))
         b.add(_part(bp), "blade", touches=[chassis])
-    _dig_arm(b, rng, info["foot"], 1.0, _arm_dims(rng, sc, 4.0 * sc), cab, keep, 0.05 * sc, gap)
+    _dig_arm(b, rng, info["foot"], 1.0, _arm_dims(rng, sc, 4.0 * sc), chassis, keep, 0.05 * sc, gap)
     return b
 
 
@@ -527,18 +536,35 @@ def backhoe(rng) -> ShapeBuilder:
     xp, yp = xc1 + 0.28, hood_top + rng.uniform(0.05, 0.2)
     za = zf
     tower = _box([xc1 + 0.1, 0.6, -za], [xp + 0.12, yp + 0.1, za])
-    chassis = b.add(_part(hood, body, *axles, tower), "chassis")
-    # cab: glazed box with a roof, symmetric about z = 0
+    # cab on the body, symmetric about z = 0: a glazed cab with a roof, or an open canopy (ROPS)
     hc = rng.uniform(1.3, 1.5)
-    glass = _loft([[[x0, y, -w], [x1, y, -w], [x1, y, w], [x0, y, w]]
-                   for y, x0, x1, w in ((ycf - 0.05, xc0, xc1, wc), (ycf + hc, xc0 + 0.05, xc1 - 0.12, wc - 0.03))])
     roof = _box([xc0 - 0.08, ycf + hc - 0.03, -wc - 0.08], [xc1 - 0.02, ycf + hc + 0.08, wc + 0.08])
-    b.add(_part(glass, roof), "cab", touches=[chassis])
-    # wheels: rear (big) and front (small) on the +z side, mirrored
-    rear = b.add(_part(_moved(_tyre(rr, rng.uniform(0.28, 0.34) * rr, hw_r), None, [xr, rr, zr])), "wheel", touches=[chassis])
-    front = b.add(_part(_moved(_tyre(rf, rng.uniform(0.3, 0.36) * rf, hw_f), None, [xf, rf, zf])), "wheel", touches=[chassis])
-    b.mirror([rear, front], normal=Z)
-    # loader: a bucket on two lift arms (the +z one built, mirrored)
+    if rng.random() < 0.7:
+        cab = [_loft([[[x0, y, -w], [x1, y, -w], [x1, y, w], [x0, y, w]]
+                      for y, x0, x1, w in ((ycf - 0.05, xc0, xc1, wc), (ycf + hc, xc0 + 0.05, xc1 - 0.12, wc - 0.03))])]
+    else:
+        pw = rng.uniform(0.07, 0.1)
+        floor = _box([xc0, ycf - 0.05, -wc], [xc1, ycf + 0.06, wc])
+        seat = _box([xc0 + 0.2, ycf, -0.25], [xc0 + 0.5, ycf + 0.75, 0.25])
+        posts = [_box([x - pw / 2, ycf, sz * (wc - 0.02) - pw / 2], [x + pw / 2, ycf + hc, sz * (wc - 0.02) + pw / 2])
+                 for x in (xc0 + 0.06, xc1 - 0.18) for sz in (-1, 1)]
+        cab = [floor, seat, *posts]
+    # stabilisers on the rear frame, one each side (folded into the chassis)
+    sx = xs + rng.uniform(0.15, 0.25)
+    pad_z = wr + rng.uniform(0.45, 0.65)
+    top = np.array([sx, rng.uniform(0.95, 1.1), wr - 0.02])
+    footp = np.array([sx - rng.uniform(0.0, 0.15), 0.12, pad_z])
+    mid = top + 0.45 * (footp - top)
+    leg = _join([_bar(np.stack([top, mid]), 0.22, 0.2, normal=X), _bar(np.stack([mid - 0.1 * (footp - top), footp]), 0.13, 0.12, normal=X),
+                 _box(footp + [-0.2, -0.12, -0.18], footp + [0.2, -0.04, 0.18])])
+    legs = [leg, _mirror_z(leg)]
+    chassis = b.add(_part(hood, body, *axles, tower, *cab, roof, *legs), "chassis")
+    # wheels: the big rear and small front tyre of one side as one part, mirrored
+    tyres = [_moved(_tyre(rr, rng.uniform(0.28, 0.34) * rr, hw_r), None, [xr, rr, zr]),
+             _moved(_tyre(rf, rng.uniform(0.3, 0.36) * rf, hw_f), None, [xf, rf, zf])]
+    side = b.add(_part(*tyres), "wheel", touches=[chassis])
+    b.mirror([side], normal=Z)
+    # loader: a bucket on a lift frame (two lift arms joined by a cross tube)
     hbl = rng.uniform(0.7, 0.85)
     x_bk = xfb + gap + rng.uniform(0.1, 0.25)
     wbl = 2 * (zf + hw_f) + rng.uniform(0.1, 0.25)
@@ -553,18 +579,10 @@ def backhoe(rng) -> ShapeBuilder:
     clear = np.linalg.norm(pts - [xf, rf], axis=1) - rf - arm_t / 2  # keep clear of the front tyre
     if clear.min() < gap:
         pts[1:, 0] += gap - clear.min() + 0.02
-    arm = b.add(_part(_bar(np.column_stack([pts, np.full(len(pts), za)]), arm_w, arm_t)), "arm", touches=[chassis, bucket_l])
-    b.mirror([arm], normal=Z)
-    # stabilisers on the rear frame, mirrored
-    sx = xs + rng.uniform(0.15, 0.25)
-    pad_z = wr + rng.uniform(0.45, 0.65)
-    top = np.array([sx, rng.uniform(0.95, 1.1), wr - 0.02])
-    footp = np.array([sx - rng.uniform(0.0, 0.15), 0.12, pad_z])
-    mid = top + 0.45 * (footp - top)
-    leg = _join([_bar(np.stack([top, mid]), 0.22, 0.2, normal=X), _bar(np.stack([mid - 0.1 * (footp - top), footp]), 0.13, 0.12, normal=X),
-                 _box(footp + [-0.2, -0.12, -0.18], footp + [0.2, -0.04, 0.18])])
-    stab = b.add(_part(leg), "stabilizer", touches=[chassis])
-    b.mirror([stab], normal=Z)
+    lift = _bar(np.column_stack([pts, np.full(len(pts), za)]), arm_w, arm_t)
+    kc = pts[int(rng.integers(4, 6))]  # the cross tube: at or just past the knee
+    tube = _cyl([kc[0], kc[1], -za], [kc[0], kc[1], za], rng.uniform(0.35, 0.45) * arm_t, 12)
+    b.add(_part(lift, _mirror_z(lift), tube), "arm", touches=[chassis, bucket_l])
     lo, hi = _bounds(leg)
     keep = [(np.array([xs, 0.0, -wr - 0.1]), np.array([xc1, ycf + hc, wr + 0.1])),
             (np.array([xr - rr, 0.0, -zr - hw_r]), np.array([xr + rr, 2 * rr, zr + hw_r])),
