@@ -54,12 +54,17 @@ def cat(vfs):
 
 
 def _cross(a, b):
+    """Cross product of (…, 3) arrays (faster than np.cross on small inputs)."""
     if a.ndim == 1 and b.ndim == 1:
         a0, a1, a2 = a
         b0, b1, b2 = b
         return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
+    a, b = np.broadcast_arrays(a, b)
+    out = np.empty(a.shape)
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
 
 def _signed_volume(v, f) -> float:
@@ -197,6 +202,19 @@ def polytube(path, radii, n: int = 8):
         u = u / np.sqrt(u @ u)
         rings[i] = path[i] + radii[i] * (c * u + s * _cross(t, u))
     return loft(rings, outward=True)
+
+
+def mirror_vf(vf):
+    """The mirror image of a VF across z = 0 (faces re-wound outward)."""
+    v, f = vf
+    return v * np.array([1.0, 1.0, -1.0]), f[:, ::-1]
+
+
+def sym_polytube(half_path, radii, n: int = 8):
+    """A bar that is exactly mirror-symmetric about z = 0: a polytube along ``half_path``
+    (starting on z = 0) and its mirror image."""
+    h = polytube(half_path, radii, n)
+    return [h, mirror_vf(h)]
 
 
 def torus_z(center, major: float, minor: float, n_major: int = 24, n_minor: int = 8, z_offset: float = 0.0):
@@ -472,7 +490,7 @@ def _pedal_bike(rng: np.random.Generator, mtb: bool) -> ShapeBuilder:
     for end, prev in ((bar[0], bar[1]), (bar[-1], bar[-2])):
         d = _unit(end - prev)
         hb_.add(end - 0.12 * d, end + 0.005 * d, 0.017)
-    handle = b.add(part(hb_.vf(), polytube(bar, 0.011, n=8)), "handlebar", touches=[fork])
+    handle = b.add(part(hb_.vf(), sym_polytube(bar[6:], 0.011, n=8)), "handlebar", touches=[fork])
 
     # --- fender geometry (before the seat, which must clear the rear one)
     wf = 2 * rt + 0.03
@@ -709,9 +727,10 @@ def motorcycle(rng: np.random.Generator) -> ShapeBuilder:
     fr.add(brace - (z_sa - 0.01) * _Z, brace + (z_sa - 0.01) * _Z, 0.02)
     fr.add(PV - (z_sa + 0.01) * _Z, PV + (z_sa + 0.01) * _Z, 0.02)  # pivot spindle
     if rng.random() < 0.6:  # twin rear shocks from the swing arm up to the subframe
+        lean = U(0.0, 0.06)
         for sgn in (-1, 1):
             p0 = A_r + 0.22 * (PV - A_r) + sgn * z_sa * _Z
-            x1 = p0[0] + U(0.0, 0.06)
+            x1 = p0[0] + lean
             p1 = _p(x1, sub_y(x1), sgn * z_sa)
             fr.add(p0, p1, 0.022)
             fr.add(p1 - sgn * (z_sa - z_r + 0.01) * _Z, p1 + sgn * 0.01 * _Z, 0.012)
@@ -783,7 +802,7 @@ def motorcycle(rng: np.random.Generator) -> ShapeBuilder:
         end, prev = bar[0 if sgn < 0 else -1], bar[1 if sgn < 0 else -2]
         d = _unit(end - prev)
         hbv.add(end - 0.13 * d, end + 0.01 * d, 0.02)
-    b.add(part(hbv.vf(), polytube(bar, 0.013, n=8)), "handlebar", touches=[fork])
+    b.add(part(hbv.vf(), sym_polytube(bar[5:], 0.013, n=8)), "handlebar", touches=[fork])
 
     # --- exhaust: header from the front cylinder head, down and under the engine, back to a
     # muffler outside the rear wheel's hub; a bracket holds it on the pivot spindle
@@ -811,16 +830,16 @@ def motorcycle(rng: np.random.Generator) -> ShapeBuilder:
     if with_fender:
         Rm = R_f + clr + 0.006
         th_e = np.arctan2(h[1], h[0])
-        th0, th1 = th_e - np.radians(U(40, 65)), th_e + np.radians(U(35, 60))
+        th0, th1 = th_e - np.radians(U(45, 70)), th_e + np.radians(U(12, 35))
         dt = [(HT_bot, _p(eng_x1 + 0.035, cradle_bot + 0.45 * hcc)), (_p(eng_x1 + 0.035, cradle_bot + 0.45 * hcc),
                                                                       _p(eng_x1 - 0.02, cradle_bot))]
         fits = False
-        while th1 > th_e + 0.15 and not fits:  # trim the rear end clear of the cradle, engine and header
+        while th1 > th_e + 0.06 and not fits:  # trim the rear end clear of the cradle, engine and header
             arc = _arc(A_f, Rm + 0.003, th_e, th1, 30)
             d_fr = min(_pts_seg_dist(arc, a_, b_) for a_, b_ in dt) - 0.022 - 0.01
             d_en = np.linalg.norm(arc - _p(eng_x1 + 0.07, cradle_bot + 0.5 * hcc), axis=1).min() - 0.5 * hcc - 0.03
             fits = min(d_fr, d_en) >= clr + 0.006
-            th1 -= 0.0 if fits else 0.05
+            th1 -= 0.0 if fits else 0.04
     if with_fender and fits:
         wf = 2 * rf + 0.04
         st = Bars(6)
@@ -930,7 +949,7 @@ def tricycle(rng: np.random.Generator) -> ShapeBuilder:
     for end, prev in ((bar[0], bar[1]), (bar[-1], bar[-2])):
         d = _unit(end - prev)
         hb_.add(end - 0.09 * d, end + 0.01 * d, 0.017)
-    b.add(part(hb_.vf(), polytube(bar, 0.011, n=8)), "handlebar", touches=[fork])
+    b.add(part(hb_.vf(), sym_polytube(bar[5:], 0.011, n=8)), "handlebar", touches=[fork])
     # seat post from the main tube's low run, up to a wide saddle (maybe with a backrest)
     i_s = int(np.argmin(np.abs(main[:, 0] - U(0.12, 0.22))))
     ps = main[i_s]
@@ -952,7 +971,7 @@ def tricycle(rng: np.random.Generator) -> ShapeBuilder:
     lead = U(0.15, 0.35)  # spokes leave the hub ahead of where they meet the rim (no mirror plane)
     p0 = A_r + _p(0.88 * r_hub * np.cos(a0 + lead), 0.88 * r_hub * np.sin(a0 + lead), z_hub)
     p1 = A_r + _p((rim_R + 0.004) * np.cos(a0), (rim_R + 0.004) * np.sin(a0), zr)
-    spoke = b.add(part(tube(p0, p1, r_s, n=6)), "spoke", touches=[wheel, frame])
+    spoke = b.add(part(tube(p0, p1, r_s, n=8)), "spoke", touches=[wheel, frame])
     members = b.rotate([spoke], k, axis=(0.0, 0.0, 1.0), point=A_r + zr * _Z)
     b.mirror([wheel] + [m[0] for m in members])
     return b
