@@ -5,12 +5,11 @@ the commands that draw; ``import core`` never loads VTK rendering.
 """
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_path
 from .box import BOX_QUADS, OrientedBox
 
 #: tab10, the palette parts and boxes share across the project.
@@ -66,17 +65,9 @@ def render_shape(out: str | Path, meshes=None, boxes: list[OrientedBox] | None =
             pl.reset_camera()
             if title and k == 0:
                 pl.add_text(title, font_size=10, color="black")
-        if len(panels) == 2:
-            pl.link_views()
         out = Path(out)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=".png", dir=out.parent)
-        os.close(fd)
-        try:
-            pl.screenshot(tmp)
-            os.replace(tmp, out)
-        finally:
-            Path(tmp).unlink(missing_ok=True)
+        with atomic_path(out, suffix=".png") as tmp:
+            pl.screenshot(str(tmp))
     finally:
         pl.close()
     return out

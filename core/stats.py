@@ -86,7 +86,7 @@ def format_info(info: dict[str, Any]) -> str:
     ]
     for cat, c in info.get("categories", {}).items():
         subs = ", ".join(f"{k} {v}" for k, v in c["subclasses"].items())
-        lines.append(f"category {cat or '(none)':<9}{c['count']}" + (f"  ({subs})" if subs else ""))
+        lines.append(f"category {cat or '(none)':<11}{c['count']:<6}" + (f"({subs})" if subs else ""))
     for note in info.get("notes", []):
         lines.append(f"note: {note}")
     return "\n".join(lines)

@@ -15,14 +15,14 @@ tree and the problem; writers go through a temporary file and a rename, all four
 """
 from __future__ import annotations
 
-import os
-import tempfile
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 import scipy.io as sio
 
+from ..atomic import atomic_path
 from ..box import OrientedBox
 from ..errors import GeometryError, GrassFormatError, GrassWriteError, HierarchyError
 from ..hierarchy import AdjNode, BoxNode, Hierarchy, Node, SymNode, subtree_center
@@ -158,20 +158,12 @@ def write_grass_folder(
 
 
 def atomic_savemats(folder: Path, files: dict[str, dict[str, np.ndarray]]) -> None:
-    """Save several .mat files into ``folder``: temp files first, then renames."""
-    temps: list[tuple[str, Path]] = []
-    try:
+    """Save several .mat files into ``folder``: all to temporary files first, then the renames,
+    so that a failure while writing leaves every target untouched."""
+    with ExitStack() as stack:
         for name, variables in files.items():
-            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder)
-            os.close(fd)
-            temps.append((tmp, folder / name))
+            tmp = stack.enter_context(atomic_path(folder / name))
             sio.savemat(tmp, variables, do_compression=True, oned_as="column")
-    except BaseException:
-        for tmp, _ in temps:
-            Path(tmp).unlink(missing_ok=True)
-        raise
-    for tmp, final in temps:
-        os.replace(tmp, final)
 
 
 # --- trainingData_*.mat -------------------------------------------------------------------------

@@ -24,13 +24,12 @@ target folder and is renamed into place.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from ..atomic import atomic_path
 from ..box import OrientedBox
 from ..dataset import DataSet, Shape
 from ..errors import GeometryError, GrassFormatError, GrassWriteError, HierarchyError
@@ -108,15 +107,9 @@ def save_dataset(ds: DataSet, path: str | Path) -> Path:
     except (TypeError, ValueError) as e:
         raise GrassWriteError(f"metadata is not JSON-serialisable: {e}") from None
     arrays["schema"] = np.array(schema_json)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
             np.savez_compressed(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Callable
 import numpy as np
 import torch
 
+from ..atomic import atomic_path, atomic_write_text
 from ..dataset import DataSet
 from ..errors import GrassError
 from .config import TrainConfig
@@ -34,15 +34,9 @@ class CheckpointError(GrassError):
 
 
 def save_checkpoint(path: str | Path, state: dict) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    """Write a checkpoint atomically (temp file, then rename)."""
+    with atomic_path(path) as tmp:
         torch.save(state, tmp)
-        os.replace(tmp, path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
 
 
 def load_checkpoint(path: str | Path) -> dict:
@@ -183,7 +177,7 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
             save_checkpoint(out / "last.pt", state)
             if improved:
                 save_checkpoint(out / "best.pt", state)
-            _write_text(out / "config.json", cfg.to_json())
+            atomic_write_text(out / "config.json", cfg.to_json())
             if tb is not None:
                 for k, v in rec.items():
                     if k != "epoch":
@@ -232,10 +226,3 @@ def _tensorboard(out: Path):
     except Exception:  # tensorboard is optional
         return None
     return SummaryWriter(str(out / "tb"))
-
-
-def _write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)

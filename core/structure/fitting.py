@@ -61,22 +61,33 @@ def _second_moment(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
     return c, cov
 
 
-def _min_area_rotation(p2: np.ndarray) -> float:
-    """Angle that turns 2-D points (N, 2) to their minimum-area bounding rectangle."""
+def _min_area_rotation(p2: np.ndarray, u: np.ndarray, v: np.ndarray) -> float:
+    """Angle that turns the in-plane axes (u, v) to the minimum-area bounding rectangle of the
+    2-D points p2 (N, 2). Ties (a round part's rectangles are equal at every edge angle) go to
+    the rectangle best aligned with the world's up, then x, then z axis, so that symmetric copies
+    of round parts (mirrored across vertical planes, rotated about vertical axes) agree."""
     try:
         hull = p2[ConvexHull(p2).vertices]
     except (QhullError, ValueError):
         return 0.0
     e = np.diff(np.vstack([hull, hull[:1]]), axis=0)
     angles = np.unique(np.round(np.mod(np.arctan2(e[:, 1], e[:, 0]), np.pi / 2), 9))
-    best, best_area = 0.0, np.inf
+    areas = []
     for t in angles:
         c, s = np.cos(t), np.sin(t)
-        q = hull @ np.array([[c, -s], [s, c]])
-        area = np.prod(np.ptp(q, axis=0))
-        if area < best_area * (1 - 1e-9):
-            best, best_area = t, area
-    return float(best)
+        areas.append(np.prod(np.ptp(hull @ np.array([[c, -s], [s, c]]), axis=0)))
+    areas = np.array(areas)
+    tied = angles[areas <= areas.min() * (1 + 1e-6)]
+    if len(tied) == 1:
+        return float(tied[0])
+    for ref in _WORLD:
+        pu, pv = float(u @ ref), float(v @ ref)
+        if np.hypot(pu, pv) > 1e-3:
+            # the angle of ref in the plane, folded to a quarter turn: align an axis with it
+            target = np.mod(np.arctan2(pv, pu), np.pi / 2)
+            d = np.abs(np.mod(tied - target + np.pi / 4, np.pi / 2) - np.pi / 4)
+            return float(tied[int(np.argmin(d))])
+    return float(tied[0])
 
 
 def fit_box(mesh: trimesh.Trimesh) -> OrientedBox:
@@ -99,7 +110,7 @@ def fit_box(mesh: trimesh.Trimesh) -> OrientedBox:
         pair = (0, 1) if tie01 else (1, 2)
         u, v = axes[pair[0]], axes[pair[1]]
         p2 = np.stack([(verts - c) @ u, (verts - c) @ v], axis=1)
-        t = _min_area_rotation(p2)
+        t = _min_area_rotation(p2, u, v)
         cs, sn = np.cos(t), np.sin(t)
         axes = axes.copy()
         axes[pair[0]], axes[pair[1]] = cs * u + sn * v, -sn * u + cs * v

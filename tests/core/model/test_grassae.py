@@ -73,10 +73,10 @@ def test_training_reduces_the_loss(trees):
     opt = torch.optim.Adam(model.parameters(), 3e-3)
     b = collate([plan_tree(h) for h in trees])
     w = LossWeights()
-    first = float(model.loss(b, w, sample=False)["total"])
+    first = float(model.loss(b, w, sample=False)["total"].detach())
     for _ in range(30):
         loss = model.loss(b, w)["total"]
         opt.zero_grad()
         loss.backward()
         opt.step()
-    assert float(model.loss(b, w, sample=False)["total"]) < 0.5 * first
+    assert float(model.loss(b, w, sample=False)["total"].detach()) < 0.5 * first

@@ -81,3 +81,20 @@ def test_render_writes_a_picture(small, tmp_path):
     bad = subprocess.run([sys.executable, "-m", "core", "dataset", "render", str(path), "--index", "9999",
                           "--out", str(out)], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "out of range" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_shipped_default_data_set_is_reproduced_by_the_make_command():
+    from core.assets import DEFAULT_DATASET
+    from core.procedural import DEFAULT_COUNTS
+    from core.procedural.dataset import DEFAULT_HIERARCHIES
+
+    ds = load_dataset(DEFAULT_DATASET)
+    assert len(ds) == sum(DEFAULT_COUNTS.values())
+    assert {c: sum(v.values()) for c, v in ds.categories().items()} == DEFAULT_COUNTS
+    by_name = {s.name: s for s in ds}
+    for cat, index in (("chair", 2), ("bike", 2), ("airplane", 7), ("excavator", 5), ("candelabra", 98)):
+        shipped = by_name[f"{cat}_{index:04d}"]
+        again = build_shape(cat, index, 0, DEFAULT_HIERARCHIES)
+        assert np.array_equal(again.parts, shipped.parts) and again.labels == shipped.labels
+        assert len(again.hierarchies) == len(shipped.hierarchies) == DEFAULT_HIERARCHIES
+        assert all(x == y for x, y in zip(again.hierarchies, shipped.hierarchies))
