@@ -125,7 +125,7 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads or torch.get_num_threads()))
     ds = load_dataset(args.data)
     cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed, lr=args.lr,
-                      validation_fraction=args.val_fraction)
+                      validation_fraction=args.val_fraction, hierarchies_per_shape=args.hierarchies_per_shape)
     split = None
     if args.indices:
         idx = _indices(args.indices, len(ds))
@@ -238,6 +238,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--val-fraction", type=float, default=0.0, help="shapes held out for validation (best.pt)")
+    p.add_argument("--hierarchies-per-shape", type=int, default=0,
+                   help="hierarchies of each shape used per epoch, drawn anew every epoch (default 0: all)")
     p.add_argument("--indices", help="train on shapes A:B only")
     p.add_argument("--val-rest", action="store_true", help="with --indices: validate on the other shapes")
     p.add_argument("--threads", type=int, default=None)

@@ -1,0 +1,138 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from core.formats import load_dataset
+from core.model.config import TrainConfig
+from core.model.evaluate import eval_recon
+from core.model.grassae import GrassAE
+from core.model.infer import hierarchy_json, infer_hierarchy
+from core.model.train import Split, train
+from core.procedural import generate
+from core.segmented import load_boxes_json, load_parts
+from core.errors import GrassFormatError
+from core.structure.analyze import analyze_meshes
+from core.structure.synthesis import validate_hierarchy
+
+
+@pytest.fixture(scope="module")
+def checkpoint(tmp_path_factory, grass_chairs):
+    ds = load_dataset(grass_chairs)
+    ds.shapes = ds.shapes[:40]
+    out = tmp_path_factory.mktemp("run")
+    train(ds, TrainConfig(epochs=2, batch_size=20), out, split=Split(list(range(40)), []), progress=False)
+    return out / "last.pt"
+
+
+def _write_obj(path, meshes, names):
+    with open(path, "w") as f:
+        off = 1
+        for name, m in zip(names, meshes):
+            f.write(f"o {name}\n")
+            for v in m.vertices:
+                f.write("v %.6f %.6f %.6f\n" % tuple(v))
+            for face in m.faces:
+                f.write("f %d %d %d\n" % tuple(face + off))
+            off += len(m.vertices)
+
+
+def _members(node, out):
+    if node["type"] == "SYM":
+        out.append(node)
+    for c in node.get("children", []):
+        _members(c, out)
+    return out
+
+
+def _leaves(node):
+    if node["type"] == "BOX":
+        return [node["part"]]
+    return [p for c in node["children"] for p in _leaves(c)]
+
+
+def test_infer_covers_every_part_of_a_segmented_obj(checkpoint, tmp_path):
+    g = generate("chair", 7, 0)  # a swivel chair: a rotational group
+    path = tmp_path / "chair.obj"
+    _write_obj(path, g.meshes, [f"{l}{i}" for i, l in enumerate(g.labels)])
+    meshes, names = load_parts(path)
+    assert len(meshes) == len(g.parts) and names[0] == "seat0"
+    r = subprocess.run([sys.executable, "-m", "core", "infer", str(path), "--model", str(checkpoint), "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    tree = json.loads(r.stdout)
+    covered = set(_leaves(tree))
+    syms = _members(tree, [])
+    for s in syms:
+        covered |= set(s["members"])
+        assert s["symmetry"] in ("reflection", "rotation", "translation") and len(s["members"]) >= 2
+    assert covered == set(range(len(g.parts)))
+    assert any(s["symmetry"] == "rotation" and len(s["members"]) >= 4 for s in syms) or not syms
+
+
+def test_inferred_hierarchy_is_valid_and_json_lists_members(checkpoint):
+    from core.model.train import load_model
+
+    model, _ = load_model(checkpoint)
+    g = generate("chair", 8, 0)
+    a = analyze_meshes(g.meshes)
+    inf = infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries)
+    validate_hierarchy(inf.hierarchy, a.boxes, 1e-3)
+    js = hierarchy_json(inf)
+    assert js["type"] in ("ADJ", "SYM")
+    assert sorted(_leaves(js)) == sorted(leaf.part for leaf in inf.hierarchy.leaves())
+
+
+def test_json_boxes_and_glb_inputs(checkpoint, tmp_path):
+    g = generate("candelabra", 0, 0)
+    boxes = analyze_meshes(g.meshes).boxes
+    (tmp_path / "layout.json").write_text(json.dumps({"boxes": [b.to_vector().tolist() for b in boxes]}))
+    assert len(load_boxes_json(tmp_path / "layout.json")) == len(boxes)
+    r = subprocess.run([sys.executable, "-m", "core", "infer", str(tmp_path / "layout.json"), "--model", str(checkpoint)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.count("BOX") >= 1
+    scene = trimesh.Scene()
+    for i, m in enumerate(g.meshes):
+        scene.add_geometry(m, node_name=f"part{i}")
+    scene.export(tmp_path / "c.glb")
+    meshes, names = load_parts(tmp_path / "c.glb")
+    assert len(meshes) == len(g.parts)
+
+
+@pytest.mark.parametrize("content, msg", [
+    ('{"boxes": []}', "at least one box"),
+    ('{"boxes": [[1, 2, 3]]}', "box 0"),
+    ("not json", "not a readable JSON"),
+])
+def test_bad_json_layouts(tmp_path, content, msg):
+    p = tmp_path / "x.json"
+    p.write_text(content)
+    with pytest.raises(GrassFormatError, match=msg):
+        load_boxes_json(p)
+
+
+def test_bad_mesh_files(tmp_path):
+    (tmp_path / "bad.obj").write_text("v 0 0 0\nf 1 2 3\n")
+    with pytest.raises(GrassFormatError, match="does not exist"):
+        load_parts(tmp_path / "bad.obj")
+    (tmp_path / "x.xyz").write_text("1")
+    with pytest.raises(GrassFormatError, match="unsupported"):
+        load_parts(tmp_path / "x.xyz")
+    r = subprocess.run([sys.executable, "-m", "core", "infer", str(tmp_path / "bad.obj")], capture_output=True, text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+def test_eval_recon_reports_all_figures(checkpoint, grass_chairs):
+    from core.model.train import load_model
+
+    model, _ = load_model(checkpoint)
+    res = eval_recon(model, load_dataset(grass_chairs), list(range(240, 246)))
+    for k in ("topology_exact", "box_count_exact", "center_error", "box_chamfer"):
+        assert set(res[k]) == {"given", "inferred"}
+        assert all(np.isfinite(v) and v >= 0 for v in res[k].values())
+    assert res["shapes"] == 6
