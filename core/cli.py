@@ -110,7 +110,7 @@ def _model_path(arg: str | None):
 
     p = Path(arg) if arg else DEFAULT_MODEL
     if not p.is_file():
-        hint = "" if arg else f"; train one with: grass train ae --data assets/default_dataset.npz --out runs/ae"
+        hint = "" if arg else "; train one with: grass train ae --data assets/default_dataset.npz --out runs/ae"
         raise GrassError(f"model checkpoint {p} not found{hint}")
     return p
 

@@ -15,10 +15,10 @@ every pair that is not attached stays at least check.GAP apart.
 from __future__ import annotations
 
 import numpy as np
-import trimesh
 
 from . import register
 from .base import ShapeBuilder
+from .meshkit import cross as _cross, part
 
 #: Labels the bike generators use.
 LABELS = frozenset({"wheel", "spoke", "frame", "fork", "seat", "handlebar", "pedal", "crank",
@@ -31,40 +31,7 @@ _Y = np.array([0.0, 1.0, 0.0])
 
 # --- fast closed meshes ---------------------------------------------------------------------
 # Builders return raw (vertices (V, 3), faces (F, 3)) pairs ("VF"); part() makes the Trimesh once.
-def part(*vfs) -> trimesh.Trimesh:
-    """One part mesh from one or more VF pairs (closed pieces may interpenetrate)."""
-    v, f = cat(vfs)
-    return trimesh.Trimesh(vertices=v, faces=f, process=False)
 
-
-def cat(vfs):
-    """Concatenate VF pairs (or a list of them) into one VF pair."""
-    flat = []
-    for x in vfs:
-        if isinstance(x, list):
-            flat.extend(x)
-        else:
-            flat.append(x)
-    vs, fs, off = [], [], 0
-    for v, f in flat:
-        vs.append(v)
-        fs.append(f + off)
-        off += len(v)
-    return np.concatenate(vs), np.concatenate(fs)
-
-
-def _cross(a, b):
-    """Cross product of (…, 3) arrays (faster than np.cross on small inputs)."""
-    if a.ndim == 1 and b.ndim == 1:
-        a0, a1, a2 = a
-        b0, b1, b2 = b
-        return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-    a, b = np.broadcast_arrays(a, b)
-    out = np.empty(a.shape)
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
 
 
 def _signed_volume(v, f) -> float:

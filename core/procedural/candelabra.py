@@ -26,10 +26,10 @@ Cups, candles and arms of different rings differ in size, so no two rings are co
 from __future__ import annotations
 
 import numpy as np
-import trimesh
 
 from . import register
 from .base import ShapeBuilder
+from .meshkit import cross as _cross, join as _join, part as _part
 
 X, Y, Z = np.eye(3)
 LABELS = ("base", "stem", "arm", "candle", "drip_pan", "finial")
@@ -38,10 +38,6 @@ LABELS = ("base", "stem", "arm", "candle", "drip_pan", "finial")
 # --- fast closed meshes: pieces are (vertices, faces) pairs, outward wound ----------------------
 _TOPO: dict = {}
 
-
-def _cross(a, b):
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1], a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
 
 
 def _topo(s_n, m):
@@ -67,18 +63,6 @@ def _loft(rings, caps=None):
     return v, (f if vol >= 0 else f[:, ::-1])
 
 
-def _join(pieces):
-    vs, fs, off = [], [], 0
-    for v, f in pieces:
-        vs.append(v)
-        fs.append(f + off)
-        off += len(v)
-    return np.concatenate(vs), np.concatenate(fs)
-
-
-def _part(*pieces) -> trimesh.Trimesh:
-    v, f = _join(pieces)
-    return trimesh.Trimesh(vertices=v, faces=f, process=False)
 
 
 def _revolve(profile, n=16, at=(0.0, 0.0, 0.0)):

@@ -132,8 +132,8 @@ def armchair(rng) -> ShapeBuilder:
     seat = _seat(b, rng, width, depth, h, thick, cushion=True)
     fl, bl, top, foot, r0 = _legs(b, rng, seat, width, depth, h, thick, bool(rng.random() < 0.5), rng.uniform(0, 0.03))
     back_h = rng.uniform(0.45, 0.6)
-    back = _panel_back(b, rng, seat, width, depth, h, back_h, rng.uniform(0.03, 0.1), curved=False)
-    # arm: a support post on the seat's side and a rest bar from the back to the front
+    _panel_back(b, rng, seat, width, depth, h, back_h, rng.uniform(0.03, 0.1), curved=False)
+    # arm: a support post on the seat's side and a rest bar towards the front
     arm_h = rng.uniform(0.2, 0.28)
     zc = width / 2 - 0.03
     post_x = depth / 2 - rng.uniform(0.05, 0.1)
@@ -193,7 +193,7 @@ def swivel(rng) -> ShapeBuilder:
     hub_y = rng.uniform(0.08, 0.11)
     hub = b.add(P.place(P.frustum(hub_r, hub_r * 0.8, 0.05, 16), None, [0, hub_y - 0.025, 0]), "base")
     col_r = rng.uniform(0.022, 0.028)
-    column = b.add(P.frustum_between([0, hub_y, 0], [0, h - thick + 0.01, 0], col_r, col_r * 0.9, 12), "column",
+    b.add(P.frustum_between([0, hub_y, 0], [0, h - thick + 0.01, 0], col_r, col_r * 0.9, 12), "column",
                    touches=[hub, seat])
     reach = rng.uniform(0.26, 0.34)
     droop = rng.uniform(0.0, 0.03)

@@ -28,12 +28,12 @@ as lofts of cross-sections (closed, outward wound, cheap); a shape takes a few m
 from __future__ import annotations
 
 import numpy as np
-import trimesh
 from scipy.spatial import ConvexHull
 
 from . import primitives as P
 from . import register
 from .base import ShapeBuilder
+from .meshkit import cross as _cross, join as _join, part as _part
 
 X, Y, Z = np.eye(3)
 LABELS = ("track", "wheel", "chassis", "cab", "counterweight", "boom", "stick", "bucket", "arm", "blade")
@@ -43,13 +43,6 @@ LABELS = ("track", "wheel", "chassis", "cab", "counterweight", "boom", "stick", 
 # Pieces are (vertices, faces) pairs, outward wound; a part's mesh is made once from its pieces.
 _TOPO: dict = {}
 
-
-def _cross(a, b):
-    c = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    c[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    c[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    c[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return c
 
 
 def _topo(s_n, m, closed):
@@ -91,18 +84,6 @@ def _loft(rings, closed=False, caps=None):
     return v.reshape(-1, 3), f
 
 
-def _join(pieces):
-    vs, fs, off = [], [], 0
-    for v, f in pieces:
-        vs.append(v)
-        fs.append(f + off)
-        off += len(v)
-    return np.concatenate(vs), np.concatenate(fs)
-
-
-def _part(*pieces) -> trimesh.Trimesh:
-    v, f = _join(pieces)
-    return trimesh.Trimesh(vertices=v, faces=f, process=False)
 
 
 def _moved(piece, rotation=None, translation=(0.0, 0.0, 0.0)):

@@ -3,7 +3,6 @@ import pytest
 import torch
 
 from core.formats import read_grass_folder
-from core.hierarchy import NodeType
 from core.model.config import LossWeights, ModelConfig
 from core.model.grassae import CodeError, GrassAE
 from core.model.params import param_to_box, param_to_symmetry, symmetry_to_param

@@ -4,13 +4,11 @@ import sys
 
 import numpy as np
 import pytest
-import torch
 import trimesh
 
 from core.formats import load_dataset
 from core.model.config import TrainConfig
 from core.model.evaluate import eval_recon
-from core.model.grassae import GrassAE
 from core.model.infer import hierarchy_json, infer_hierarchy
 from core.model.train import Split, train
 from core.procedural import generate
