@@ -131,6 +131,14 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
         idx = _indices(args.indices, len(ds))
         rest = [i for i in range(len(ds)) if i not in set(idx)]
         split = Split(idx, rest if args.val_rest else [])
+    if args.extra_data:  # more training shapes, e.g. the default data set's chairs beside real chairs
+        extra = load_dataset(args.extra_data)
+        cats = set(args.extra_categories.split(",")) if args.extra_categories else None
+        add = [s for s in extra.shapes if cats is None or s.category in cats]
+        if split is None:
+            split = Split(list(range(len(ds))), [])
+        split = Split(split.train + list(range(len(ds), len(ds) + len(add))), split.validation)
+        ds.shapes = ds.shapes + add
     state = train(ds, cfg, args.out, resume=args.resume, split=split,
                   log=lambda m: print(m, file=sys.stderr), progress=not args.quiet)
     print(f"trained {state['epoch']} epochs; checkpoint {args.out}/last.pt", file=sys.stderr)
@@ -234,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, help="data set (native .npz, GRASS folder or trainingData .mat)")
     p.add_argument("--out", required=True, help="run folder (checkpoints, config.json, TensorBoard logs)")
     p.add_argument("--epochs", type=int, default=150)
-    p.add_argument("--batch-size", type=int, default=256)
+    p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--val-fraction", type=float, default=0.0, help="shapes held out for validation (best.pt)")
@@ -242,6 +250,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="hierarchies of each shape used per epoch, drawn anew every epoch (default 0: all)")
     p.add_argument("--indices", help="train on shapes A:B only")
     p.add_argument("--val-rest", action="store_true", help="with --indices: validate on the other shapes")
+    p.add_argument("--extra-data", help="another data set whose shapes are all added to training")
+    p.add_argument("--extra-categories", help="with --extra-data: only these categories (comma-separated)")
     p.add_argument("--threads", type=int, default=None)
     p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
     p.add_argument("--quiet", action="store_true")

@@ -17,14 +17,15 @@ class ModelConfig:
 @dataclass
 class LossWeights:
     """Defaults: boxes and symmetry parameters are in shape units (extent 1.4), so their squared
-    errors are small numbers; node types are a 3-way cross entropy of order 1, weighted lower so
-    that geometry is not drowned; KL is weighted low (β-VAE style) so that codes stay informative
+    errors are small numbers; node types are a 3-way cross entropy of order 1, weighted lower
+    (0.2) so that geometry is not drowned but the classifier still learns fast enough for free
+    decoding; KL is weighted low (β-VAE style) so that codes stay informative
     while the prior becomes usable for sampling. Subtree reconstructions count as much as the whole
     tree's, per node, which keeps local reconstructions good for hierarchy inference."""
 
     box: float = 1.0
     symmetry: float = 0.5
-    node_type: float = 0.05
+    node_type: float = 0.2
     kl: float = 0.002
     subtree: float = 1.0  # weight of the decodes that start from internal nodes' codes
 
@@ -34,7 +35,7 @@ class TrainConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     loss: LossWeights = field(default_factory=LossWeights)
     epochs: int = 150
-    batch_size: int = 256
+    batch_size: int = 64
     lr: float = 1e-3
     weight_decay: float = 1e-5
     lr_decay_every: int = 0  # 0: a third of the epochs
