@@ -124,7 +124,11 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(max(1, args.threads or torch.get_num_threads()))
     ds = load_dataset(args.data)
-    cfg = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, seed=args.seed, lr=args.lr,
+    from .model.config import LossWeights, ModelConfig
+
+    cfg = TrainConfig(model=ModelConfig(feature_size=args.feature_size, hidden_size=args.hidden_size),
+                      loss=LossWeights(kl=args.kl_weight, subtree=args.subtree_weight),
+                      epochs=args.epochs, batch_size=args.batch_size, seed=args.seed, lr=args.lr,
                       validation_fraction=args.val_fraction, hierarchies_per_shape=args.hierarchies_per_shape)
     split = None
     if args.indices:
@@ -244,6 +248,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--epochs", type=int, default=150)
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--feature-size", type=int, default=80, help="code size n (default 80, as in the paper)")
+    p.add_argument("--hidden-size", type=int, default=100, help="hidden layer size (default 100, as in the paper)")
+    p.add_argument("--kl-weight", type=float, default=0.002)
+    p.add_argument("--subtree-weight", type=float, default=1.0, help="weight of the decodes from internal nodes")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--val-fraction", type=float, default=0.0, help="shapes held out for validation (best.pt)")
     p.add_argument("--hierarchies-per-shape", type=int, default=0,

@@ -1,6 +1,7 @@
 """What the networks see of boxes and symmetries, and how decoded vectors become geometry.
 
-Box: the GRASS 12-D vector (center, full lengths, first axis, second axis).
+Box: the GRASS 12-D vector (center, full lengths, first axis, second axis), canonical: axes by
+decreasing length and signed (see :func:`box_to_param`).
 
 Symmetry (8-D, GRASS's layout with a canonical, generator-independent content):
 ``[type, d, q, 1/k]`` with type 1 reflection / −1 rotation / 0 translation and
@@ -69,7 +70,13 @@ def param_to_symmetry(p) -> Symmetry:
 
 
 def box_to_param(b: OrientedBox) -> np.ndarray:
-    return b.to_vector()
+    """The box's 12-D vector in canonical form: axes by decreasing length, each of the two
+    stored axes signed so that its largest component is positive. The same solid always gets
+    the same vector, whatever axis order and signs its source used."""
+    order = np.argsort(-b.lengths, kind="stable")
+    a0 = _canonical_sign(b.axes[order[0]])
+    a1 = _canonical_sign(b.axes[order[1]])
+    return np.concatenate([b.center, b.lengths[order], a0, a1])
 
 
 def param_to_box(v) -> OrientedBox:
