@@ -3,7 +3,8 @@
 * ``default_dataset.npz`` — the procedural default data set, made by
   ``grass dataset make --out assets/default_dataset.npz`` (defaults: 1,000 shapes, 20
   hierarchies each, seed 0); the command reproduces it exactly;
-* ``ae.pt`` — the pretrained autoencoder (see the README for the command that trains it).
+* ``ae.pt`` — the pretrained autoencoder, provisional (see the README for the command that
+  trains it).
 """
 from __future__ import annotations
 

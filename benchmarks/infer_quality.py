@@ -1,0 +1,51 @@
+"""Hierarchy inference quality: reconstruction error of the inferred hierarchy against the best
+of the shape's synthesised training hierarchies (the issue's bound: within 1.5×).
+
+Run by hand:  python benchmarks/infer_quality.py --model RUN/last.pt [--data assets/default_dataset.npz] [--shapes 100]
+Uses the shapes the run held out for validation when its config has a validation fraction,
+else every 10th shape.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from core.assets import DEFAULT_DATASET
+from core.formats import load_dataset
+from core.model.evaluate import layout_of
+from core.model.infer import infer_hierarchy
+from core.model.plan import collate, plan_tree
+from core.model.train import load_model, split_shapes
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--model", required=True)
+    ap.add_argument("--data", default=str(DEFAULT_DATASET))
+    ap.add_argument("--shapes", type=int, default=100)
+    args = ap.parse_args()
+    torch.set_num_threads(2)
+    model, cfg = load_model(args.model)
+    ds = load_dataset(args.data)
+    held = split_shapes(ds, cfg.validation_fraction, cfg.seed).validation if cfg.validation_fraction else \
+        list(range(0, len(ds), 10))
+    held = held[: args.shapes]
+    ratios, times = [], []
+    for i in held:
+        s = ds[i]
+        boxes, adj, syms = layout_of(s)
+        t = time.perf_counter()
+        inf = infer_hierarchy(model, boxes, adj, syms).hierarchy
+        times.append(time.perf_counter() - t)
+        errs = model.recon_errors(collate([plan_tree(h, subtrees=False) for h in [inf] + s.hierarchies]))
+        ratios.append(errs[0] / max(errs[1:].min(), 1e-12))
+    r = np.array(ratios)
+    print(f"{len(r)} held-out shapes: inferred / best synthesised error — median {np.median(r):.2f}, "
+          f"within 1.5x: {(r <= 1.5).mean():.1%}; inference {1e3 * np.median(times):.0f} ms median")
+
+
+if __name__ == "__main__":
+    main()
