@@ -77,6 +77,21 @@ class GrassAE(nn.Module):
         return self.f_mu(root_codes), self.f_logvar(root_codes).clamp(-12.0, 6.0)
 
     # --- teacher-forced decoding and the loss -----------------------------------------------------
+    def _decode_levels(self, b: Batch, icodes: torch.Tensor) -> torch.Tensor:
+        """Fill ``icodes`` (I, n) level by level from its start rows; returns the symmetry
+        parameters predicted at SYM instances, in the order of ``b.sym_inst_order``."""
+        params = []
+        for adj_par, lk, rk, sym_par, sk in b.dec_levels:
+            if len(adj_par):
+                out = self.adj_dec(icodes[adj_par])
+                icodes[lk] = out[:, : self.n]
+                icodes[rk] = out[:, self.n:]
+            if len(sym_par):
+                code, param = self.split_sym(self.sym_dec(icodes[sym_par]))
+                icodes[sk] = code
+                params.append(param)
+        return torch.cat(params) if params else torch.zeros(0, self.config.symmetry_size)
+
     def forward(self, b: Batch, weights: LossWeights) -> dict[str, torch.Tensor]:
         """The training losses of a batch (what DistributedDataParallel calls)."""
         return self.loss(b, weights)
@@ -89,23 +104,14 @@ class GrassAE(nn.Module):
         icodes[b.starts_root] = self.root_dec(z)
         if len(b.starts_sub):
             icodes[b.starts_sub] = codes[b.inst_node[b.starts_sub]]
-        sym_pred = []
-        for adj_par, lk, rk, sym_par, sk in b.dec_levels:
-            if len(adj_par):
-                out = self.adj_dec(icodes[adj_par])
-                icodes[lk] = out[:, : self.n]
-                icodes[rk] = out[:, self.n:]
-            if len(sym_par):
-                code, param = self.split_sym(self.sym_dec(icodes[sym_par]))
-                icodes[sk] = code
-                sym_pred.append(param)
+        sym_pred = self._decode_levels(b, icodes)
         w_inst = torch.from_numpy(np.where(b.inst_root, 1.0, weights.subtree).astype(np.float32))
         boxes_t = torch.from_numpy(b.boxes[b.inst_node[b.box_inst]])
         box_err = ((self.box_dec(icodes[b.box_inst]) - boxes_t) ** 2).sum(1)
         wb = w_inst[b.box_inst]
         out = {"box": (wb * box_err).sum() / wb.sum()}
-        if sym_pred:
-            sp = torch.cat(sym_pred)
+        if len(b.sym_inst_order):
+            sp = sym_pred
             st = torch.from_numpy(b.syms[b.inst_node[b.sym_inst_order]])
             ws = w_inst[b.sym_inst_order]
             out["symmetry"] = (ws * ((sp - st) ** 2).sum(1)).sum() / ws.sum()
@@ -130,16 +136,11 @@ class GrassAE(nn.Module):
         err = torch.zeros(b.n_trees, dtype=torch.float64)
         cnt = torch.zeros(b.n_trees, dtype=torch.float64)
         tree = torch.from_numpy(b.inst_tree)
-        for adj_par, lk, rk, sym_par, sk in b.dec_levels:
-            if len(adj_par):
-                out = self.adj_dec(icodes[adj_par])
-                icodes[lk] = out[:, : self.n]
-                icodes[rk] = out[:, self.n:]
-            if len(sym_par):
-                code, param = self.split_sym(self.sym_dec(icodes[sym_par]))
-                icodes[sk] = code
-                e = ((param - torch.from_numpy(b.syms[b.inst_node[sym_par]])) ** 2).sum(1).double()
-                err.index_add_(0, tree[sym_par], e)
+        params = self._decode_levels(b, icodes)
+        if len(b.sym_inst_order):
+            so = b.sym_inst_order
+            e = ((params - torch.from_numpy(b.syms[b.inst_node[so]])) ** 2).sum(1).double()
+            err.index_add_(0, tree[so], e)
         bi = b.box_inst
         e = ((self.box_dec(icodes[bi]) - torch.from_numpy(b.boxes[b.inst_node[bi]])) ** 2).sum(1).double()
         err.index_add_(0, tree[bi], e)

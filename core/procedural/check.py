@@ -1,7 +1,10 @@
 """Self-checks of a generated shape (used by generator tests and while writing generators)."""
 from __future__ import annotations
 
+import numpy as np
+
 from ..structure.surface import SampledParts
+from ..structure.synthesis import components
 from .base import GeneratedShape
 
 #: Parts the generator declares touching must intersect or touch (distance ≤ TOUCH);
@@ -18,7 +21,7 @@ def check_shape(shape: GeneratedShape) -> list[str]:
             problems.append(f"part {i} ({p.label}) is not watertight")
         if p.mesh.volume <= 0:
             problems.append(f"part {i} ({p.label}) has non-positive volume (inside out?)")
-    v = __import__("numpy").concatenate([p.mesh.vertices for p in shape.parts])
+    v = np.concatenate([p.mesh.vertices for p in shape.parts])
     ext = v.max(axis=0) - v.min(axis=0)
     if abs(ext.max() - 1.4) > 1e-6:
         problems.append(f"longest extent {ext.max():.3f} is not 1.4")
@@ -35,22 +38,6 @@ def check_shape(shape: GeneratedShape) -> list[str]:
     far = [(i, j) for (i, j) in declared if (i, j) not in set(sp.candidate_pairs(GAP))]
     for i, j in far:
         problems.append(f"parts {i} and {j} are declared touching but far apart")
-    # connectivity under adjacency ∪ symmetry
-    n = len(shape.parts)
-    parent = list(range(n))
-
-    def find(x):
-        while parent[x] != x:
-            parent[x] = parent[parent[x]]
-            x = parent[x]
-        return x
-
-    for i, j in declared:
-        parent[find(i)] = find(j)
-    for s in shape.symmetries:
-        for o in s.orbits:
-            for a in o[1:]:
-                parent[find(a)] = find(o[0])
-    if len({find(i) for i in range(n)}) != 1:
+    if len(components(len(shape.parts), declared, shape.symmetries)) != 1:
         problems.append("parts do not form one component under adjacency ∪ symmetry")
     return problems
