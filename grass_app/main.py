@@ -10,17 +10,11 @@ import sys
 import traceback
 from pathlib import Path
 
-import numpy as np
 from PySide6 import QtCore, QtWidgets
 
 from core.dataset import DataSet
 from core.errors import GrassError
-
-# A qualitative palette (tab10) for boxes, indexed by leaf.
-PALETTE = np.array([
-    [31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189],
-    [140, 86, 75], [227, 119, 194], [127, 127, 127], [188, 189, 34], [23, 190, 207],
-]) / 255.0
+from core.render import box_polydata, color
 
 
 class _Signals(QtCore.QObject):
@@ -150,13 +144,8 @@ class MainWindow(QtWidgets.QMainWindow):
             boxes = [(b, i) for i, b in enumerate(shape.part_boxes())]
         else:
             boxes = [(e.box, e.leaf) for e in shape.hierarchy.expand()]
-        import pyvista as pv
-
         for box, leaf in boxes:
-            v, f = box.mesh()
-            faces = np.hstack([np.full((len(f), 1), 3), f]).ravel()
-            mesh = pv.PolyData(v, faces)
-            self.plotter.add_mesh(mesh, color=PALETTE[leaf % len(PALETTE)], opacity=0.85,
+            self.plotter.add_mesh(box_polydata(box), color=color(leaf), opacity=0.85,
                                   show_edges=True, edge_color="black", reset_camera=False)
         self.plotter.view_vector((1.0, 0.8, 1.6), viewup=(0.0, 1.0, 0.0))  # 3/4 view, +y up
         self.plotter.reset_camera()
