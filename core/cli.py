@@ -131,6 +131,10 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
                       epochs=args.epochs, batch_size=args.batch_size, seed=args.seed, lr=args.lr,
                       validation_fraction=args.val_fraction, hierarchies_per_shape=args.hierarchies_per_shape)
     split = None
+    if args.val_group > 1 and not args.indices:
+        from .model.train import split_shapes
+
+        split = split_shapes(ds, args.val_fraction, args.seed, group=args.val_group)
     if args.indices:
         idx = _indices(args.indices, len(ds))
         rest = [i for i in range(len(ds)) if i not in set(idx)]
@@ -256,6 +260,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--val-fraction", type=float, default=0.0, help="shapes held out for validation (best.pt)")
     p.add_argument("--hierarchies-per-shape", type=int, default=0,
                    help="hierarchies of each shape used per epoch, drawn anew every epoch (default 0: all)")
+    p.add_argument("--val-group", type=int, default=1,
+                   help="hold out runs of this many consecutive shapes together (20 for the GRASS release's variants)")
     p.add_argument("--indices", help="train on shapes A:B only")
     p.add_argument("--val-rest", action="store_true", help="with --indices: validate on the other shapes")
     p.add_argument("--extra-data", help="another data set whose shapes are all added to training")
