@@ -1,5 +1,4 @@
 """Bike and airplane generators: checks, labels, built-in symmetries, determinism, part counts."""
-import time
 
 import numpy as np
 import pytest
@@ -176,13 +175,9 @@ def test_deterministic(cat):
 
 
 @pytest.mark.parametrize("cat,lo,hi", [("bike", 8.0, 12.0), ("airplane", 5.5, 9.0)])
-def test_mean_part_count_and_speed(cat, lo, hi):
-    n = 40
-    t0 = time.perf_counter()
-    counts = [len(generate(cat, i, 1).parts) for i in range(n)]
-    per_shape = (time.perf_counter() - t0) / n
+def test_mean_part_count(cat, lo, hi):
+    counts = [len(generate(cat, i, 1).parts) for i in range(40)]  # speed: benchmarks/dataset_make.py
     assert lo <= np.mean(counts) <= hi
-    assert per_shape < 0.05  # about 5 ms here; generous for a loaded machine
 
 
 @pytest.mark.parametrize("cat", ["bike", "airplane"])
