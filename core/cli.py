@@ -129,6 +129,7 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
     cfg = TrainConfig(model=ModelConfig(feature_size=args.feature_size, hidden_size=args.hidden_size),
                       loss=LossWeights(kl=args.kl_weight, subtree=args.subtree_weight),
                       epochs=args.epochs, batch_size=args.batch_size, seed=args.seed, lr=args.lr,
+                      weight_decay=args.weight_decay,
                       validation_fraction=args.val_fraction, hierarchies_per_shape=args.hierarchies_per_shape)
     split = None
     if args.val_group > 1 and not args.indices:
@@ -255,6 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--feature-size", type=int, default=80, help="code size n (default 80, as in the paper)")
     p.add_argument("--hidden-size", type=int, default=100, help="hidden layer size (default 100, as in the paper)")
     p.add_argument("--kl-weight", type=float, default=0.002)
+    p.add_argument("--weight-decay", type=float, default=1e-5)
     p.add_argument("--subtree-weight", type=float, default=1.0, help="weight of the decodes from internal nodes")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--val-fraction", type=float, default=0.0, help="shapes held out for validation (best.pt)")
