@@ -6,6 +6,8 @@ import pytest
 from core.procedural import SUBCLASSES, generate
 from core.procedural.check import check_shape
 
+from .helpers import indices_of, shape_of
+
 BIKE_LABELS = {"wheel", "spoke", "frame", "fork", "seat", "handlebar", "pedal", "crank", "engine", "tank",
                "fender", "exhaust", "basket"}
 AIRPLANE_LABELS = {"fuselage", "wing", "engine", "fin", "tailplane", "propeller", "cockpit"}
@@ -18,14 +20,10 @@ Z = np.array([0.0, 0.0, 1.0])
 
 
 def _shape(cat, sub, i, seed=7):
-    index = SUBCLASSES[cat].index(sub) + len(SUBCLASSES[cat]) * i
-    s = generate(cat, index, seed)
-    assert s.subclass == sub
-    return s
+    return shape_of(cat, sub, i, seed)
 
 
-def _idx(s, label):
-    return [i for i, lab in enumerate(s.labels) if lab == label]
+_idx = indices_of
 
 
 def _groups(s, kind):

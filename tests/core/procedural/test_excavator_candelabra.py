@@ -5,6 +5,8 @@ import pytest
 from core.procedural import SUBCLASSES, generate
 from core.procedural.check import check_shape
 
+from .helpers import indices_of, shape_of
+
 EXCAVATOR_LABELS = {"track", "wheel", "chassis", "cab", "counterweight", "boom", "stick", "bucket", "arm", "blade"}
 CANDELABRA_LABELS = {"base", "stem", "arm", "candle", "drip_pan", "finial"}  # a candle part holds its cup
 LABELS = {"excavator": EXCAVATOR_LABELS, "candelabra": CANDELABRA_LABELS}
@@ -15,14 +17,10 @@ CASES = [(cat, sub, i) for cat in ("excavator", "candelabra") for sub in SUBCLAS
 
 
 def _shape(cat, sub, i, seed=3):
-    index = SUBCLASSES[cat].index(sub) + len(SUBCLASSES[cat]) * i
-    s = generate(cat, index, seed)
-    assert s.subclass == sub
-    return s
+    return shape_of(cat, sub, i, seed)
 
 
-def _idx(s, label):
-    return [i for i, lab in enumerate(s.labels) if lab == label]
+_idx = indices_of
 
 
 def _orbits(s, kind):
