@@ -127,10 +127,11 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
     from .model.config import LossWeights, ModelConfig
 
     cfg = TrainConfig(model=ModelConfig(feature_size=args.feature_size, hidden_size=args.hidden_size),
-                      loss=LossWeights(kl=args.kl_weight, subtree=args.subtree_weight),
+                      loss=LossWeights(kl=args.kl_weight, subtree=args.subtree_weight, box_frame=args.box_frame),
                       epochs=args.epochs, batch_size=args.batch_size, seed=args.seed, lr=args.lr,
                       weight_decay=args.weight_decay,
-                      validation_fraction=args.val_fraction, hierarchies_per_shape=args.hierarchies_per_shape)
+                      validation_fraction=args.val_fraction, hierarchies_per_shape=args.hierarchies_per_shape,
+                      augment_scale=args.augment_scale, augment_shift=args.augment_shift)
     split = None
     if args.val_group > 1 and not args.indices:
         from .model.train import split_shapes
@@ -140,6 +141,17 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
         idx = _indices(args.indices, len(ds))
         rest = [i for i in range(len(ds)) if i not in set(idx)]
         split = Split(idx, rest if args.val_rest else [])
+        if args.val_fraction > 0 and not args.val_rest:  # validate on whole groups of the selection
+            from .model.train import split_shapes
+
+            sub = split_shapes(_Sized(len(idx)), args.val_fraction, args.seed, group=args.val_group)
+            split = Split([idx[i] for i in sub.train], [idx[i] for i in sub.validation])
+    if args.val_indices:
+        val = _indices(args.val_indices, len(ds))
+        if split is None:
+            split = Split([i for i in range(len(ds)) if i not in set(val)], val)
+        else:
+            split = Split([i for i in split.train if i not in set(val)], val)
     if args.extra_data:  # more training shapes, e.g. the default data set's chairs beside real chairs
         extra = load_dataset(args.extra_data)
         cats = set(args.extra_categories.split(",")) if args.extra_categories else None
@@ -149,9 +161,17 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
         split = Split(split.train + list(range(len(ds), len(ds) + len(add))), split.validation)
         ds.shapes = ds.shapes + add
     state = train(ds, cfg, args.out, resume=args.resume, split=split,
-                  log=lambda m: print(m, file=sys.stderr), progress=not args.quiet)
+                  log=lambda m: print(m, file=sys.stderr), progress=not args.quiet, init=args.init)
     print(f"trained {state['epoch']} epochs; checkpoint {args.out}/last.pt", file=sys.stderr)
     return 0
+
+
+class _Sized:
+    def __init__(self, n: int):
+        self.n = n
+
+    def __len__(self) -> int:
+        return self.n
 
 
 def _indices(text: str, n: int) -> list[int]:
@@ -266,6 +286,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="hold out runs of this many consecutive shapes together (20 for the GRASS release's variants)")
     p.add_argument("--indices", help="train on shapes A:B only")
     p.add_argument("--val-rest", action="store_true", help="with --indices: validate on the other shapes")
+    p.add_argument("--val-indices", help="validate (best.pt) on shapes A:B, left out of training")
+    p.add_argument("--augment-scale", type=float, default=0.0,
+                   help="per tree and axis, scale each training tree by 1 ± this (default 0: off)")
+    p.add_argument("--augment-shift", type=float, default=0.0,
+                   help="per tree and axis, shift each training tree by ± this (default 0: off)")
+    p.add_argument("--box-frame", type=float, default=0.0,
+                   help="0…1: weight of the axis-order/sign-free box error (default 0: plain 12-D error)")
+    p.add_argument("--init", help="start from this checkpoint's model weights (fine-tuning; not a resume)")
     p.add_argument("--extra-data", help="another data set whose shapes are all added to training")
     p.add_argument("--extra-categories", help="with --extra-data: only these categories (comma-separated)")
     p.add_argument("--threads", type=int, default=None)

@@ -28,6 +28,9 @@ class LossWeights:
     node_type: float = 0.2
     kl: float = 0.002
     subtree: float = 1.0  # weight of the decodes that start from internal nodes' codes
+    # box error in a frame-free form: center plus the box's shape matrix Σ l_i a_i a_iᵀ, which
+    # does not change when axes are permuted or flipped (0 = the plain 12-D squared error)
+    box_frame: float = 0.0
 
 
 @dataclass
@@ -43,6 +46,8 @@ class TrainConfig:
     seed: int = 0
     validation_fraction: float = 0.0
     hierarchies_per_shape: int = 0  # 0: all of each shape's hierarchies every epoch; else sample this many
+    augment_scale: float = 0.0  # per tree and axis, scale by 1 ± this (see augment.py)
+    augment_shift: float = 0.0  # per tree and axis, shift by ± this
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2)

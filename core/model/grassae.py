@@ -25,6 +25,34 @@ from .params import param_to_box, param_to_symmetry
 from .plan import ADJ, BOX, SYM, Batch
 
 
+def _shape_matrix(v: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(Σ |l_i| e_i e_iᵀ (K, 3, 3), frame penalty (K,)) of 12-D box rows: e_0, e_1 the
+    Gram–Schmidt frame of the two stored axes, e_2 their cross product. The matrix is the same for
+    every axis order and sign; the penalty keeps the raw axes near unit length and orthogonal."""
+    a0, a1 = v[:, 6:9], v[:, 9:12]
+    e0 = F.normalize(a0, dim=1, eps=1e-6)
+    e1 = F.normalize(a1 - (a1 * e0).sum(1, keepdim=True) * e0, dim=1, eps=1e-6)
+    e2 = torch.cross(e0, e1, dim=1)
+    frame = torch.stack([e0, e1, e2], dim=1)  # (K, 3, 3), rows are axes
+    m = torch.einsum("ki,kia,kib->kab", v[:, 3:6].abs(), frame, frame)
+    pen = (a0.norm(dim=1) - 1) ** 2 + (a1.norm(dim=1) - 1) ** 2 + (a0 * a1).sum(1) ** 2
+    return m, pen
+
+
+def box_error(pred: torch.Tensor, target: torch.Tensor, frame_weight: float = 0.0) -> torch.Tensor:
+    """Per box (K,): the squared error of the 12-D vectors, mixed (``frame_weight`` in [0, 1])
+    with a frame-free error: squared center error plus the squared Frobenius distance of the shape
+    matrices (for axis-aligned boxes with the same axes, the squared length error), which does not
+    penalise the sign and order ambiguity of near-equal box axes."""
+    plain = ((pred - target) ** 2).sum(1)
+    if frame_weight <= 0:
+        return plain
+    mp, pen = _shape_matrix(pred)
+    mt, _ = _shape_matrix(target)
+    free = ((pred[:, :3] - target[:, :3]) ** 2).sum(1) + ((mp - mt) ** 2).sum((1, 2)) + 0.1 * pen
+    return (1 - frame_weight) * plain + frame_weight * free
+
+
 class CodeError(GrassError, ValueError):
     """A code cannot be decoded (non-finite values or wrong size)."""
 
@@ -107,7 +135,7 @@ class GrassAE(nn.Module):
         sym_pred = self._decode_levels(b, icodes)
         w_inst = torch.from_numpy(np.where(b.inst_root, 1.0, weights.subtree).astype(np.float32))
         boxes_t = torch.from_numpy(b.boxes[b.inst_node[b.box_inst]])
-        box_err = ((self.box_dec(icodes[b.box_inst]) - boxes_t) ** 2).sum(1)
+        box_err = box_error(self.box_dec(icodes[b.box_inst]), boxes_t, weights.box_frame)
         wb = w_inst[b.box_inst]
         out = {"box": (wb * box_err).sum() / wb.sum()}
         if len(b.sym_inst_order):

@@ -22,6 +22,7 @@ import torch
 from ..atomic import atomic_path, atomic_write_text
 from ..dataset import DataSet
 from ..errors import GrassError
+from .augment import augment_batch
 from .config import TrainConfig
 from .grassae import GrassAE
 from .plan import TreePlan, collate, plan_tree
@@ -107,9 +108,10 @@ def _dist() -> tuple[int, int]:
 
 def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = False,
           split: Split | None = None, log: Callable[[str], None] | None = None,
-          progress: bool = True) -> dict:
+          progress: bool = True, init: str | Path | None = None) -> dict:
     """Train; returns the final checkpoint state. ``split`` defaults to a validation fraction of
-    ``cfg.validation_fraction`` by shape."""
+    ``cfg.validation_fraction`` by shape. ``init``: a checkpoint whose model weights (only) start
+    a fresh run — pre-training on one data set, fine-tuning on another; ignored when resuming."""
     out = Path(out_dir)
     rank, world = _dist()
     torch.manual_seed(cfg.seed)
@@ -121,6 +123,11 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
     step = cfg.lr_decay_every or max(cfg.epochs // 3, 1)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=step, gamma=cfg.lr_decay)
     start, history, best = 0, [], None
+    if init is not None and not (resume and (out / "last.pt").is_file()):
+        init_model, init_cfg = load_model(init)
+        if init_cfg.model != cfg.model:
+            raise CheckpointError(f"{init}: made with another model config ({init_cfg.model})")
+        model.load_state_dict(init_model.state_dict())
     if resume and (out / "last.pt").is_file():
         state = load_checkpoint(out / "last.pt")
         saved = TrainConfig.from_dict(json.loads(state["config"]))
@@ -146,10 +153,12 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
             order = _one_per_shape(order, train_plans, cfg.hierarchies_per_shape, cfg.seed, epoch)
         batches = [order[k:k + cfg.batch_size] for k in range(0, len(order), cfg.batch_size)]
         batches = batches[rank::world]
+        aug_rng = np.random.default_rng([cfg.seed, epoch, 2, rank])
         sums: dict[str, float] = {}
         bar = _bar(len(batches), f"epoch {epoch + 1}/{cfg.epochs}", progress and rank == 0)
         for idx in batches:
             b = collate([train_plans[i][1] for i in idx])
+            b = augment_batch(b, aug_rng, cfg.augment_scale, cfg.augment_shift)
             losses = net(b, cfg.loss)
             opt.zero_grad(set_to_none=True)
             losses["total"].backward()

@@ -1,0 +1,99 @@
+"""Training-time augmentation: a random whole-shape affine map per tree of a :class:`Batch`.
+
+Each tree gets x ↦ S·x + t with S = diag(s), s drawn per axis from 1 ± ``scale`` and t per axis
+from ± ``shift``. The map is applied consistently to every leaf box and every symmetry parameter
+of the tree, and the results are put back into the canonical forms of :mod:`.params`:
+
+* box: center ↦ S·c + t; each axis a_i ↦ S·a_i (its length scales by |S·a_i|), the frame is
+  re-orthonormalised, sorted by decreasing length and sign-canonicalised (exact for boxes aligned
+  with the coordinate axes, the usual case; a good approximation otherwise);
+* reflection: the plane {d·x = c} maps to {(d/s)·y = c + (d/s)·t}, normalised;
+* rotation: axis direction S·d normalised, axis point S·q + t moved to the point nearest the
+  origin; a tree with a rotation group gets an isotropic scale so that the group stays exact;
+* translation: step and whole offset both scale by S.
+
+Only the batch's arrays change; the index plan (the topology) is shared.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from .plan import BOX, SYM, Batch
+
+
+def _canon(d: np.ndarray) -> np.ndarray:
+    """Rows signed so that each row's largest-magnitude component is positive."""
+    k = np.argmax(np.abs(d), axis=1)
+    s = np.sign(d[np.arange(len(d)), k])
+    s[s == 0] = 1.0
+    return d * s[:, None]
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
+
+
+def transform_boxes(p: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Canonical 12-D box rows p (K, 12) under x ↦ s·x + t (s, t: (K, 3))."""
+    c, lengths = p[:, 0:3], p[:, 3:6]
+    a0, a1 = _unit(p[:, 6:9]), _unit(p[:, 9:12])
+    axes = np.stack([a0, a1, np.cross(a0, a1)], axis=1) * s[:, None, :]  # (K, 3 axes, 3)
+    f = np.linalg.norm(axes, axis=2)
+    new_len = lengths * f
+    order = np.argsort(-new_len, axis=1, kind="stable")
+    rows = np.arange(len(p))[:, None]
+    axes = axes[rows, order]
+    new_len = new_len[rows, order]
+    e0 = _unit(axes[:, 0])
+    e1 = _unit(axes[:, 1] - np.sum(axes[:, 1] * e0, axis=1, keepdims=True) * e0)
+    return np.concatenate([c * s + t, new_len, _canon(e0), _canon(e1)], axis=1).astype(p.dtype)
+
+
+def transform_syms(p: np.ndarray, s: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Symmetry rows p (K, 8) (see :mod:`.params`) under x ↦ s·x + t."""
+    out = p.copy()
+    kind = p[:, 0]
+    d, q = p[:, 1:4], p[:, 4:7]
+    refl, rot, tr = kind > 0.5, kind < -0.5, np.abs(kind) <= 0.5
+    if refl.any():
+        dd, ss, tt = _unit(d[refl]), s[refl], t[refl]
+        off = np.sum(q[refl] * dd, axis=1)
+        n = dd / ss
+        norm = np.linalg.norm(n, axis=1)
+        c2 = (off + np.sum(n * tt, axis=1)) / norm
+        d2 = _canon(n / norm[:, None])
+        c2 = c2 * np.sign(np.sum(d2 * n, axis=1))  # the sign flip of canonicalisation moves to c
+        out[refl, 1:4], out[refl, 4:7] = d2, c2[:, None] * d2
+    if rot.any():
+        d2 = _canon(_unit(d[rot] * s[rot]))
+        pt = q[rot] * s[rot] + t[rot]
+        out[rot, 1:4] = d2
+        out[rot, 4:7] = pt - np.sum(pt * d2, axis=1, keepdims=True) * d2
+    if tr.any():
+        out[tr, 1:4], out[tr, 4:7] = d[tr] * s[tr], q[tr] * s[tr]
+    return out.astype(p.dtype)
+
+
+def node_trees(b: Batch) -> np.ndarray:
+    """The tree of each node of a batch (nodes are stored tree after tree, each ending at its root)."""
+    return np.searchsorted(b.roots, np.arange(len(b.types)))
+
+
+def augment_batch(b: Batch, rng: np.random.Generator, scale: float, shift: float) -> Batch:
+    """A copy of the batch with every tree moved by its own random x ↦ S·x + t."""
+    if scale <= 0 and shift <= 0:
+        return b
+    s = rng.uniform(1.0 - scale, 1.0 + scale, size=(b.n_trees, 3))
+    t = rng.uniform(-shift, shift, size=(b.n_trees, 3))
+    tree = node_trees(b)
+    is_sym = b.types == SYM
+    has_rot = np.zeros(b.n_trees, bool)
+    has_rot[tree[is_sym & (b.syms[:, 0] < -0.5)]] = True
+    s[has_rot] = s[has_rot].mean(axis=1, keepdims=True)
+    boxes, syms = b.boxes.copy(), b.syms.copy()
+    leaf = b.types == BOX
+    boxes[leaf] = transform_boxes(b.boxes[leaf].astype(np.float64), s[tree[leaf]], t[tree[leaf]])
+    syms[is_sym] = transform_syms(b.syms[is_sym].astype(np.float64), s[tree[is_sym]], t[tree[is_sym]])
+    return replace(b, boxes=boxes.astype(np.float32), syms=syms.astype(np.float32))

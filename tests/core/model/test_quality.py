@@ -1,0 +1,116 @@
+"""Augmentation, the frame-free box error, fine-tuning from a checkpoint, inference scoring."""
+import numpy as np
+import pytest
+import torch
+from scipy.optimize import linear_sum_assignment
+
+from core.formats import read_grass_folder
+from core.hierarchy import AdjNode, BoxNode, Hierarchy, SymNode
+from core.model.augment import augment_batch, node_trees
+from core.model.config import LossWeights, ModelConfig, TrainConfig
+from core.model.grassae import GrassAE, box_error
+from core.model.params import box_to_param, param_to_box, param_to_symmetry
+from core.model.plan import ADJ, BOX, SYM, collate, plan_tree
+from core.model.train import CheckpointError, Split, load_model, train
+from core.box import OrientedBox
+
+
+@pytest.fixture(scope="module")
+def trees(grass_chairs):
+    return read_grass_folder(grass_chairs)[::5]
+
+
+def _rebuild(b):
+    """The hierarchies a batch's arrays describe (post-order, children before parents)."""
+    left = np.full(len(b.types), -1)
+    right = np.full(len(b.types), -1)
+    for adj, lft, rgt, sym, child in b.enc_levels:
+        left[adj], right[adj], left[sym] = lft, rgt, child
+    made = {}
+    for i, t in enumerate(b.types):
+        if t == BOX:
+            made[i] = BoxNode(param_to_box(b.boxes[i]))
+        elif t == ADJ:
+            made[i] = AdjNode(made[left[i]], made[right[i]])
+        else:
+            made[i] = SymNode(made[left[i]], param_to_symmetry(b.syms[i]))
+    return [Hierarchy(made[r]) for r in b.roots]
+
+
+def test_augmentation_moves_each_whole_tree_by_its_own_map(trees):
+    b = collate([plan_tree(h, subtrees=False) for h in trees])
+    assert augment_batch(b, np.random.default_rng(0), 0.0, 0.0) is b
+    a = augment_batch(b, np.random.default_rng(0), 0.2, 0.05)
+    rng = np.random.default_rng(0)  # the same draws as augment_batch makes
+    s = rng.uniform(0.8, 1.2, size=(b.n_trees, 3))
+    t = rng.uniform(-0.05, 0.05, size=(b.n_trees, 3))
+    tree = node_trees(b)
+    rot = np.zeros(b.n_trees, bool)
+    rot[tree[(b.types == SYM) & (b.syms[:, 0] < -0.5)]] = True
+    s[rot] = s[rot].mean(axis=1, keepdims=True)
+    assert np.array_equal(a.types, b.types) and not np.allclose(a.boxes, b.boxes)
+    worst, rel = [], []
+    for k, (h0, h1) in enumerate(zip(_rebuild(b), _rebuild(a))):
+        e0, e1 = h0.expanded_boxes(), h1.expanded_boxes()
+        assert len(e0) == len(e1)  # symmetry groups still expand to the same parts
+        want = np.array([x.center for x in e0]) * s[k] + t[k]
+        got = np.array([x.center for x in e1])
+        d = np.linalg.norm(want[:, None] - got[None], axis=2)
+        r, c = linear_sum_assignment(d)
+        worst.append(d[r, c].max())
+        vol0 = sorted(np.prod(x.lengths) * np.prod(s[k]) for x in e0)
+        vol1 = sorted(np.prod(x.lengths) for x in e1)
+        rel.append(np.max(np.abs(np.array(vol1) - vol0) / np.maximum(vol0, 1e-9)))
+    assert np.median(worst) < 1e-3 and max(worst) < 0.02
+    # volumes scale by det S (exactly for axis-aligned boxes, nearly for tilted ones)
+    assert np.median(rel) < 0.01 and max(rel) < 0.2
+    # the augmented boxes are canonical: re-canonicalising them changes nothing
+    leaf = np.nonzero(a.types == BOX)[0]
+    again = np.array([box_to_param(param_to_box(a.boxes[i])) for i in leaf])
+    assert np.allclose(again, a.boxes[leaf], atol=1e-4)
+
+
+def test_frame_free_box_error_ignores_axis_order_and_sign():
+    box = OrientedBox(np.array([0.1, 0.2, 0.3]), np.array([0.5, 0.49, 0.1]),
+                      np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]]))
+    p = torch.tensor(box_to_param(box), dtype=torch.float32)[None]
+    swapped = p.clone()
+    swapped[0, 3:6] = torch.tensor([0.49, 0.5, 0.1])
+    swapped[0, 6:9], swapped[0, 9:12] = p[0, 9:12].clone(), -p[0, 6:9]
+    assert float(box_error(swapped, p)) > 1.0  # the plain 12-D error punishes the ambiguity
+    assert float(box_error(swapped, p, 1.0)) < 1e-4  # the frame-free one does not
+    moved = p.clone()
+    moved[0, 0] += 0.1
+    longer = p.clone()
+    longer[0, 3] += 0.1
+    assert float(box_error(moved, p, 1.0)) == pytest.approx(0.01, rel=1e-3)
+    assert float(box_error(longer, p, 1.0)) == pytest.approx(0.01, rel=1e-3)
+
+
+def _small(epochs, **kw):
+    return TrainConfig(model=ModelConfig(feature_size=32, hidden_size=48), epochs=epochs, batch_size=16,
+                       seed=1, **kw)
+
+
+def test_augmented_frame_free_training_learns(grass_chairs, tmp_path):
+    from core.formats import load_dataset
+
+    ds = load_dataset(grass_chairs)
+    ds.shapes = ds.shapes[:40]
+    cfg = _small(12, lr=3e-3, augment_scale=0.2, augment_shift=0.03, loss=LossWeights(box_frame=0.5))
+    state = train(ds, cfg, tmp_path / "aug", split=Split(list(range(40)), []), progress=False)
+    h = state["history"]
+    assert h[-1]["train_box"] < 0.6 * h[0]["train_box"]
+    model, saved = load_model(tmp_path / "aug" / "last.pt")
+    assert saved.augment_scale == 0.2 and saved.loss.box_frame == 0.5
+
+    # fine-tuning: --init loads the weights only (a fresh optimizer and history)
+    still = _small(1, lr=0.0)
+    tuned = train(ds, still, tmp_path / "tuned", split=Split(list(range(10)), []), progress=False,
+                  init=tmp_path / "aug" / "last.pt")
+    assert tuned["epoch"] == 1 and len(tuned["history"]) == 1
+    for k, v in model.state_dict().items():
+        assert torch.equal(v, tuned["model"][k]), k
+    other = TrainConfig(model=ModelConfig(feature_size=16, hidden_size=48), epochs=1)
+    with pytest.raises(CheckpointError, match="another model config"):
+        train(ds, other, tmp_path / "bad", split=Split([0], []), progress=False, init=tmp_path / "aug" / "last.pt")
