@@ -316,6 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--indices", help="shapes A:B")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_eval_recon)
+    from .evaluation.cli import add_eval_commands
+
+    add_eval_commands(esub, _model_path)  # rules, consistency, retrieval, partial, generation
     return parser
 
 

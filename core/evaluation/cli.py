@@ -1,0 +1,307 @@
+"""``grass eval rules|consistency|retrieval|partial|generation`` (hooked into :mod:`core.cli`).
+
+Every command takes ``--model CKPT`` and ``--data PATH`` (defaults: the pretrained model and the
+default data set), ``--json`` (one JSON object on stdout) and ``--plots DIR`` (PNG figures);
+``--per-category N`` / ``--indices A:B`` evaluate a subset (quick runs, tests). Heavy imports
+happen inside the commands, so building the parser stays cheap.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ..errors import GrassError
+
+
+def _common(p: argparse.ArgumentParser, data: bool = True) -> None:
+    p.add_argument("--model", help="checkpoint (default: the pretrained one in assets/)")
+    p.add_argument("--data", help="data set (default: assets/default_dataset.npz)"
+                   + ("" if data else "; unused — the arrangements are built in"))
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plots", metavar="DIR", help="write PNG figures to DIR")
+    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    if data:
+        p.add_argument("--per-category", type=int, help="only the first N shapes of each category")
+        p.add_argument("--categories", help="only these categories (comma-separated)")
+        p.add_argument("--indices", help="only shapes A:B")
+        p.add_argument("--cache", metavar="DIR", help="cache inferred hierarchies and codes in DIR "
+                                                      "(keyed by model and data set content)")
+
+
+def add_eval_commands(esub, model_path) -> None:
+    """Add the five sub-commands to ``grass eval``'s sub-parsers; ``model_path(arg)`` resolves
+    ``--model`` (the CLI's own helper: default checkpoint, GrassError when missing)."""
+    p = esub.add_parser("rules", help="the seven grouping rules of Wang et al. (M1 … A2) on box arrangements")
+    _common(p, data=False)
+    p.set_defaults(func=lambda a: _cmd_rules(a, model_path))
+
+    p = esub.add_parser("consistency", help="consistency C of inferred hierarchies on training and held-out shapes")
+    _common(p)
+    p.add_argument("--test-data", help="held-out shapes (default: the checkpoint's validation split, else "
+                                       "fresh procedural shapes of a new seed)")
+    p.add_argument("--test-per-category", type=int, default=40,
+                   help="fresh held-out shapes per category (default 40)")
+    p.add_argument("--test-seed", type=int, help="seed of the fresh held-out shapes (default: data seed + 1000)")
+    p.set_defaults(func=lambda a: _cmd_consistency(a, model_path))
+
+    p = esub.add_parser("retrieval", help="fine-grained classification and retrieval, with two baselines")
+    _common(p)
+    p.set_defaults(func=lambda a: _cmd_retrieval(a, model_path))
+
+    p = esub.add_parser("partial", help="partial structure matching: precision@1/5/10 of subtree retrieval")
+    _common(p)
+    p.add_argument("--include-leaves", action="store_true", help="single parts are queries and candidates too")
+    p.set_defaults(func=lambda a: _cmd_partial(a, model_path))
+
+    p = esub.add_parser("generation", help="samples of the prior vs the training shapes: coverage, MMD, 1-NNA, "
+                                           "connected fraction")
+    _common(p)
+    p.add_argument("--samples", type=int, default=200, help="structures to sample (default 200)")
+    p.add_argument("--references", type=int, default=200,
+                   help="training shapes to compare with, drawn at random (default 200)")
+    p.add_argument("--points", type=int, default=None, help="points per structure for the box Chamfer (default 256)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=lambda a: _cmd_generation(a, model_path))
+
+
+# --- shared -----------------------------------------------------------------------------------
+def _setup(args, model_path):
+    import torch
+
+    from ..model.train import load_model
+
+    torch.set_num_threads(max(1, args.threads))
+    path = model_path(args.model)
+    model, cfg = load_model(path)
+    return path, model, cfg
+
+
+def _data_path(args) -> Path:
+    from ..assets import default_dataset_path
+
+    if args.data:
+        p = Path(args.data)
+        if not p.exists():
+            raise GrassError(f"data set {p} not found")
+        return p
+    return default_dataset_path()
+
+
+def _selection(args, ds):
+    from .descriptors import select_indices
+
+    idx = None
+    if getattr(args, "indices", None):
+        from ..cli import _indices
+
+        idx = _indices(args.indices, len(ds))
+    cats = [c.strip() for c in args.categories.split(",")] if getattr(args, "categories", None) else None
+    return select_indices(ds, getattr(args, "per_category", None), cats, idx)
+
+
+def _load(args, model_path):
+    from ..formats import load_dataset
+
+    mpath, model, cfg = _setup(args, model_path)
+    dpath = _data_path(args)
+    ds = load_dataset(dpath)
+    return mpath, model, cfg, dpath, ds
+
+
+def _codes(args, mpath, model, dpath, ds, indices):
+    from .descriptors import shape_codes
+
+    full = indices == list(range(len(ds)))
+    return shape_codes(mpath, dpath, None if full else indices, cache_dir=args.cache, model=model, ds=ds)
+
+
+def _emit(args, res: dict, text: str) -> None:
+    if args.json:
+        json.dump(res, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        print(text)
+
+
+def _plot(args, name: str, make_fig) -> None:
+    if not args.plots:
+        return
+    from .retrieval import save_figure
+
+    path = Path(args.plots) / name
+    save_figure(make_fig(), path)
+    print(f"wrote {path}", file=sys.stderr)
+
+
+# --- commands -------------------------------------------------------------------------------
+def _cmd_rules(args, model_path) -> int:
+    from .rules import rule_cases, rules_figure, run_rules
+
+    _, model, _ = _setup(args, model_path)
+    cases = rule_cases()
+    res = run_rules(model, cases)
+    lines = [f"rules passed: {res['passed']} / {res['total']}"]
+    for r, v in res["per_rule"].items():
+        lines.append(f"{r:<4}{'pass' if v['passed'] else 'FAIL':<6}{v['variants_passed']}/{v['variants']} variants"
+                     f"  — {v['rule']}")
+        for c in v["cases"]:
+            lines.append(f"      {'ok ' if c['passed'] else 'no '} {c['variant']:<22} {c['tree']}")
+    _emit(args, res, "\n".join(lines))
+    _plot(args, "rules.png", lambda: rules_figure(cases, res))
+    return 0
+
+
+def _split_note(cfg, ds, args):
+    """(train indices, held-out data set or indices, description of the split)."""
+    from ..model.train import split_shapes
+
+    if args.test_data:
+        from ..formats import load_dataset
+
+        return None, load_dataset(args.test_data), f"held-out shapes from {args.test_data}"
+    if cfg.validation_fraction:
+        sp = split_shapes(ds, cfg.validation_fraction, cfg.seed)
+        return sp.train, sp.validation, (f"the checkpoint's validation split (fraction {cfg.validation_fraction}, "
+                                         f"seed {cfg.seed}, by shape)")
+    if ds.metadata.get("kind") == "procedural":
+        from .consistency import heldout_dataset
+
+        seed = args.test_seed if args.test_seed is not None else int(ds.metadata.get("seed", 0)) + 1000
+        cats = [c.strip() for c in args.categories.split(",")] if args.categories else None
+        test = heldout_dataset(ds, args.test_per_category, seed)
+        if cats:
+            test.shapes = [s for s in test.shapes if s.category in cats]
+        return None, test, (f"training: the data set (the checkpoint records no validation split, so the model "
+                            f"trained on all of it); held-out: {len(test)} fresh procedural shapes "
+                            f"({args.test_per_category} per category, generator seed {seed})")
+    sp = split_shapes(ds, 0.2, 0)
+    return sp.train, sp.validation, ("a fixed 20% split (seed 0); the checkpoint records no validation split, so "
+                                     "the model may have trained on the held-out shapes")
+
+
+def _cmd_consistency(args, model_path) -> int:
+    import numpy as np
+
+    from .consistency import consistency_by_category, summary
+    from .descriptors import EvaluationError, compute_codes
+
+    mpath, model, cfg, dpath, ds = _load(args, model_path)
+    train_idx, test, note = _split_note(cfg, ds, args)
+    sel = _selection(args, ds)
+    cats = [c.strip() for c in args.categories.split(",")] if args.categories else None
+    if train_idx is not None:
+        keep = set(train_idx)
+        train_sel = [i for i in sel if i in keep]
+    else:
+        train_sel = sel
+    if not train_sel:
+        raise EvaluationError("no training shapes in the selection")
+    train = summary(consistency_by_category(_codes(args, mpath, model, dpath, ds, train_sel), cats))
+    if isinstance(test, list):
+        held = [i for i in sel if i in set(test)]
+        test_codes = _codes(args, mpath, model, dpath, ds, held) if held else None
+    else:
+        test_codes = compute_codes(model, test)
+    if test_codes is None:
+        raise EvaluationError("no held-out shapes in the selection")
+    tst = summary(consistency_by_category(test_codes, cats))
+    per = {c: {"train": train["per_category"].get(c), "test": tst["per_category"].get(c)}
+           for c in sorted(set(train["per_category"]) | set(tst["per_category"]))}
+    paper = [c for c in ("chair", "candelabra") if c in train["per_category"] and c in tst["per_category"]]
+    res = {"train": train["c"], "test": tst["c"], "per_category": per, "split": note,
+           "definition": "1 − mean binary entropy of the order of ℓ1, ℓ2 below ℓ over label triplets; "
+                         "per category, averaged over categories (core/evaluation/consistency.py)"}
+    if paper:
+        res["paper_categories"] = {
+            "categories": paper,
+            "train": float(np.mean([train["per_category"][c]["c"] for c in paper])),
+            "test": float(np.mean([tst["per_category"][c]["c"] for c in paper]))}
+    lines = [f"consistency C: train {res['train']:.3f}  held-out {res['test']:.3f}", f"split: {note}",
+             f"{'category':<12}{'train':>8}{'test':>8}{'ties':>8}"]
+    for c, v in per.items():
+        tr, te = v["train"], v["test"]
+        lines.append(f"{c:<12}{tr['c'] if tr else float('nan'):>8.3f}{te['c'] if te else float('nan'):>8.3f}"
+                     f"{tr['tie_fraction'] if tr else float('nan'):>8.2f}")
+    _emit(args, res, "\n".join(lines))
+
+    def fig():
+        from matplotlib.figure import Figure
+
+        f = Figure(figsize=(1.5 + 1.2 * len(per), 3.0))
+        ax = f.subplots()
+        x = np.arange(len(per))
+        ax.bar(x - 0.2, [v["train"]["c"] if v["train"] else 0 for v in per.values()], 0.4, label="train")
+        ax.bar(x + 0.2, [v["test"]["c"] if v["test"] else 0 for v in per.values()], 0.4, label="held-out")
+        ax.set_xticks(x, list(per))
+        ax.set_ylim(0, 1)
+        ax.set_ylabel("consistency C")
+        ax.legend(fontsize=8)
+        f.tight_layout()
+        return f
+
+    _plot(args, "consistency.png", fig)
+    return 0
+
+
+def _cmd_retrieval(args, model_path) -> int:
+    from .d2 import d2_descriptors
+    from .retrieval import pr_figure, retrieval_json, run_retrieval
+
+    mpath, model, _, dpath, ds = _load(args, model_path)
+    codes = _codes(args, mpath, model, dpath, ds, _selection(args, ds))
+    results = run_retrieval(codes, d2_descriptors(ds, list(codes.indices)))
+    res = retrieval_json(results, len(codes))
+    lines = [f"{len(codes)} shapes; leave-one-out within each category, L2, nearest-neighbour sub-class",
+             f"{'descriptor':<12}{'accuracy':>10}{'mAP':>8}  per category accuracy"]
+    for name, r in results.items():
+        per = "  ".join(f"{c} {v.accuracy:.3f}" for c, v in r.per_category.items())
+        lines.append(f"{name:<12}{r.accuracy:>10.4f}{r.mean_average_precision:>8.4f}  {per}")
+    _emit(args, res, "\n".join(lines))
+    _plot(args, "retrieval_pr.png", lambda: pr_figure(results))
+    return 0
+
+
+def _cmd_partial(args, model_path) -> int:
+    from .partial import evaluate_partial, partial_figure
+
+    mpath, model, _, dpath, ds = _load(args, model_path)
+    codes = _codes(args, mpath, model, dpath, ds, _selection(args, ds))
+    r = evaluate_partial(codes, include_leaves=args.include_leaves)
+    res = r.to_json()
+    lines = [f"{r.queries} query subtrees; hit = same set of part labels; mean over categories",
+             "  ".join(f"P@{k} {r.precision[k]:.3f}" for k in r.ks)]
+    for c, v in r.per_category.items():
+        lines.append(f"  {c:<12}" + "  ".join(f"P@{k} {v[f'precision_at_{k}']:.3f}" for k in r.ks)
+                     + f"  ({v['queries']} queries)")
+    _emit(args, res, "\n".join(lines))
+    _plot(args, "partial.png", lambda: partial_figure(codes, r))
+    return 0
+
+
+def _cmd_generation(args, model_path) -> int:
+    import numpy as np
+
+    from ..model.train import split_shapes
+    from .generation import GEN_POINTS, evaluate_generation, generation_figure
+
+    mpath, model, cfg, dpath, ds = _load(args, model_path)
+    sel = _selection(args, ds)
+    if cfg.validation_fraction:
+        train = set(split_shapes(ds, cfg.validation_fraction, cfg.seed).train)
+        sel = [i for i in sel if i in train]
+    sel = [i for i in sel if ds[i].parts is not None or ds[i].hierarchy is not None]
+    rng = np.random.default_rng(args.seed)
+    if len(sel) > args.references:
+        sel = sorted(rng.choice(sel, args.references, replace=False).tolist())
+    refs = [ds[i].part_boxes() if ds[i].parts is not None else ds[i].hierarchy.expanded_boxes() for i in sel]
+    r, samples = evaluate_generation(model, refs, args.samples, args.seed, args.points or GEN_POINTS)
+    res = r.to_json()
+    lines = [f"{r.samples} samples of the prior vs {r.references} training shapes (box Chamfer, {r.points} points)",
+             f"coverage {r.coverage:.3f}  MMD {r.mmd:.4f}  1-NN accuracy {r.one_nn_accuracy:.3f} (0.5 is best)",
+             f"connected, no interpenetration: {r.connected_fraction:.3f} of samples "
+             f"({r.reference_connected_fraction:.3f} of training shapes)"]
+    _emit(args, res, "\n".join(lines))
+    _plot(args, "generation.png", lambda: generation_figure(r, samples))
+    return 0

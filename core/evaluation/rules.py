@@ -1,0 +1,280 @@
+"""Learned grouping rules (§7 and the appendix): Wang et al.'s seven precedence rules as box
+arrangements in a plane, each with the merge order the rule expects.
+
+Each arrangement is flat (boxes in the x–y plane, thin in z, about the size of the data set's
+shapes) and comes with its adjacency and symmetry groups written out by hand — the test is of
+the order in which the model merges, not of the structure analysis. The inferred tree fixes the
+order of dependent merges (a node is made before its ancestors), so every expectation is stated
+as nodes that must (or must not) appear: e.g. M1 expects the symmetric pair to be one SYM node
+below its assembly with the base, rather than each member assembled to the base on its own.
+Every rule has several variants (sizes, spacing, counts, orientation); a rule passes only when
+all its variants pass.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..box import OrientedBox
+from ..hierarchy import NodeType
+from ..model.infer import InferredHierarchy, infer_hierarchy
+from ..structure.symmetry_detect import DetectedSymmetry
+from ..symmetry import Symmetry
+
+RULES = ("M1", "M2", "G1", "G2", "G3", "A1", "A2")
+RULE_TEXT = {
+    "M1": "grouping by symmetry before assembly",
+    "M2": "assembly before grouping when the assembled nodes belong to groups with the same symmetry",
+    "G1": "higher-order symmetry groups before lower-order ones",
+    "G2": "with only order-2 groups, reflection before rotation and translation",
+    "G3": "otherwise, the group of members closer together first",
+    "A1": "symmetry-preserving assembly before symmetry-breaking assembly",
+    "A2": "otherwise, the stronger (closer, longer) contact first",
+}
+THICKNESS = 0.08
+_X = np.array([1.0, 0.0, 0.0])
+_Y = np.array([0.0, 1.0, 0.0])
+
+
+@dataclass
+class RuleCase:
+    """One arrangement: boxes, adjacency pairs, symmetry groups, what the rule expects (text) and
+    ``check(inferred) → bool``."""
+
+    rule: str
+    variant: str
+    boxes: list[OrientedBox]
+    adjacency: list[tuple[int, int]]
+    symmetries: list[DetectedSymmetry]
+    expected: str
+    check: Callable[[InferredHierarchy], bool] = field(repr=False)
+
+
+@dataclass
+class CaseResult:
+    rule: str
+    variant: str
+    passed: bool
+    expected: str
+    tree: str
+
+
+def box(cx: float, cy: float, w: float, h: float) -> OrientedBox:
+    """An axis-aligned box centred at (cx, cy, 0), w × h in the plane."""
+    return OrientedBox.axis_aligned([cx, cy, 0.0], [w, h, THICKNESS])
+
+
+def mirror_x(orbits) -> DetectedSymmetry:
+    """Reflection in the plane x = 0."""
+    return DetectedSymmetry(Symmetry.reflection(_X, np.zeros(3)), [tuple(o) for o in orbits])
+
+
+def mirror_y(y0: float, orbits) -> DetectedSymmetry:
+    return DetectedSymmetry(Symmetry.reflection(_Y, [0.0, y0, 0.0]), [tuple(o) for o in orbits])
+
+
+def translation(step, orbit) -> DetectedSymmetry:
+    return DetectedSymmetry(Symmetry.translation(np.asarray(step, float), len(orbit)), [tuple(orbit)])
+
+
+# --- expectations on the inferred tree ----------------------------------------------------------
+def nodes_of(inf: InferredHierarchy) -> list[tuple[object, frozenset]]:
+    return [(n, inf.parts_of(n)) for n in inf.hierarchy.post_order()]
+
+
+def has_node(inf: InferredHierarchy, parts, node_type: NodeType | None = None, kind: str | None = None,
+             fold: int | None = None, child_leaf: bool | None = None) -> bool:
+    want = frozenset(parts)
+    for n, p in nodes_of(inf):
+        if p != want or (node_type is not None and n.type is not node_type):
+            continue
+        if kind is not None and (n.type is not NodeType.SYM or n.symmetry.kind.value != kind):
+            continue
+        if fold is not None and (n.type is not NodeType.SYM or n.symmetry.fold != fold):
+            continue
+        if child_leaf is not None and (n.type is not NodeType.SYM or (n.child.type is NodeType.BOX) != child_leaf):
+            continue
+        return True
+    return False
+
+
+def has_any(inf, alternatives, **kw) -> bool:
+    return any(has_node(inf, a, **kw) for a in alternatives)
+
+
+# --- the arrangements -----------------------------------------------------------------------------
+def _m1(variant, post_w, post_h, gap, below):
+    bar = box(0, 0, 1.2, 0.12)
+    y = -(0.06 + post_h / 2) if below else 0.06 + post_h / 2
+    boxes = [bar, box(-gap / 2, y, post_w, post_h), box(gap / 2, y, post_w, post_h)]
+    return RuleCase("M1", variant, boxes, [(0, 1), (0, 2)], [mirror_x([(1, 2)])],
+                    "the mirrored pair {1, 2} is one SYM node, assembled with the bar 0 afterwards",
+                    lambda inf: has_node(inf, {1, 2}, NodeType.SYM))
+
+
+def _m2(variant, leg_h, foot_w, span):
+    top = box(0, 0, span + 0.1, 0.1)
+    ly = -(0.05 + leg_h / 2)
+    fy = -(0.05 + leg_h + 0.04)
+    fx = span / 2 + foot_w / 2 - 0.05  # feet point outward from the legs' bottoms
+    boxes = [top, box(-span / 2, ly, 0.1, leg_h), box(span / 2, ly, 0.1, leg_h),
+             box(-fx, fy, foot_w, 0.08), box(fx, fy, foot_w, 0.08)]
+    adj = [(0, 1), (0, 2), (1, 3), (2, 4)]
+    sym = [mirror_x([(1, 2), (3, 4)])]
+
+    def check(inf):
+        return (has_any(inf, [{1, 3}, {2, 4}], node_type=NodeType.ADJ)
+                and has_node(inf, {1, 2, 3, 4}, NodeType.SYM) and not has_node(inf, {1, 2})
+                and not has_node(inf, {3, 4}))
+
+    return RuleCase("M2", variant, boxes, adj, sym,
+                    "leg+foot {1, 3} (or {2, 4}) assembled first, then one SYM over {1, 2, 3, 4}; "
+                    "never the legs {1, 2} or feet {3, 4} grouped on their own", check)
+
+
+def _posts(k, spacing, post_w, post_h):
+    xs = (np.arange(k) - (k - 1) / 2) * spacing
+    bar = box(0, 0, spacing * (k - 1) + post_w + 0.2, 0.12)
+    posts = [box(float(x), 0.06 + post_h / 2, post_w, post_h) for x in xs]
+    return [bar] + posts, [(0, i + 1) for i in range(k)], list(range(1, k + 1)), xs
+
+
+def _g1(variant, k, spacing, post_w, post_h):
+    boxes, adj, posts, _ = _posts(k, spacing, post_w, post_h)
+    pairs = [(posts[i], posts[k - 1 - i]) for i in range(k // 2)]
+    sym = [translation([spacing, 0, 0], posts), mirror_x(pairs)]
+    return RuleCase("G1", variant, boxes, adj, sym,
+                    f"the {k} posts grouped at once by the {k}-fold translation (one SYM over a single post)",
+                    lambda inf: has_node(inf, posts, NodeType.SYM, kind="translation", fold=k, child_leaf=True))
+
+
+def _g2(variant, spacing, post_w, post_h):
+    boxes, adj, posts, _ = _posts(2, spacing, post_w, post_h)
+    sym = [translation([spacing, 0, 0], posts), mirror_x([tuple(posts)])]
+    return RuleCase("G2", variant, boxes, adj, sym,
+                    "the two posts grouped by the reflection, not the 2-fold translation",
+                    lambda inf: has_node(inf, posts, NodeType.SYM, kind="reflection"))
+
+
+def _g3(variant, near, far, w, h, horizontal):
+    # four congruent boxes at (±near/2, ±far/2) (or transposed): two mirror planes, both of order 2
+    if horizontal:
+        pos = [(-near / 2, far / 2), (near / 2, far / 2), (-near / 2, -far / 2), (near / 2, -far / 2)]
+        size = (w, h)
+    else:
+        pos = [(-far / 2, near / 2), (-far / 2, -near / 2), (far / 2, near / 2), (far / 2, -near / 2)]
+        size = (h, w)
+    boxes = [box(x, y, *size) for x, y in pos]
+    if horizontal:  # close pairs (0, 1), (2, 3) are mirrored in x = 0
+        sym = [mirror_x([(0, 1), (2, 3)]), mirror_y(0.0, [(0, 2), (1, 3)])]
+    else:  # close pairs (0, 1), (2, 3) are mirrored in y = 0
+        sym = [mirror_y(0.0, [(0, 1), (2, 3)]), mirror_x([(0, 2), (1, 3)])]
+    return RuleCase("G3", variant, boxes, [], sym,
+                    "the close pairs {0, 1} / {2, 3} grouped first, then the far mirror over them",
+                    lambda inf: has_any(inf, [{0, 1}, {2, 3}], node_type=NodeType.SYM)
+                    and not has_any(inf, [{0, 2}, {1, 3}]))
+
+
+def _a1(variant, bar_w, top_w, side_h):
+    bar = box(0, 0, bar_w, 0.12)
+    top_h = 0.3
+    top = box(0, 0.06 + top_h / 2, top_w, top_h)  # centred: bar + top keeps the bar's mirror symmetry
+    side = box(bar_w / 2 + top_w / 2, 0.06 - side_h / 2 + 0.06, top_w, side_h)  # one side only: breaks it
+    boxes = [bar, top, side]
+    return RuleCase("A1", variant, boxes, [(0, 1), (0, 2)], [],
+                    "the centred box 1 assembled with the bar 0 (symmetry-preserving) before the side box 2",
+                    lambda inf: has_node(inf, {0, 1}, NodeType.ADJ))
+
+
+def _a2(variant, strong_left, a_w, b_w, c_h):
+    # a chain: A sits on B along a whole edge (strong contact); C touches B's end face along a short
+    # overlap (weak contact)
+    b = box(0, 0, b_w, 0.14)
+    a = box(0, 0.07 + 0.1, a_w, 0.2)
+    cx = b_w / 2 + 0.1
+    c = box(cx if strong_left else -cx, 0.07 - c_h / 2 + 0.03, 0.2, c_h)
+    boxes = [a, b, c]
+    return RuleCase("A2", variant, boxes, [(0, 1), (1, 2)], [],
+                    "the boxes in long contact {0, 1} assembled before the short contact {1, 2}",
+                    lambda inf: has_node(inf, {0, 1}, NodeType.ADJ))
+
+
+def rule_cases() -> list[RuleCase]:
+    """Every variant of every rule, in RULES order."""
+    return [
+        _m1("tall posts", 0.1, 0.6, 0.8, False), _m1("short wide posts", 0.3, 0.25, 0.7, False),
+        _m1("legs below", 0.1, 0.5, 1.0, True),
+        _m2("long legs", 0.6, 0.3, 0.9), _m2("short legs, long feet", 0.35, 0.45, 0.7),
+        _m2("wide", 0.5, 0.25, 1.2),
+        _g1("3 posts", 3, 0.45, 0.1, 0.5), _g1("4 posts", 4, 0.35, 0.1, 0.5), _g1("5 posts", 5, 0.28, 0.08, 0.4),
+        _g2("close", 0.4, 0.1, 0.5), _g2("far", 1.0, 0.1, 0.5), _g2("wide posts", 0.6, 0.3, 0.3),
+        _g3("rows", 0.35, 0.9, 0.25, 0.15, True), _g3("columns", 0.35, 0.9, 0.25, 0.15, False),
+        _g3("tight rows", 0.3, 1.2, 0.2, 0.2, True),
+        _a1("narrow top", 1.0, 0.2, 0.3), _a1("wide top", 1.0, 0.4, 0.3), _a1("long side", 0.8, 0.2, 0.5),
+        _a2("weak right", True, 0.9, 1.0, 0.1), _a2("weak left", False, 0.9, 1.0, 0.1),
+        _a2("longer chain", True, 0.6, 0.8, 0.06),
+    ]
+
+
+def _describe(inf: InferredHierarchy) -> str:
+    def rec(n):
+        p = sorted(inf.parts_of(n))
+        if n.type is NodeType.BOX:
+            return str(n.part)
+        if n.type is NodeType.ADJ:
+            return f"ADJ({rec(n.left)}, {rec(n.right)})"
+        return f"SYM-{n.symmetry.kind.value[:4]}{n.symmetry.fold}({rec(n.child)})→{p}"
+
+    return rec(inf.hierarchy.root)
+
+
+def run_rules(model, cases: list[RuleCase] | None = None) -> dict:
+    """Infer every arrangement with ``model`` and check it. JSON-ready:
+    {"passed": rules passed, "total": 7, "per_rule": {rule: {"passed", "variants": [...]}}}."""
+    cases = rule_cases() if cases is None else cases
+    results = []
+    for c in cases:
+        inf = infer_hierarchy(model, c.boxes, c.adjacency, c.symmetries)
+        results.append(CaseResult(c.rule, c.variant, bool(c.check(inf)), c.expected, _describe(inf)))
+    per_rule = {}
+    for r in RULES:
+        rs = [x for x in results if x.rule == r]
+        if not rs:
+            continue
+        per_rule[r] = {"passed": all(x.passed for x in rs), "rule": RULE_TEXT[r],
+                       "variants_passed": sum(x.passed for x in rs), "variants": len(rs),
+                       "cases": [{"variant": x.variant, "passed": x.passed, "expected": x.expected, "tree": x.tree}
+                                 for x in rs]}
+    return {"passed": sum(v["passed"] for v in per_rule.values()), "total": len(per_rule), "per_rule": per_rule}
+
+
+def rules_figure(cases: list[RuleCase], result: dict):
+    """A matplotlib Figure: every arrangement (x–y outline, parts numbered), green when passed."""
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
+
+    cols = 3
+    rows = len(RULES)
+    fig = Figure(figsize=(3.0 * cols, 2.2 * rows))
+    axes = fig.subplots(rows, cols, squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for i, r in enumerate(RULES):
+        cs = [c for c in cases if c.rule == r]
+        info = result["per_rule"].get(r, {}).get("cases", [])
+        for j, c in enumerate(cs[:cols]):
+            ax = axes[i, j]
+            ok = info[j]["passed"] if j < len(info) else None
+            color = "tab:green" if ok else "tab:red"
+            for k, b in enumerate(c.boxes):
+                x, y = b.center[0] - b.lengths[0] / 2, b.center[1] - b.lengths[1] / 2
+                ax.add_patch(Rectangle((x, y), b.lengths[0], b.lengths[1], fill=False, color=color))
+                ax.text(b.center[0], b.center[1], str(k), ha="center", va="center", fontsize=7)
+            ax.set_xlim(-1.0, 1.0)
+            ax.set_ylim(-1.0, 1.0)
+            ax.set_aspect("equal")
+            ax.set_title(f"{r} {c.variant}: {'pass' if ok else 'fail'}", fontsize=8)
+    fig.tight_layout()
+    return fig
