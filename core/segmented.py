@@ -114,7 +114,8 @@ def load_parts(path: str | Path) -> tuple[list[trimesh.Trimesh], list[str]]:
             raise GrassFormatError("the file holds no triangle mesh", path)
     if not meshes or sum(len(m.faces) for m in meshes) == 0:
         raise GrassFormatError("the file holds no triangles", path)
-    whole = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
+    whole = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0].copy()
+    whole.merge_vertices()  # STL stores each triangle's own corners: weld them before splitting
     comps = whole.split(only_watertight=False)
     comps = [c for c in comps if len(c.faces)]
     return comps, [f"component{i}" for i in range(len(comps))]

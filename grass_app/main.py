@@ -1,7 +1,10 @@
-"""GRASS Studio main window (first version: open a data set, browse shapes, view their boxes).
+"""GRASS Studio's main window.
 
-Loading runs in a QThreadPool worker; errors from core come back as a dialog and never take
-the window down.
+Layout: the data-set browser (left dock), the two linked viewports (centre), the hierarchy panel
+(right dock), and Interpolation / Sampling tabs (bottom dock). One :class:`Session` holds the
+state; every panel takes it in its constructor. Loading, import, sampling, thumbnails and
+exports run in workers (:mod:`grass_app.workers`) with a progress bar and a Cancel button; errors
+come back as a dialog with core's message, and a bad file never takes the window down.
 """
 from __future__ import annotations
 
@@ -10,153 +13,383 @@ import sys
 import traceback
 from pathlib import Path
 
-from PySide6 import QtCore, QtWidgets
+from PySide6 import QtCore, QtGui, QtWidgets
 
-from core.dataset import DataSet
 from core.errors import GrassError
-from core.render import box_polydata, color
+from core.segmented import MESH_SUFFIXES
+
+from .browser import Browser
+from .panels import HierarchyPanel, InterpolationPanel, SamplingPanel
+from .session import Session
+from .viewports import Viewports
+from .workers import TaskRunner
+
+ORG, APP = "GRASS Studio", "grass-studio"
+DATASET_FILTER = "Data sets (*.npz *.mat);;All files (*)"
+MESH_FILTER = "Segmented meshes and box layouts (*.obj *.glb *.gltf *.ply *.stl *.off *.json);;All files (*)"
+EXPORT_FILTER = "GLB (*.glb);;OBJ (*.obj);;PLY (*.ply);;STL (*.stl)"
+MAX_RECENT = 8
 
 
-class _Signals(QtCore.QObject):
-    finished = QtCore.Signal(object)
-    failed = QtCore.Signal(str)
+def settings() -> QtCore.QSettings:
+    return QtCore.QSettings(QtCore.QSettings.Format.IniFormat, QtCore.QSettings.Scope.UserScope, ORG, APP)
 
 
-class LoadWorker(QtCore.QRunnable):
-    """Loads a data set off the Qt thread; emits ``finished(DataSet)`` or ``failed(message)``."""
-
-    def __init__(self, path: str):
-        super().__init__()
-        self.path = path
-        self.signals = _Signals()
-
-    def run(self) -> None:
-        from core.formats import load_dataset
-
-        try:
-            ds = load_dataset(self.path)
-        except GrassError as e:
-            self.signals.failed.emit(str(e))
-        except Exception as e:  # never let an exception escape into Qt
-            self.signals.failed.emit(f"unexpected error while loading {self.path}: {e}\n\n{traceback.format_exc()}")
-        else:
-            self.signals.finished.emit(ds)
+def is_dataset_path(p: Path) -> bool:
+    return p.is_dir() or p.suffix.lower() in (".npz", ".mat")
 
 
 class MainWindow(QtWidgets.QMainWindow):
     dataset_loaded = QtCore.Signal(object)
+    model_loaded = QtCore.Signal(object)
     load_failed = QtCore.Signal(str)
+    imported = QtCore.Signal(object)
+    error_shown = QtCore.Signal(str)
 
-    def __init__(self, parent=None):
+    def __init__(self, model_path: str | Path | None = None, parent=None):
         super().__init__(parent)
-        from pyvistaqt import QtInteractor
-
         self.setWindowTitle("GRASS Studio")
-        self.resize(1100, 700)
-        self.dataset: DataSet | None = None
+        self.setAcceptDrops(True)
+        self.session = Session(self)
+        self.runner = TaskRunner(self)
         self.error_dialog: QtWidgets.QMessageBox | None = None
-        self._pool = QtCore.QThreadPool(self)
+        self.settings = settings()
 
-        splitter = QtWidgets.QSplitter(self)
-        self.shape_list = QtWidgets.QListWidget(splitter)
-        self.shape_list.currentRowChanged.connect(self.show_shape)
-        self.plotter = QtInteractor(splitter)
-        self.plotter.set_background("white")
-        splitter.addWidget(self.shape_list)
-        splitter.addWidget(self.plotter.interactor)
-        splitter.setStretchFactor(1, 3)
-        self.setCentralWidget(splitter)
+        self.viewports = Viewports(self.session, self)
+        self.setCentralWidget(self.viewports)
+        self.browser = Browser(self.session, self.runner, self)
+        self.hierarchy = HierarchyPanel(self.session, self)
+        self.interp = InterpolationPanel(self.session, self.runner, self)
+        self.interp.error = self.show_error
+        self.sampling = SamplingPanel(self.session, self.runner, self)
+        self._dock("Shapes", self.browser, QtCore.Qt.DockWidgetArea.LeftDockWidgetArea)
+        self._dock("Hierarchy", self.hierarchy, QtCore.Qt.DockWidgetArea.RightDockWidgetArea)
+        self.tabs = QtWidgets.QTabWidget()
+        self.tabs.addTab(self.interp, "Interpolation")
+        self.tabs.addTab(self.sampling, "Sampling")
+        self._dock("Explore", self.tabs, QtCore.Qt.DockWidgetArea.BottomDockWidgetArea)
 
         self.progress = QtWidgets.QProgressBar(self)
-        self.progress.setRange(0, 0)
-        self.progress.setMaximumWidth(160)
+        self.progress.setMaximumWidth(200)
+        self.progress.setTextVisible(True)
         self.progress.hide()
+        self.cancel_btn = QtWidgets.QToolButton(self)
+        self.cancel_btn.setText("Cancel")
+        self.cancel_btn.hide()
+        self.cancel_btn.clicked.connect(self.runner.cancel_all)
         self.statusBar().addPermanentWidget(self.progress)
+        self.statusBar().addPermanentWidget(self.cancel_btn)
+        self.runner.changed.connect(self._on_tasks)
+        self.runner.progress.connect(self._on_progress)
+        self.viewports.picked.connect(lambda k: None)
+        self._build_menus()
+        self._restore()
+        self.model_path = model_path
+        self.load_model(model_path)
 
-        menu = self.menuBar().addMenu("&File")
-        act = menu.addAction("Open GRASS &folder…")
-        act.triggered.connect(self._ask_folder)
-        act = menu.addAction("&Open data set file…")
-        act.setShortcut("Ctrl+O")
-        act.triggered.connect(self._ask_file)
-        menu.addSeparator()
-        act = menu.addAction("&Quit")
-        act.setShortcut("Ctrl+Q")
-        act.triggered.connect(self.close)
+    def _dock(self, title: str, widget, area) -> QtWidgets.QDockWidget:
+        d = QtWidgets.QDockWidget(title, self)
+        d.setObjectName(title)
+        d.setWidget(widget)
+        self.addDockWidget(area, d)
+        return d
 
-    # --- loading ---------------------------------------------------------------------------
-    def _ask_folder(self) -> None:
-        path = QtWidgets.QFileDialog.getExistingDirectory(self, "Open GRASS folder")
-        if path:
-            self.open_path(path)
+    # --- menus, shortcuts, settings --------------------------------------------------------------
+    def _action(self, menu, text: str, slot, shortcut=None) -> QtGui.QAction:
+        act = menu.addAction(text)
+        act.triggered.connect(lambda _checked=False: self._safe(slot))
+        if shortcut:
+            act.setShortcut(QtGui.QKeySequence(shortcut))
+        self.addAction(act)  # shortcuts work while a dock has focus
+        return act
 
-    def _ask_file(self) -> None:
-        path, _ = QtWidgets.QFileDialog.getOpenFileName(
-            self, "Open data set", "", "Data sets (*.npz *.mat);;All files (*)")
-        if path:
-            self.open_path(path)
+    def _build_menus(self) -> None:
+        f = self.menuBar().addMenu("&File")
+        self._action(f, "&Open data set file…", self._ask_file, QtGui.QKeySequence.StandardKey.Open)
+        self._action(f, "Open GRASS &folder…", self._ask_folder, "Ctrl+Shift+O")
+        self.recent_menu = f.addMenu("Open &recent")
+        self._action(f, "&Import segmented mesh…", self._ask_import, "Ctrl+I")
+        self._action(f, "Load &model…", self._ask_model, "Ctrl+M")
+        f.addSeparator()
+        self._action(f, "&Export shape…", self._ask_export, "Ctrl+E")
+        self._action(f, "Export &hierarchy (JSON)…", self._ask_export_json, "Ctrl+Shift+E")
+        self._action(f, "&Screenshot of the shape view…", lambda: self._ask_screenshot("shape"), "Ctrl+Shift+S")
+        self._action(f, "Screenshot of the hie&rarchy view…", lambda: self._ask_screenshot("hierarchy"), "Ctrl+Shift+H")
+        self._action(f, "Export interpolation s&trip…", self._ask_strip, "Ctrl+Shift+T")
+        f.addSeparator()
+        self._action(f, "&Quit", self.close, QtGui.QKeySequence.StandardKey.Quit)
+        v = self.menuBar().addMenu("&View")
+        self._action(v, "&Reset camera", self.viewports.reset_camera, "Ctrl+0")
+        g = self.menuBar().addMenu("&Explore")
+        self._action(g, "Set &A ← current", self.session.set_a, "Ctrl+1")
+        self._action(g, "Set &B ← current", self.session.set_b, "Ctrl+2")
+        self._action(g, "&Play / pause", lambda: self.interp.play(not self.interp.play_btn.isChecked()), "Ctrl+P")
+        self._action(g, "&Sample", self.sampling.sample, "Ctrl+G")
+        self._refresh_recent()
 
-    def open_path(self, path: str | Path) -> None:
-        """Load a data set in a worker; the window stays responsive."""
-        worker = LoadWorker(str(path))
-        worker.signals.finished.connect(self._on_loaded)
-        worker.signals.failed.connect(self._on_failed)
-        self.progress.show()
-        self.statusBar().showMessage(f"Loading {path} …")
-        self._pool.start(worker)
+    def _restore(self) -> None:
+        size = self.settings.value("window/size")
+        self.resize(size if isinstance(size, QtCore.QSize) and size.isValid() else QtCore.QSize(1400, 860))
+        pos = self.settings.value("window/pos")
+        if isinstance(pos, QtCore.QPoint):
+            self.move(pos)
+        state = self.settings.value("window/state")
+        if state is not None:
+            self.restoreState(state)
 
-    def _on_loaded(self, ds: DataSet) -> None:
-        self.progress.hide()
-        self.set_dataset(ds)
-        self.dataset_loaded.emit(ds)
+    def last_folder(self) -> str:
+        return str(self.settings.value("paths/last_folder", str(Path.home())))
 
-    def _on_failed(self, message: str) -> None:
-        self.progress.hide()
-        self.statusBar().showMessage("Could not open the data set", 5000)
-        self.show_error(message)
-        self.load_failed.emit(message)
+    def _remember(self, path: Path, recent: bool) -> None:
+        self.settings.setValue("paths/last_folder", str(path if path.is_dir() else path.parent))
+        if recent:
+            items = [p for p in self.recent_files() if p != str(path)]
+            self.settings.setValue("paths/recent", [str(path)] + items[: MAX_RECENT - 1])
+            self._refresh_recent()
+
+    def recent_files(self) -> list[str]:
+        v = self.settings.value("paths/recent", [])
+        if isinstance(v, str):
+            v = [v]
+        return [str(x) for x in (v or [])]
+
+    def _refresh_recent(self) -> None:
+        self.recent_menu.clear()
+        for p in self.recent_files():
+            act = self.recent_menu.addAction(p)
+            act.triggered.connect(lambda _c=False, p=p: self.open_path(p))
+        self.recent_menu.setEnabled(bool(self.recent_files()))
+
+    # --- errors ------------------------------------------------------------------------------
+    def _safe(self, fn) -> None:
+        try:
+            fn()
+        except GrassError as e:
+            self.show_error(str(e))
+        except Exception as e:  # a slot's exception must not reach Qt
+            self.show_error(f"unexpected error: {type(e).__name__}: {e}\n\n{traceback.format_exc()}")
 
     def show_error(self, message: str) -> None:
+        if self.error_dialog is not None:
+            self.error_dialog.close()
         box = QtWidgets.QMessageBox(QtWidgets.QMessageBox.Icon.Warning, "GRASS Studio", message,
                                     QtWidgets.QMessageBox.StandardButton.Ok, self)
         box.setWindowModality(QtCore.Qt.WindowModality.WindowModal)
         box.open()  # not exec(): the event loop keeps running
         self.error_dialog = box
+        self.statusBar().showMessage(message.splitlines()[0][:120], 8000)
+        self.error_shown.emit(message)
 
-    def set_dataset(self, ds: DataSet) -> None:
-        self.dataset = ds
-        self.shape_list.clear()
-        for s in ds.shapes:
-            label = s.name if not s.subclass else f"{s.name}  ({s.subclass})"
-            self.shape_list.addItem(label)
-        self.statusBar().showMessage(f"{ds.name}: {len(ds)} shapes", 5000)
-        if len(ds):
-            self.shape_list.setCurrentRow(0)
+    # --- work indicator ----------------------------------------------------------------------
+    def _on_tasks(self) -> None:
+        busy = self.runner.busy()
+        self.progress.setVisible(busy)
+        self.cancel_btn.setVisible(busy)
 
-    # --- viewing ---------------------------------------------------------------------------
-    def show_shape(self, row: int) -> None:
-        self.plotter.clear_actors()
-        if self.dataset is None or not 0 <= row < len(self.dataset):
-            self.plotter.render()
+    def _on_progress(self, text: str, done: int, total: int) -> None:
+        self.progress.setRange(0, max(total, 0))
+        self.progress.setValue(done)
+        self.progress.setFormat(f"{text} %p%" if total else text)
+        self.statusBar().showMessage(text)
+
+    # --- model -------------------------------------------------------------------------------
+    def load_model(self, path: str | Path | None) -> None:
+        def work(ctx):
+            import torch
+
+            from core.studio import Studio
+
+            torch.set_num_threads(1)
+            return Studio.load(path)
+
+        def done(studio):
+            self.session.set_studio(studio)
+            self.statusBar().showMessage(f"model {studio.path.name} loaded", 4000)
+            self.model_loaded.emit(studio)
+
+        self.runner.start(work, "Loading the model", on_done=done, on_error=self._on_failed)
+
+    def _ask_model(self) -> None:
+        path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Load model", self.last_folder(),
+                                                        "Checkpoints (*.pt);;All files (*)")
+        if path:
+            self._remember(Path(path), recent=False)
+            self.load_model(path)
+
+    # --- opening data sets -------------------------------------------------------------------
+    def _ask_folder(self) -> None:
+        path = QtWidgets.QFileDialog.getExistingDirectory(self, "Open GRASS folder", self.last_folder())
+        if path:
+            self.open_path(path)
+
+    def _ask_file(self) -> None:
+        path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Open data set", self.last_folder(), DATASET_FILTER)
+        if path:
+            self.open_path(path)
+
+    def open_path(self, path: str | Path) -> None:
+        """Load a data set (GRASS folder, trainingData .mat, native .npz) in a worker."""
+        path = Path(path)
+
+        def work(ctx):
+            from core.formats import load_dataset
+
+            ctx.progress(0, 0, path.name)
+            return load_dataset(path, max_hierarchies=1)  # the app shows the primary hierarchy
+
+        def done(ds):
+            self._remember(path, recent=True)
+            self.session.set_dataset(ds)
+            self.statusBar().showMessage(f"{ds.name}: {len(ds)} shapes", 5000)
+            if len(ds):
+                self.browser.select_index(0)
+            self.dataset_loaded.emit(ds)
+
+        self.runner.start(work, f"Opening {path.name}", on_done=done, on_error=self._on_failed)
+
+    def _on_failed(self, message: str) -> None:
+        self.show_error(message)
+        self.load_failed.emit(message)
+
+    # --- import ------------------------------------------------------------------------------
+    def _ask_import(self) -> None:
+        path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Import a segmented mesh", self.last_folder(), MESH_FILTER)
+        if path:
+            self.import_path(path)
+
+    def import_path(self, path: str | Path) -> None:
+        """Segmented mesh or JSON boxes → inferred hierarchy → code, in a worker."""
+        path = Path(path)
+        studio = self.session.studio
+        if studio is None:
+            self.show_error("the model is still loading; import again in a moment")
             return
-        shape = self.dataset[row]
-        if shape.hierarchy is None:
-            boxes = [(b, i) for i, b in enumerate(shape.part_boxes())]
+
+        def work(ctx):
+            return studio.import_file(path, progress=lambda d, t, s: ctx.progress(d, t, s))
+
+        def done(s):
+            self._remember(path, recent=False)
+            self.session.add_imported(s)
+            self.statusBar().showMessage(f"imported {path.name}: {len(s.view)} boxes", 5000)
+            self.imported.emit(s)
+
+        self.runner.start(work, f"Importing {path.name}", on_done=done, on_error=self._on_failed)
+
+    # --- drag and drop -------------------------------------------------------------------------
+    def dragEnterEvent(self, event) -> None:
+        if event.mimeData().hasUrls():
+            event.acceptProposedAction()
+
+    def dropEvent(self, event) -> None:
+        for url in event.mimeData().urls():
+            self.open_any(url.toLocalFile())
+        event.acceptProposedAction()
+
+    def open_any(self, path: str | Path) -> None:
+        """A data set opens; a mesh or JSON layout is imported; anything else is refused."""
+        p = Path(path)
+        if is_dataset_path(p):
+            self.open_path(p)
+        elif p.suffix.lower() in MESH_SUFFIXES | {".json"}:
+            self.import_path(p)
         else:
-            boxes = [(e.box, e.leaf) for e in shape.hierarchy.expand()]
-        for box, leaf in boxes:
-            self.plotter.add_mesh(box_polydata(box), color=color(leaf), opacity=0.85,
-                                  show_edges=True, edge_color="black", reset_camera=False)
-        self.plotter.view_vector((1.0, 0.8, 1.6), viewup=(0.0, 1.0, 0.0))  # 3/4 view, +y up
-        self.plotter.reset_camera()
-        self.plotter.render()
+            self.show_error(f"{p}: not a data set or a segmented mesh (expected a folder, .npz, .mat, "
+                            f"or {', '.join(sorted(MESH_SUFFIXES | {'.json'}))})")
 
-    def box_actor_count(self) -> int:
-        return len(self.plotter.actors)
+    # --- export ------------------------------------------------------------------------------
+    def _save_name(self, title: str, default: str, filters: str) -> Path | None:
+        path, _ = QtWidgets.QFileDialog.getSaveFileName(self, title, str(Path(self.last_folder()) / default), filters)
+        if not path:
+            return None
+        self._remember(Path(path), recent=False)
+        return Path(path)
 
+    def _ask_export(self) -> None:
+        s = self.session.current
+        if s is None:
+            return
+        p = self._save_name("Export shape", f"{s.name.split()[0]}.glb", EXPORT_FILTER)
+        if p is not None:
+            self.export_shape(p)
+
+    def export_shape(self, path: str | Path, what: str = "auto", on_done=None):
+        """Write the current shape: part meshes (or its boxes when it has none, or when
+        ``what == "boxes"``), one node per part in GLB / OBJ; in a worker."""
+        from core.export import boxes_as_meshes, export_meshes, part_names
+
+        s = self.session.current
+        if s is None:
+            raise GrassError("no shape to export")
+        if what == "boxes" or not s.has_geometry:
+            meshes, names = boxes_as_meshes(s.view.boxes), None
+        else:
+            meshes = s.meshes
+            names = part_names(len(meshes), s.labels if s.labels and len(s.labels) == len(meshes) else None)
+        path = Path(path)
+        def done(p):
+            self.statusBar().showMessage(f"wrote {p}", 5000)
+            if on_done:
+                on_done(p)
+
+        return self.runner.start(lambda ctx: export_meshes(path, meshes, names), f"Exporting {path.name}",
+                                 on_done=done, on_error=self.show_error)
+
+    def _ask_export_json(self) -> None:
+        s = self.session.current
+        if s is None:
+            return
+        p = self._save_name("Export hierarchy", f"{s.name.split()[0]}_hierarchy.json", "JSON (*.json)")
+        if p is not None:
+            self.export_hierarchy(p)
+
+    def export_hierarchy(self, path: str | Path) -> Path:
+        from core.export import export_hierarchy_json
+
+        s = self.session.current
+        if s is None:
+            raise GrassError("no shape to export")
+        v = s.view
+        out = export_hierarchy_json(path, s.hierarchy, v.box_part if (v.box_part >= 0).any() else None)
+        self.statusBar().showMessage(f"wrote {out}", 5000)
+        return out
+
+    def _ask_screenshot(self, which: str) -> None:
+        p = self._save_name("Screenshot", f"{which}.png", "PNG (*.png)")
+        if p is not None:
+            self.screenshot(p, which)
+
+    def screenshot(self, path: str | Path, which: str = "both") -> Path:
+        """PNG of the shape view, the hierarchy view or both (written atomically)."""
+        from PIL import Image
+
+        from core.atomic import atomic_path
+
+        img = self.viewports.screenshot(which)
+        path = Path(path)
+        with atomic_path(path, suffix=".png") as tmp:
+            Image.fromarray(img).save(tmp, format="PNG")
+        self.statusBar().showMessage(f"wrote {path}", 5000)
+        return path
+
+    def _ask_strip(self) -> None:
+        if not self.session.can_interpolate():
+            self.show_error("set A and B first (Explore ▸ Set A / Set B)")
+            return
+        folder = QtWidgets.QFileDialog.getExistingDirectory(self, "Folder for the strip frames", self.last_folder())
+        if folder:
+            self.interp.export_strip(folder, on_done=lambda ps: self.statusBar().showMessage(
+                f"wrote {len(ps) - 1} frames and {ps[-1].name}", 5000), on_error=self.show_error)
+
+    # --- life cycle --------------------------------------------------------------------------
     def closeEvent(self, event) -> None:
-        self._pool.waitForDone(5000)
-        self.plotter.close()
+        self.interp.play(False)
+        self.settings.setValue("window/size", self.size())
+        self.settings.setValue("window/pos", self.pos())
+        self.settings.setValue("window/state", self.saveState())
+        self.settings.sync()
+        self.runner.shutdown()
+        self.viewports.close()
         super().closeEvent(event)
 
 
@@ -164,9 +397,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="grass-studio", description="GRASS Studio")
     parser.add_argument("path", nargs="?",
                         help="a GRASS folder, trainingData .mat or native .npz data set (default: the shipped one)")
+    parser.add_argument("--model", help="autoencoder checkpoint (default: the shipped assets/ae.pt)")
     args = parser.parse_args(argv)
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
-    win = MainWindow()
+    app.setOrganizationName(ORG)
+    app.setApplicationName(APP)
+    win = MainWindow(model_path=args.model)
     win.show()
     if args.path:
         win.open_path(args.path)

@@ -16,7 +16,7 @@ __all__ = ["load_dataset", "save_dataset", "read_grass_folder", "write_grass_fol
            "read_training_data", "load_native", "is_grass_folder", "is_native"]
 
 
-def load_dataset(path: str | Path) -> DataSet:
+def load_dataset(path: str | Path, max_hierarchies: int | None = None) -> DataSet:
     """Load any supported data set.
 
     * a folder with box_data / op_data / sym_data ``.mat``: one shape per tree; if the folder also
@@ -24,6 +24,9 @@ def load_dataset(path: str | Path) -> DataSet:
       attached to the shapes;
     * a ``trainingData_*.mat`` file: flat parts and the hierarchy of each shape;
     * a native ``.npz`` data set.
+
+    ``max_hierarchies`` caps the hierarchies built per shape (native files; the GRASS formats
+    hold one per shape).
     """
     p = Path(path)
     if not p.exists():
@@ -42,7 +45,7 @@ def load_dataset(path: str | Path) -> DataSet:
                   for i, (parts, h) in enumerate(records)]
         return DataSet(shapes=shapes, name=p.stem, source=str(p), metadata={"format": "grass-training-data"})
     if p.suffix.lower() == ".npz" or is_native(p):
-        return load_native(p)
+        return load_native(p, max_hierarchies=max_hierarchies)
     raise GrassFormatError("unknown data-set format (expected a GRASS folder, a trainingData .mat or a .npz)", p)
 
 

@@ -113,8 +113,12 @@ def save_dataset(ds: DataSet, path: str | Path) -> Path:
     return path
 
 
-def load_native(path: str | Path) -> DataSet:
-    """Read a native data set; raises GrassFormatError on anything malformed."""
+def load_native(path: str | Path, max_hierarchies: int | None = None) -> DataSet:
+    """Read a native data set; raises GrassFormatError on anything malformed.
+
+    ``max_hierarchies`` keeps only the first that many hierarchies of each shape (the app needs
+    only the primary one, and building all 20 of each default shape dominates the load time);
+    the skipped ones are still validated for array bounds, not built."""
     path = Path(path)
     if not path.is_file():
         raise GrassFormatError("file not found", path)
@@ -195,8 +199,13 @@ def load_native(path: str | Path) -> DataSet:
     oo = np.concatenate([[0], np.cumsum(counts["ops"])])
     bo = np.concatenate([[0], np.cumsum(counts["boxes"])])
     so = np.concatenate([[0], np.cumsum(counts["syms"])])
+    kept = np.zeros(n, np.int64)
     for j in range(nh):
         s = int(h_shape[j])
+        if max_hierarchies is not None:
+            if kept[s] >= max_hierarchies:
+                continue
+            kept[s] += 1
         try:
             rows = h_box_idx[bo[j]:bo[j + 1]].tolist()
             for r in rows:

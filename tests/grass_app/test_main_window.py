@@ -1,24 +1,266 @@
-def test_open_grass_folder_and_show_boxes(window, qtbot, grass_chairs):
-    with qtbot.waitSignal(window.dataset_loaded, timeout=30_000):
-        window.open_path(grass_chairs)
-    assert window.shape_list.count() == 300
-    assert not window.progress.isVisible()
-    shape = window.dataset[0]
-    assert window.box_actor_count() == shape.hierarchy.expanded_count()
-    window.shape_list.setCurrentRow(160)
-    assert window.box_actor_count() == window.dataset[160].hierarchy.expanded_count()
-    assert window.box_actor_count() != shape.hierarchy.expanded_count()
+"""The real window under Xvfb: real Qt, real VTK, the shipped model and data set."""
+import json
+
+import numpy as np
+import pytest
+import trimesh
+from PySide6 import QtCore, QtGui, QtWidgets
+
+from core.hierarchy import NodeType
+from core.procedural import generate
+from core.segmented import load_parts
 
 
-def test_corrupt_file_shows_dialog_and_window_survives(window, qtbot, tmp_path, grass_chairs):
+def _wait_idle(window, qtbot, timeout=60_000):
+    qtbot.waitUntil(lambda: not window.runner.busy(), timeout=timeout)
+
+
+def test_browse_select_highlight_and_pick(default_window, qtbot):
+    w = default_window
+    ds = w.session.dataset
+    assert len(ds) == 1000 and w.browser.grid.count() == 1000
+    s = w.session.current
+    assert s is not None and s.index == 0
+    vp = w.viewports
+    assert vp.parts.visible() == len(ds[0].parts) == len(s.meshes)
+    assert vp.boxes.visible() == ds[0].hierarchy.expanded_count()
+    # another shape with a different part count: both views follow
+    k = next(i for i in range(1, len(ds)) if len(ds[i].parts) != len(ds[0].parts) and ds[i].category == "chair")
+    w.browser.select_index(k)
+    assert w.session.current.index == k
+    assert vp.parts.visible() == len(ds[k].parts)
+    assert vp.boxes.visible() == ds[k].hierarchy.expanded_count()
+    assert w.hierarchy.tree.topLevelItemCount() == 1
+    assert len(w.hierarchy.items) == len(ds[k].hierarchy)
+    # a SYM node in the panel highlights its boxes and parts in both views
+    v = w.session.current.view
+    sym = next(key for key, n in v.nodes.items() if n.type is NodeType.SYM)
+    assert "SYM" in w.hierarchy.items[sym].text(0) and "×" in w.hierarchy.items[sym].text(0)
+    w.hierarchy.select_key(sym)
+    assert w.session.selected_node == sym
+    on = set(v.boxes_of(sym).tolist())
+    assert len(on) >= 2
+    for i in range(len(v)):
+        actor = vp.boxes.items[i][1]
+        assert actor.prop.opacity == (1.0 if i in on else pytest.approx(0.06))
+    parts_on = set(v.parts_of(sym).tolist())
+    assert len(parts_on) == len(on)
+    for p, actor in enumerate(vp.parts.actors):
+        assert (actor.prop.opacity == 1.0) == (p in parts_on)
+    # clicking a box in the hierarchy view selects its leaf node
+    target = next(i for i in range(len(v)) if i not in on)
+    vp.reset_camera()
+    x, y = vp.display_position(1, v.boxes[target].center)
+    key = vp.pick_at(x, y)
+    assert key is not None and v.nodes[key].type is NodeType.BOX
+    assert w.session.selected_node == key and w.hierarchy.items[key].isSelected()
+    assert target in v.boxes_of(key) or vp.boxes.items[v.boxes_of(key)[0]][1].prop.opacity == 1.0
+    # filters and search
+    w.browser.category.setCurrentText("bike")
+    assert len(w.browser.visible_keys()) == 200
+    sub = [w.browser.subclass.itemText(i) for i in range(w.browser.subclass.count())]
+    assert "tricycle" in sub
+    w.browser.subclass.setCurrentText("tricycle")
+    assert len(w.browser.visible_keys()) == 50
+    w.browser.category.setCurrentText("All")
+    w.browser.search.setText("617")
+    assert w.browser.visible_keys() == [("dataset", 617)]
+    # colour by semantic label: two legs share a colour
+    w.browser.search.clear()
+    w.browser.select_index(0)
+    w.hierarchy.color_mode.setCurrentIndex(1)
+    labels = ds[0].labels
+    legs = [i for i, lab in enumerate(labels) if lab == "leg"]
+    cols = [tuple(vp.parts.actors[i].prop.color) for i in legs]
+    assert len(set(cols)) == 1 and len(legs) == 4
+    qtbot.waitUntil(lambda: w.browser.thumbnails_done() == 1000, timeout=120_000)
+
+
+def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot, tmp_path):
+    w = default_window
+    ds = w.session.dataset
+    a = 0
+    b = next(i for i in range(1, 500) if ds[i].subclass != ds[0].subclass
+             and ds[i].hierarchy.expanded_count() != ds[0].hierarchy.expanded_count())
+    assert not w.interp.slider.isEnabled()
+    w.session.set_a()
+    w.browser.select_index(b)
+    w.interp.set_b_btn.click()
+    assert w.interp.slider.isEnabled() and "chair" in w.interp.a_label.text()
+    seen = []
+    for v in (250, 0, 500, 750, 1000):  # (the slider starts at 0: moving to 0 would not signal)
+        w.interp.slider.setValue(v)
+        cur = w.session.current
+        assert cur.source == "decoded" and w.session.t == v / 1000
+        assert w.viewports.boxes.visible() == len(cur.view)  # the views follow
+        assert w.viewports.solid_boxes.visible() == len(cur.view) and w.viewports.parts.visible() == 0
+        assert "solid parts" in w.viewports._notes[0]
+        seen.append(np.array([bx.center for bx in cur.view.boxes]))
+    assert w.interp.t_label.text() == "t = 1.00"
+    z0 = w.session.code_of(w.session.a)
+    np.testing.assert_allclose(w.session.current.code, w.session.code_of(w.session.b), atol=1e-6)
+    assert not np.allclose(z0, w.session.current.code)
+    first, last = seen[1], seen[-1]
+    assert len(first) != len(last) or not np.allclose(first, last, atol=1e-3)  # A and B decode differently
+    # play with loop: t moves on its own
+    w.interp.slider.setValue(0)
+    w.interp.play(True)
+    qtbot.waitUntil(lambda: w.session.t > 0.1, timeout=10_000)
+    w.interp.play(False)
+    assert not w.interp.timer.isActive()
+    # the strip: N PNG frames and a GIF
+    w.interp.frames.setValue(5)
+    got = []
+    w.interp.export_strip(tmp_path / "strip", on_done=got.append)
+    qtbot.waitUntil(lambda: bool(got), timeout=60_000)
+    paths = got[0]
+    assert [p.name for p in paths] == [f"frame_{i:03d}.png" for i in range(5)] + ["strip.gif"]
+    from PIL import Image
+
+    with Image.open(paths[-1]) as gif:
+        assert gif.n_frames == 8  # A → B → back, for a seamless loop
+    frames = [np.asarray(Image.open(p).convert("RGB")) for p in paths[:-1]]
+    assert frames[0].shape == (320, 320, 3) and (frames[0] < 250).any()
+    assert not np.array_equal(frames[0], frames[-1])
+
+
+def test_sampling_twice_with_one_seed_gives_the_same_structures(default_window, qtbot):
+    w = default_window
+    w.tabs.setCurrentWidget(w.sampling)
+    w.sampling.seed.setValue(42)
+    w.sampling.count.setValue(6)
+
+    def run():
+        with qtbot.waitSignal(w.sampling.sampled, timeout=60_000):
+            w.sampling.sample_btn.click()
+        return [s for s in w.session.samples]
+
+    first = run()
+    second = run()
+    assert len(first) == len(second) == 6 == w.sampling.gallery.count()
+    assert all(np.array_equal(x.code, y.code) for x, y in zip(first, second))
+    # (float32 products may differ in the last bits between runs: compare to 1e-5)
+    assert all(x.hierarchy.equals(y.hierarchy, atol=1e-5) for x, y in zip(first, second))
+    w.sampling.seed.setValue(43)
+    third = run()
+    assert not np.allclose(np.array([s.code for s in first]), np.array([s.code for s in third]))
+    w.sampling.gallery.setCurrentRow(2)
+    assert w.session.current is w.session.samples[2]
+    assert w.viewports.boxes.visible() == len(w.session.samples[2].view)
+    w.sampling.to_a.click()
+    assert w.session.a is w.session.samples[2]
+
+
+def _write_obj(path, meshes, names):
+    with open(path, "w") as f:
+        off = 1
+        for name, m in zip(names, meshes):
+            f.write(f"o {name}\n")
+            for v in m.vertices:
+                f.write("v %.6f %.6f %.6f\n" % tuple(v))
+            for face in m.faces:
+                f.write("f %d %d %d\n" % tuple(face + off))
+            off += len(m.vertices)
+
+
+def test_import_obj_then_export_glb_json_and_screenshots(window, qtbot, tmp_path):
+    w = window
+    g = generate("chair", 3, 11)
+    obj = tmp_path / "mychair.obj"
+    _write_obj(obj, g.meshes, [f"{lab}{i}" for i, lab in enumerate(g.labels)])
+    with qtbot.waitSignal(w.imported, timeout=60_000) as got:
+        w.open_any(obj)  # the drop route: a mesh is imported
+    s = got.args[0]
+    assert s.source == "imported" and w.session.current is s and s.code is not None
+    v = s.view
+    assert sorted(v.box_part.tolist()) == list(range(len(g.meshes)))  # the hierarchy covers every part
+    assert w.viewports.parts.visible() == len(g.meshes) and w.viewports.boxes.visible() == len(g.meshes)
+    assert w.browser.grid.count() == 1 and w.browser.category.findText("imported") >= 0
+    # export: GLB keeps one node per part
+    glb = tmp_path / "out" / "mychair.glb"
+    done = []
+    w.export_shape(glb, on_done=done.append)
+    qtbot.waitUntil(lambda: bool(done), timeout=30_000)
+    meshes, names = load_parts(glb)
+    assert len(meshes) == len(g.meshes)
+    want = sorted(float(m.area) for m in g.meshes)
+    np.testing.assert_allclose(sorted(float(m.area) for m in meshes), want, rtol=1e-4)  # GLB stores float32
+    d = json.loads(w.export_hierarchy(tmp_path / "h.json").read_text())
+    assert d["type"] in ("ADJ", "SYM")
+    # both viewports as PNG
+    from PIL import Image
+
+    for which in ("shape", "hierarchy", "both"):
+        p = w.screenshot(tmp_path / f"{which}.png", which)
+        with Image.open(p) as im:
+            arr = np.asarray(im.convert("RGB"))
+        assert arr.shape[0] > 100 and (arr < 200).any()  # something is drawn on white
+    assert Image.open(tmp_path / "shape.png").size[0] < Image.open(tmp_path / "both.png").size[0]
+    # a real drop event of a data set file
+    from core.assets import DEFAULT_DATASET
+
+    mime = QtCore.QMimeData()
+    mime.setUrls([QtCore.QUrl.fromLocalFile(str(DEFAULT_DATASET))])
+    ev = QtGui.QDropEvent(QtCore.QPointF(10, 10), QtCore.Qt.DropAction.CopyAction, mime,
+                          QtCore.Qt.MouseButton.LeftButton, QtCore.Qt.KeyboardModifier.NoModifier)
+    with qtbot.waitSignal(w.dataset_loaded, timeout=60_000):
+        w.dropEvent(ev)
+    assert w.browser.grid.count() == 1001  # the import stays in the session
+
+
+def test_bad_files_show_a_dialog_and_the_window_survives(window, qtbot, tmp_path, grass_chairs):
+    w = window
     bad = tmp_path / "broken.npz"
     bad.write_bytes(b"not a data set")
-    with qtbot.waitSignal(window.load_failed, timeout=30_000) as blocker:
-        window.open_path(bad)
+    with qtbot.waitSignal(w.load_failed, timeout=30_000) as blocker:
+        w.open_path(bad)
     assert "broken.npz" in blocker.args[0]
-    assert window.error_dialog is not None and window.error_dialog.isVisible()
-    assert "not a GRASS Studio data set" in window.error_dialog.text()
-    window.error_dialog.accept()
-    with qtbot.waitSignal(window.dataset_loaded, timeout=30_000):
-        window.open_path(grass_chairs)
-    assert window.shape_list.count() == 300
+    assert w.error_dialog is not None and w.error_dialog.isVisible()
+    assert "not a GRASS Studio data set" in w.error_dialog.text()
+    w.error_dialog.accept()
+    for name, content in (("empty.obj", "# nothing\n"), ("junk.glb", "garbage")):
+        p = tmp_path / name
+        p.write_text(content)
+        with qtbot.waitSignal(w.load_failed, timeout=30_000) as blocker:
+            w.import_path(p)
+        assert name in blocker.args[0]
+    with qtbot.waitSignal(w.error_shown, timeout=5_000):
+        w.open_any(tmp_path / "notes.txt")
+    with qtbot.waitSignal(w.load_failed, timeout=30_000) as blocker:
+        w.load_model(bad)
+    assert "broken.npz" in blocker.args[0]
+    assert w.session.studio is not None  # the working model stays
+    # and a real GRASS folder still opens (shapes without part meshes show boxes as parts)
+    with qtbot.waitSignal(w.dataset_loaded, timeout=60_000):
+        w.open_path(grass_chairs)
+    assert w.browser.grid.count() == 300
+    assert w.viewports.solid_boxes.visible() == w.session.dataset[0].hierarchy.expanded_count()
+    assert "no part meshes" in w.viewports._notes[0]
+    assert w.isVisible()
+
+
+def test_settings_recent_files_and_shortcuts(window, qtbot, tmp_path):
+    from core.assets import DEFAULT_DATASET
+    from grass_app.main import MainWindow, settings
+
+    w = window
+    with qtbot.waitSignal(w.dataset_loaded, timeout=60_000):
+        w.open_path(DEFAULT_DATASET)
+    assert w.recent_files()[0] == str(DEFAULT_DATASET)
+    assert w.recent_menu.actions()[0].text() == str(DEFAULT_DATASET)
+    shortcuts = {a.shortcut().toString() for a in w.actions()}
+    for key in ("Ctrl+O", "Ctrl+I", "Ctrl+E", "Ctrl+Shift+S", "Ctrl+G", "Ctrl+P"):
+        assert key in shortcuts
+    w.resize(1234, 777)
+    _wait_idle(w, qtbot)
+    w.close()
+    assert settings().value("paths/last_folder") == str(DEFAULT_DATASET.parent)
+    again = MainWindow()
+    qtbot.addWidget(again)
+    try:
+        assert again.size().width() == 1234
+        assert again.recent_files()[0] == str(DEFAULT_DATASET)
+        qtbot.waitSignal(again.model_loaded, timeout=60_000)
+        _wait_idle(again, qtbot)
+    finally:
+        again.close()

@@ -1,0 +1,104 @@
+"""Writing a shape out: part meshes (or boxes) to OBJ / GLB / PLY / STL, a hierarchy to JSON.
+
+* GLB and OBJ keep one node (object) per part, named ``part_<i>`` or by its label;
+* PLY and STL hold one mesh, the parts concatenated;
+* every file is written to a temporary file and renamed, so a failure leaves nothing behind.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .atomic import atomic_path, atomic_write_text
+from .box import OrientedBox
+from .errors import GeometryError, GrassWriteError
+from .hierarchy import Hierarchy, NodeType
+
+MESH_FORMATS = {".obj": "obj", ".glb": "glb", ".ply": "ply", ".stl": "stl"}
+
+
+def boxes_as_meshes(boxes: list[OrientedBox]):
+    """One closed triangle mesh (trimesh) per box."""
+    return [b.to_trimesh() for b in boxes]
+
+
+def part_names(count: int, labels: list[str] | None = None) -> list[str]:
+    """Unique node names: ``<label>_<i>`` when labels are given, else ``part_<i>``."""
+    if labels is not None and len(labels) == count:
+        return [f"{lab}_{i}" for i, lab in enumerate(labels)]
+    return [f"part_{i}" for i in range(count)]
+
+
+def export_meshes(path: str | Path, meshes, names: list[str] | None = None) -> Path:
+    """Write part meshes to ``path``; the format follows the suffix (.obj .glb .ply .stl).
+
+    Raises GrassWriteError for an unknown suffix, GeometryError for no parts or empty or
+    non-finite meshes."""
+    import trimesh
+
+    path = Path(path)
+    fmt = MESH_FORMATS.get(path.suffix.lower())
+    if fmt is None:
+        raise GrassWriteError(f"{path}: unknown mesh format {path.suffix!r}; use one of {', '.join(MESH_FORMATS)}")
+    meshes = list(meshes)
+    if not meshes:
+        raise GeometryError("nothing to export: the shape has no parts")
+    for i, m in enumerate(meshes):
+        if len(m.vertices) == 0 or len(m.faces) == 0:
+            raise GeometryError(f"part {i} has an empty mesh")
+        if not np.all(np.isfinite(m.vertices)):
+            raise GeometryError(f"part {i} has non-finite vertices")
+    names = names or part_names(len(meshes))
+    if len(names) != len(meshes) or len(set(names)) != len(names):
+        raise GrassWriteError("part names must be unique, one per part")
+    if fmt in ("glb", "obj"):
+        scene = trimesh.Scene()
+        for name, m in zip(names, meshes):
+            scene.add_geometry(m, node_name=name, geom_name=name)
+        data = scene.export(file_type=fmt)
+    else:
+        data = trimesh.util.concatenate(meshes).export(file_type=fmt)
+    if isinstance(data, str):
+        data = data.encode()
+    with atomic_path(path, suffix=path.suffix) as tmp:
+        Path(tmp).write_bytes(data)
+    return path
+
+
+def hierarchy_dict(h: Hierarchy, box_part: np.ndarray | None = None) -> dict:
+    """Nested JSON-ready dict: nodes have ``type`` and ``children``; BOX leaves ``box`` (12-D) and
+    ``part`` when known; SYM nodes ``symmetry`` (kind), ``fold``, ``parameters`` (8-D GRASS
+    vector) and, when ``box_part`` (per expanded box, as :func:`core.structure_view.structure_view`
+    gives it) is known, ``members``: every part the group covers."""
+    from .structure_view import structure_view
+
+    view = structure_view(h)
+    if box_part is not None:
+        view.box_part = np.asarray(box_part, np.int64)
+    order = h.post_order()
+
+    def build(k: int) -> dict:
+        node, info = order[k], view.nodes[k]
+        if info.type is NodeType.BOX:
+            out = {"type": "BOX", "box": node.box.to_vector().round(6).tolist()}
+            if node.part is not None:
+                out["part"] = int(node.part)
+            return out
+        out = {"type": info.type.name, "children": [build(c) for c in info.children]}
+        if info.type is NodeType.SYM:
+            out.update({"symmetry": info.kind, "fold": info.fold,
+                        "parameters": np.round(node.vector(), 6).tolist()})
+            if box_part is not None:
+                out["members"] = view.parts_of(k).tolist()
+        return out
+
+    return build(view.root)
+
+
+def export_hierarchy_json(path: str | Path, h: Hierarchy, box_part: np.ndarray | None = None) -> Path:
+    """Write :func:`hierarchy_dict` as JSON (atomically)."""
+    path = Path(path)
+    atomic_write_text(path, json.dumps(hierarchy_dict(h, box_part), indent=1))
+    return path

@@ -1,0 +1,179 @@
+"""The one door between the app and the models: :class:`Studio`.
+
+It returns dataclasses and numpy arrays (never tensors or Qt objects):
+
+* :class:`Structure` — something to show: a hierarchy, its part meshes when they exist, its root
+  code when it has been encoded, where it came from;
+* :meth:`Studio.structure_of` / :meth:`encode` — a data-set shape with its code;
+* :meth:`decode`, :meth:`interpolate`, :meth:`sample` — structures from codes;
+* :meth:`import_file` — a segmented mesh or JSON box layout → fitted boxes → inferred
+  hierarchy → code.
+
+The generative model behind :meth:`sample` is whatever the checkpoint holds (now the VAE
+prior); the adversarial stage will swap the model, not this API.
+"""
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .dataset import Shape
+from .errors import GrassError, HierarchyError
+from .hierarchy import Hierarchy
+from .structure_view import StructureView, structure_view
+
+
+@dataclass(eq=False)
+class Structure:
+    """A structure the app can show.
+
+    source: "dataset", "imported", "sample" or "decoded"; meshes: part meshes (trimesh) in part
+    order, None when there is no part geometry (decoded structures); parts: (P, 12) flat boxes;
+    code: the root code (n,) — the latent mean for encoded shapes, the sampled code otherwise."""
+
+    name: str
+    hierarchy: Hierarchy
+    source: str
+    code: np.ndarray | None = None
+    meshes: list | None = None
+    parts: np.ndarray | None = None
+    labels: list[str] | None = None
+    category: str | None = None
+    subclass: str | None = None
+    index: int | None = None  # the data-set index, for data-set shapes
+    note: str = ""  # why there are no meshes, when that is not obvious
+    _view: StructureView | None = field(default=None, repr=False)
+
+    @property
+    def view(self) -> StructureView:
+        """The expanded boxes with provenance (computed once)."""
+        if self._view is None:
+            self._view = structure_view(self.hierarchy, self.parts)
+        return self._view
+
+    @property
+    def has_geometry(self) -> bool:
+        return self.meshes is not None
+
+
+def shape_structure(shape: Shape, index: int | None = None, meshes: bool = True) -> Structure:
+    """A data-set shape as a Structure without a code: its primary hierarchy, and its part
+    meshes when the shape can rebuild them (procedural shapes)."""
+    if shape.hierarchy is None:
+        raise HierarchyError(f"{shape.name} has no hierarchy to show or encode")
+    m, note = None, "the data set stores no part meshes"
+    if meshes and shape.metadata.get("generator"):
+        from .procedural.dataset import shape_meshes
+
+        try:
+            m, note = shape_meshes(shape), ""
+        except GrassError as e:  # e.g. made by another generator version: show its boxes
+            note = str(e)
+    return Structure(shape.name, shape.hierarchy, "dataset", meshes=m, parts=shape.parts,
+                     labels=shape.labels, category=shape.category, subclass=shape.subclass, index=index,
+                     note=note)
+
+
+class Studio:
+    """A loaded autoencoder and the operations the app needs. Thread-safe: model calls are
+    serialised by a lock, so workers and the GUI thread may share one Studio."""
+
+    def __init__(self, model, path: str | Path | None = None):
+        self.model = model
+        self.path = None if path is None else Path(path)
+        self._lock = threading.Lock()
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> "Studio":
+        """Load a checkpoint (default: the shipped ``assets/ae.pt``); CheckpointError if it is
+        missing or does not match the model."""
+        from .assets import DEFAULT_MODEL
+        from .model.train import load_model
+
+        p = Path(path) if path is not None else DEFAULT_MODEL
+        model, _ = load_model(p)
+        return cls(model, p)
+
+    @property
+    def feature_size(self) -> int:
+        return self.model.n
+
+    # --- encoding ----------------------------------------------------------------------------
+    def encode(self, hierarchies: list[Hierarchy]) -> np.ndarray:
+        """Root codes (B, n): the latent means of the hierarchies, in one batch."""
+        from .model.plan import collate, plan_tree
+
+        if not hierarchies:
+            return np.zeros((0, self.feature_size), np.float32)
+        with self._lock:
+            mu, _ = self.model.encode(collate([plan_tree(h, subtrees=False) for h in hierarchies]))
+        return mu
+
+    def structure_of(self, shape: Shape, index: int | None = None, meshes: bool = True,
+                     encode: bool = True) -> Structure:
+        """A data-set shape as a Structure (see :func:`shape_structure`), with its root code."""
+        s = shape_structure(shape, index=index, meshes=meshes)
+        if encode:
+            s.code = self.encode([shape.hierarchy])[0]
+        return s
+
+    # --- decoding ----------------------------------------------------------------------------
+    def decode(self, codes: np.ndarray, names: list[str] | None = None, source: str = "decoded") -> list[Structure]:
+        """Free-decode codes (B, n) (or one (n,)) into structures; CodeError for bad codes."""
+        codes = np.asarray(codes, np.float32)
+        if codes.ndim == 1:
+            codes = codes[None]
+        with self._lock:
+            hs = self.model.decode(codes)
+        names = names or [f"{source} {i}" for i in range(len(hs))]
+        return [Structure(n, h, source, code=c.copy()) for n, h, c in zip(names, hs, codes)]
+
+    def interpolate(self, za: np.ndarray, zb: np.ndarray, ts) -> list[Structure]:
+        """Structures decoded from (1 − t)·z_A + t·z_B for each t (one batch)."""
+        ts = np.atleast_1d(np.asarray(ts, np.float32))
+        za, zb = np.asarray(za, np.float32), np.asarray(zb, np.float32)
+        codes = (1 - ts)[:, None] * za[None] + ts[:, None] * zb[None]
+        return self.decode(codes, names=[f"t = {t:.2f}" for t in ts])
+
+    def sample(self, count: int, seed: int, spread: float = 1.0) -> list[Structure]:
+        """``count`` structures drawn from the generative distribution: z ~ N(0, spread² I),
+        deterministic in ``seed``."""
+        if count < 1:
+            raise GrassError("sample count must be at least 1")
+        if not np.isfinite(spread) or spread < 0:
+            raise GrassError(f"spread must be a finite number ≥ 0, got {spread}")
+        rng = np.random.default_rng(int(seed))
+        z = (rng.standard_normal((int(count), self.feature_size)) * float(spread)).astype(np.float32)
+        return self.decode(z, names=[f"sample {seed}:{i}" for i in range(count)], source="sample")
+
+    # --- import ------------------------------------------------------------------------------
+    def import_file(self, path: str | Path, progress: Callable[[int, int, str], None] | None = None) -> Structure:
+        """A segmented mesh (OBJ / GLB / PLY / STL / OFF) or a JSON box layout → fitted boxes,
+        adjacency and symmetry → inferred hierarchy → root code. Raises GrassFormatError for an
+        unreadable file, GeometryError / HierarchyError when the parts cannot be structured."""
+        from .box import boxes_to_array
+        from .model.infer import infer_hierarchy
+        from .segmented import load_boxes_json, load_parts
+        from .structure.analyze import analyze_boxes, analyze_meshes
+
+        path = Path(path)
+        say = progress or (lambda *a: None)
+        say(0, 3, "reading parts")
+        meshes = None
+        if path.suffix.lower() == ".json":
+            a = analyze_boxes(load_boxes_json(path))
+        else:
+            meshes, _names = load_parts(path)
+            say(1, 3, f"fitting {len(meshes)} parts")
+            a = analyze_meshes(meshes)
+        say(2, 3, "inferring the hierarchy")
+        with self._lock:
+            inferred = infer_hierarchy(self.model, a.boxes, a.adjacency, a.symmetries)
+        code = self.encode([inferred.hierarchy])[0]
+        say(3, 3, "done")
+        return Structure(path.stem, inferred.hierarchy, "imported", code=code, meshes=meshes,
+                         parts=boxes_to_array(a.boxes))

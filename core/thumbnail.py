@@ -1,0 +1,75 @@
+"""Thumbnails of box structures as flat-shaded 2-D polygons (no OpenGL, no Qt).
+
+A thumbnail is the painter's-algorithm drawing of a shape's boxes seen from the project's 3/4
+view (:data:`core.render.VIEW`): every visible box face becomes a quad in pixel coordinates with
+a shaded colour, listed back to front. The app paints them onto a ``QImage`` in a worker thread
+(VTK cannot render safely off the GUI thread), and the same polygons serve any other 2-D target.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .box import BOX_QUADS, OrientedBox
+
+VIEW = np.array([1.0, 0.8, 1.6])
+UP = np.array([0.0, 1.0, 0.0])
+_LIGHT = np.array([0.35, 0.8, 0.5])
+
+
+@dataclass
+class Polygon:
+    points: np.ndarray  # (4, 2) pixel coordinates, y down
+    rgb: np.ndarray  # (3,) in [0, 1], shaded
+    depth: float
+    box: int  # index of the box the face belongs to
+
+
+def _camera(view=VIEW, up=UP) -> np.ndarray:
+    """(3, 3) rows: screen x, screen y (up), towards the viewer."""
+    w = np.asarray(view, float)
+    w = w / np.linalg.norm(w)
+    x = np.cross(up, w)
+    x /= np.linalg.norm(x)
+    y = np.cross(w, x)
+    return np.stack([x, y, w])
+
+
+def thumbnail_polygons(boxes: list[OrientedBox], colors: np.ndarray, size: int = 96,
+                       margin: float = 0.08, view=VIEW) -> list[Polygon]:
+    """Visible faces of ``boxes`` (colors: (E, 3) in [0, 1]) as quads in a ``size``² image,
+    back to front; the structure is scaled to fit with ``margin`` (a fraction of the size)."""
+    if not boxes:
+        return []
+    cam = _camera(view)
+    light = _LIGHT / np.linalg.norm(_LIGHT)
+    corners = np.array([b.corners() for b in boxes])  # (E, 8, 3)
+    proj = corners @ cam.T  # (E, 8, 3): x, y, depth (bigger = nearer)
+    lo = proj[..., :2].reshape(-1, 2).min(0)
+    hi = proj[..., :2].reshape(-1, 2).max(0)
+    span = float(max((hi - lo).max(), 1e-9))
+    scale = size * (1 - 2 * margin) / span
+    offset = (size - (hi - lo) * scale) / 2
+    polys = []
+    for e in range(len(boxes)):
+        center = corners[e].mean(0)
+        for quad in BOX_QUADS:
+            q = corners[e][quad]
+            normal = np.cross(q[1] - q[0], q[3] - q[0])
+            nrm = np.linalg.norm(normal)
+            if nrm < 1e-12:
+                continue
+            normal /= nrm
+            if np.dot(q.mean(0) - center, normal) < 0:  # make it point outwards
+                normal = -normal
+            if np.dot(normal, cam[2]) <= 1e-6:  # back face
+                continue
+            shade = 0.55 + 0.45 * max(float(np.dot(normal, light)), 0.0)
+            p = proj[e][quad]
+            xy = (p[:, :2] - lo) * scale + offset
+            xy[:, 1] = size - xy[:, 1]
+            polys.append(Polygon(xy, np.clip(np.asarray(colors[e], float) * shade, 0, 1),
+                                 float(p[:, 2].mean()), e))
+    polys.sort(key=lambda p: p.depth)
+    return polys

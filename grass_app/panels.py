@@ -1,0 +1,326 @@
+"""Side and bottom panels: the hierarchy tree, display options, interpolation and sampling."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PySide6 import QtCore, QtGui, QtWidgets
+
+from core.studio import Structure
+
+from .session import Session
+from .thumbs import paint_boxes, structure_colors
+from .workers import TaskRunner
+
+ROLE_NODE = QtCore.Qt.ItemDataRole.UserRole + 2
+
+
+class HierarchyPanel(QtWidgets.QWidget):
+    """A tree of BOX / ADJ / SYM nodes (symmetry kind and order shown) and display options."""
+
+    def __init__(self, session: Session, parent=None):
+        super().__init__(parent)
+        self.session = session
+        layout = QtWidgets.QVBoxLayout(self)
+        layout.setContentsMargins(2, 2, 2, 2)
+        self.title = QtWidgets.QLabel("no shape")
+        self.title.setWordWrap(True)
+        layout.addWidget(self.title)
+        self.tree = QtWidgets.QTreeWidget()
+        self.tree.setHeaderLabels(["node", "boxes"])
+        self.tree.setColumnWidth(0, 190)
+        layout.addWidget(self.tree)
+        form = QtWidgets.QFormLayout()
+        self.color_mode = QtWidgets.QComboBox()
+        self.color_mode.addItems(["by part", "by semantic label"])
+        self.depth = QtWidgets.QSpinBox()
+        self.depth.setRange(0, 30)
+        self.depth.setValue(session.group_depth)
+        self.depth.setToolTip("boxes in the hierarchy view share a colour when they share an ancestor at this depth")
+        form.addRow("Shape colours", self.color_mode)
+        form.addRow("Group at depth", self.depth)
+        layout.addLayout(form)
+        self.items: dict[int, QtWidgets.QTreeWidgetItem] = {}
+        self.tree.itemSelectionChanged.connect(self._on_tree_selection)
+        self.color_mode.currentIndexChanged.connect(
+            lambda i: session.set_color_mode("part" if i == 0 else "label"))
+        self.depth.valueChanged.connect(session.set_group_depth)
+        session.current_changed.connect(self.rebuild)
+        session.node_selected.connect(self._on_node)
+
+    def rebuild(self, s: Structure | None) -> None:
+        self.tree.blockSignals(True)
+        self.tree.clear()
+        self.items = {}
+        if s is None:
+            self.title.setText("no shape")
+            self.tree.blockSignals(False)
+            return
+        v = s.view
+        self.title.setText(f"<b>{s.name}</b><br>{len(v)} boxes, {len(v.nodes)} nodes, depth {v.max_depth()}")
+        counts: dict[int, int] = {}
+        for p in v.paths:
+            for k in p:
+                counts[k] = counts.get(k, 0) + 1
+        stack = [(v.root, None)]
+        while stack:
+            k, parent = stack.pop()
+            info = v.nodes[k]
+            it = QtWidgets.QTreeWidgetItem([info.label(), str(counts.get(k, 0))])
+            it.setData(0, ROLE_NODE, k)
+            if parent is None:
+                self.tree.addTopLevelItem(it)
+            else:
+                parent.addChild(it)
+            self.items[k] = it
+            for c in reversed(info.children):
+                stack.append((c, it))
+        self.tree.expandAll()
+        self.depth.setMaximum(max(v.max_depth(), 0))
+        self.tree.blockSignals(False)
+
+    def _on_tree_selection(self) -> None:
+        sel = self.tree.selectedItems()
+        self.session.select_node(int(sel[0].data(0, ROLE_NODE)) if sel else None)
+
+    def _on_node(self, key) -> None:
+        self.tree.blockSignals(True)
+        self.tree.clearSelection()
+        if key is not None and key in self.items:
+            self.items[key].setSelected(True)
+            self.tree.scrollToItem(self.items[key])
+        self.tree.blockSignals(False)
+
+    def select_key(self, key: int) -> None:
+        self.tree.setCurrentItem(self.items[key])
+
+
+class InterpolationPanel(QtWidgets.QWidget):
+    """A and B end points, a slider over t, play / loop, and export of the in-between strip."""
+
+    STEPS = 1000
+
+    def __init__(self, session: Session, runner: TaskRunner, parent=None):
+        super().__init__(parent)
+        self.session = session
+        self.runner = runner
+        grid = QtWidgets.QGridLayout(self)
+        self.set_a_btn = QtWidgets.QPushButton("Set A ← current")
+        self.set_b_btn = QtWidgets.QPushButton("Set B ← current")
+        self.a_label = QtWidgets.QLabel("A: —")
+        self.b_label = QtWidgets.QLabel("B: —")
+        grid.addWidget(self.set_a_btn, 0, 0)
+        grid.addWidget(self.a_label, 0, 1)
+        grid.addWidget(self.set_b_btn, 1, 0)
+        grid.addWidget(self.b_label, 1, 1)
+        self.slider = QtWidgets.QSlider(QtCore.Qt.Orientation.Horizontal)
+        self.slider.setRange(0, self.STEPS)
+        self.slider.setEnabled(False)
+        self.t_label = QtWidgets.QLabel("t = 0.00")
+        grid.addWidget(self.slider, 2, 0, 1, 2)
+        grid.addWidget(self.t_label, 2, 2)
+        row = QtWidgets.QHBoxLayout()
+        self.play_btn = QtWidgets.QPushButton("Play")
+        self.play_btn.setCheckable(True)
+        self.play_btn.setEnabled(False)
+        self.loop = QtWidgets.QCheckBox("Loop")
+        self.loop.setChecked(True)
+        self.frames = QtWidgets.QSpinBox()
+        self.frames.setRange(2, 200)
+        self.frames.setValue(8)
+        self.frames.setPrefix("frames: ")
+        self.export_btn = QtWidgets.QPushButton("Export strip…")
+        self.export_btn.setEnabled(False)
+        for w in (self.play_btn, self.loop, self.frames, self.export_btn):
+            row.addWidget(w)
+        row.addStretch(1)
+        grid.addLayout(row, 3, 0, 1, 3)
+        grid.setColumnStretch(1, 1)
+        self.timer = QtCore.QTimer(self)
+        self.timer.setInterval(33)
+        self.timer.timeout.connect(self._tick)
+        self._direction = 1
+
+        self.set_a_btn.clicked.connect(lambda: self._guard(session.set_a))
+        self.set_b_btn.clicked.connect(lambda: self._guard(session.set_b))
+        self.slider.valueChanged.connect(lambda v: self._guard(lambda: session.set_t(v / self.STEPS)))
+        self.play_btn.toggled.connect(self.play)
+        session.ab_changed.connect(self._on_ab)
+        session.model_changed.connect(self._on_ab)
+        session.t_changed.connect(self._on_t)
+        self.error = None  # set by the window: a callable that shows a message
+
+    def _guard(self, fn) -> None:
+        try:
+            fn()
+        except Exception as e:  # e.g. the model is still loading
+            if self.error:
+                self.error(str(e))
+
+    def _on_ab(self) -> None:
+        s = self.session
+        self.a_label.setText(f"A: {s.a.name}" if s.a else "A: —")
+        self.b_label.setText(f"B: {s.b.name}" if s.b else "B: —")
+        ok = s.can_interpolate()
+        for w in (self.slider, self.play_btn, self.export_btn):
+            w.setEnabled(ok)
+        if not ok:
+            self.play(False)
+
+    def _on_t(self, t: float) -> None:
+        self.t_label.setText(f"t = {t:.2f}")
+        v = int(round(t * self.STEPS))
+        if self.slider.value() != v:
+            self.slider.blockSignals(True)
+            self.slider.setValue(v)
+            self.slider.blockSignals(False)
+
+    def play(self, on: bool) -> None:
+        if self.play_btn.isChecked() != on:
+            self.play_btn.setChecked(on)
+            return
+        self.play_btn.setText("Pause" if on else "Play")
+        if on and self.session.can_interpolate():
+            self.timer.start()
+        else:
+            self.timer.stop()
+
+    def _tick(self) -> None:
+        step = 10 * self._direction
+        v = self.slider.value() + step
+        if v > self.STEPS or v < 0:
+            if not self.loop.isChecked():
+                self.play(False)
+                return
+            self._direction = -self._direction  # ping-pong A → B → A
+            v = min(max(v, 0), self.STEPS)
+        self.slider.setValue(v)
+
+    def export_strip(self, folder: str | Path, on_done=None, on_error=None):
+        """Write N frames (PNG) and an animated GIF of the strip A → B, in a worker."""
+        s = self.session
+        za, zb = s.code_of(s.a), s.code_of(s.b)
+        n = self.frames.value()
+        studio = s.studio
+        folder = Path(folder)
+
+        def work(ctx):
+            from core.atomic import atomic_path
+
+            structs = studio.interpolate(za, zb, np.linspace(0.0, 1.0, n))
+            folder.mkdir(parents=True, exist_ok=True)
+            paths = []
+            images = []
+            for i, st in enumerate(structs):
+                ctx.check()
+                img = paint_boxes(st.view.boxes, structure_colors(st), 320)
+                p = folder / f"frame_{i:03d}.png"
+                with atomic_path(p, suffix=".png") as tmp:
+                    if not img.save(str(tmp), "PNG"):
+                        raise OSError(f"could not write {p}")
+                paths.append(p)
+                images.append(p)
+                ctx.progress(i + 1, n + 1, "frames")
+            from PIL import Image
+
+            frames = [Image.open(p).convert("P", palette=Image.Palette.ADAPTIVE) for p in images]
+            gif = folder / "strip.gif"
+            with atomic_path(gif, suffix=".gif") as tmp:
+                frames[0].save(tmp, save_all=True, append_images=frames[1:] + frames[-2:0:-1],
+                               duration=120, loop=0)
+            for f in frames:
+                f.close()
+            return paths + [gif]
+
+        return self.runner.start(work, "Exporting the strip", on_done=on_done, on_error=on_error)
+
+
+class SamplingPanel(QtWidgets.QWidget):
+    """Sample codes from the generative model (seed, spread, count) into a thumbnail gallery."""
+
+    sampled = QtCore.Signal()
+
+    def __init__(self, session: Session, runner: TaskRunner, parent=None):
+        super().__init__(parent)
+        self.session = session
+        self.runner = runner
+        layout = QtWidgets.QVBoxLayout(self)
+        row = QtWidgets.QHBoxLayout()
+        self.seed = QtWidgets.QSpinBox()
+        self.seed.setRange(0, 2**31 - 1)
+        self.seed.setPrefix("seed ")
+        self.spread = QtWidgets.QDoubleSpinBox()
+        self.spread.setRange(0.0, 5.0)
+        self.spread.setSingleStep(0.1)
+        self.spread.setValue(1.0)
+        self.spread.setPrefix("spread ")
+        self.spread.setToolTip("standard deviation of the latent codes: 1 is the prior")
+        self.count = QtWidgets.QSpinBox()
+        self.count.setRange(1, 200)
+        self.count.setValue(16)
+        self.count.setPrefix("count ")
+        self.sample_btn = QtWidgets.QPushButton("Sample")
+        self.sample_btn.setEnabled(False)
+        self.to_a = QtWidgets.QPushButton("→ A")
+        self.to_b = QtWidgets.QPushButton("→ B")
+        for w in (self.seed, self.spread, self.count, self.sample_btn, self.to_a, self.to_b):
+            row.addWidget(w)
+        row.addStretch(1)
+        layout.addLayout(row)
+        self.gallery = QtWidgets.QListWidget()
+        self.gallery.setViewMode(QtWidgets.QListView.ViewMode.IconMode)
+        self.gallery.setIconSize(QtCore.QSize(80, 80))
+        self.gallery.setFlow(QtWidgets.QListView.Flow.LeftToRight)
+        self.gallery.setMovement(QtWidgets.QListView.Movement.Static)
+        self.gallery.setResizeMode(QtWidgets.QListView.ResizeMode.Adjust)
+        layout.addWidget(self.gallery)
+        self.sample_btn.clicked.connect(self.sample)
+        self.gallery.currentRowChanged.connect(self._on_pick)
+        self.to_a.clicked.connect(lambda: self._send(session.set_a))
+        self.to_b.clicked.connect(lambda: self._send(session.set_b))
+        session.model_changed.connect(lambda: self.sample_btn.setEnabled(session.studio is not None))
+        session.samples_changed.connect(self._on_samples)
+        self._task = None
+
+    def sample(self) -> None:
+        studio = self.session.studio
+        if studio is None:
+            return
+        if self._task is not None:
+            self._task.cancel()
+        seed, spread, count = self.seed.value(), self.spread.value(), self.count.value()
+
+        def work(ctx):
+            structs = studio.sample(count, seed, spread)
+            images = []
+            for i, s in enumerate(structs):
+                ctx.check()
+                images.append(paint_boxes(s.view.boxes, structure_colors(s), 80))
+                ctx.progress(i + 1, count, "samples")
+            return structs, images
+
+        def done(result):
+            structs, images = result
+            self._images = images
+            self.session.set_samples(structs)
+            self.sampled.emit()
+
+        self._task = self.runner.start(work, f"Sampling {count} structures", on_done=done)
+
+    def _on_samples(self) -> None:
+        self.gallery.blockSignals(True)
+        self.gallery.clear()
+        for s, img in zip(self.session.samples, getattr(self, "_images", [])):
+            it = QtWidgets.QListWidgetItem(QtGui.QIcon(QtGui.QPixmap.fromImage(img)), s.name.split()[-1])
+            it.setToolTip(f"{s.name}: {len(s.view)} boxes")
+            self.gallery.addItem(it)
+        self.gallery.blockSignals(False)
+
+    def _on_pick(self, row: int) -> None:
+        if 0 <= row < len(self.session.samples):
+            self.session.set_current(self.session.samples[row])
+
+    def _send(self, setter) -> None:
+        row = self.gallery.currentRow()
+        if 0 <= row < len(self.session.samples):
+            setter(self.session.samples[row])

@@ -1,0 +1,152 @@
+"""The app's state: one QObject that holds the data set, the model, what is shown, the selected
+hierarchy node, the interpolation end points A and B and t, and the samples and imports.
+
+Views take the session in their constructor, subscribe to its signals and change it only through
+its methods (napari's model/view split). Work here is short (one decode, one mesh rebuild);
+everything longer runs in the window's workers and hands its result to a method here.
+"""
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+from PySide6 import QtCore
+
+from core.dataset import DataSet
+from core.studio import Structure, Studio, shape_structure
+
+
+class Session(QtCore.QObject):
+    model_changed = QtCore.Signal()
+    dataset_changed = QtCore.Signal()
+    current_changed = QtCore.Signal(object)  # Structure or None
+    node_selected = QtCore.Signal(object)  # node key (int) or None
+    ab_changed = QtCore.Signal()
+    t_changed = QtCore.Signal(float)
+    samples_changed = QtCore.Signal()
+    imported_changed = QtCore.Signal()
+    display_changed = QtCore.Signal()  # color mode or grouping depth
+
+    CACHE = 64
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.studio: Studio | None = None
+        self.dataset: DataSet | None = None
+        self.current: Structure | None = None
+        self.selected_node: int | None = None
+        self.a: Structure | None = None
+        self.b: Structure | None = None
+        self.t = 0.0
+        self.samples: list[Structure] = []
+        self.imported: list[Structure] = []
+        self.color_mode = "part"  # or "label"
+        self.group_depth = 1
+        self._cache: OrderedDict[int, Structure] = OrderedDict()
+
+    # --- model and data set ------------------------------------------------------------------
+    def set_studio(self, studio: Studio) -> None:
+        self.studio = studio
+        self._cache.clear()
+        for s in [self.a, self.b, self.current, *self.imported, *self.samples]:
+            if s is not None and s.source in ("dataset", "imported"):
+                s.code = None  # codes belong to the model that made them
+        self.model_changed.emit()
+
+    def set_dataset(self, ds: DataSet) -> None:
+        self.dataset = ds
+        self._cache.clear()
+        self.a = self.b = None
+        self.ab_changed.emit()
+        self.dataset_changed.emit()
+        self.set_current(None)
+
+    # --- what is shown -----------------------------------------------------------------------
+    def structure_at(self, index: int) -> Structure:
+        """The data set's shape ``index`` as a Structure (cached; meshes rebuilt on first use)."""
+        if index in self._cache:
+            self._cache.move_to_end(index)
+            return self._cache[index]
+        s = shape_structure(self.dataset[index], index=index)
+        self._cache[index] = s
+        while len(self._cache) > self.CACHE:
+            self._cache.popitem(last=False)
+        return s
+
+    def show_index(self, index: int) -> None:
+        if self.dataset is None or not 0 <= index < len(self.dataset):
+            self.set_current(None)
+            return
+        self.set_current(self.structure_at(index))
+
+    def set_current(self, s: Structure | None) -> None:
+        self.current = s
+        self.selected_node = None
+        self.current_changed.emit(s)
+        self.node_selected.emit(None)
+
+    def select_node(self, key: int | None) -> None:
+        if self.current is None or (key is not None and key not in self.current.view.nodes):
+            key = None
+        if key == self.selected_node:
+            return
+        self.selected_node = key
+        self.node_selected.emit(key)
+
+    def set_color_mode(self, mode: str) -> None:
+        if mode not in ("part", "label"):
+            raise ValueError(mode)
+        self.color_mode = mode
+        self.display_changed.emit()
+
+    def set_group_depth(self, depth: int) -> None:
+        self.group_depth = max(0, int(depth))
+        self.display_changed.emit()
+
+    # --- codes, interpolation ----------------------------------------------------------------
+    def code_of(self, s: Structure) -> np.ndarray:
+        """The structure's root code, encoding it now if needed (a few milliseconds)."""
+        if s.code is None:
+            if self.studio is None:
+                raise RuntimeError("the model is still loading")
+            s.code = self.studio.encode([s.hierarchy])[0]
+        return s.code
+
+    def set_a(self, s: Structure | None = None) -> None:
+        s = s or self.current
+        if s is None:
+            return
+        self.code_of(s)
+        self.a = s
+        self.ab_changed.emit()
+
+    def set_b(self, s: Structure | None = None) -> None:
+        s = s or self.current
+        if s is None:
+            return
+        self.code_of(s)
+        self.b = s
+        self.ab_changed.emit()
+
+    def can_interpolate(self) -> bool:
+        return self.studio is not None and self.a is not None and self.b is not None
+
+    def set_t(self, t: float) -> None:
+        """Move along the A–B line: decode (1 − t)·z_A + t·z_B and show it."""
+        self.t = float(min(max(t, 0.0), 1.0))
+        self.t_changed.emit(self.t)
+        if not self.can_interpolate():
+            return
+        s = self.studio.interpolate(self.code_of(self.a), self.code_of(self.b), [self.t])[0]
+        s.name = f"{self.a.name} to {self.b.name}, t = {self.t:.2f}"
+        self.set_current(s)
+
+    # --- samples and imports -----------------------------------------------------------------
+    def set_samples(self, samples: list[Structure]) -> None:
+        self.samples = list(samples)
+        self.samples_changed.emit()
+
+    def add_imported(self, s: Structure) -> None:
+        self.imported.append(s)
+        self.imported_changed.emit()
+        self.set_current(s)

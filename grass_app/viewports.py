@@ -1,0 +1,354 @@
+"""The two linked 3-D viewports: the shape (left) and its OBB hierarchy (right).
+
+One ``QtInteractor(shape=(1, 2))`` with one shared camera. Each kind of scene item has a small
+adapter that owns its actors and updates them in place:
+
+* :class:`BoxPool` — one actor per box, reused from frame to frame (a box is always 8 corners and
+  6 quads, so a new structure only moves points and recolours), which keeps interpolation live;
+* :class:`PartMeshes` — one actor per part mesh of the current shape.
+
+Left: part meshes coloured by part or by semantic label; for structures without part geometry
+(decoded ones) the boxes are drawn as solid parts and a note says so. Right: boxes coloured by
+their group at the chosen hierarchy depth; symmetry copies are drawn translucent and lighter than
+their generators. A selected node is highlighted in both views; clicking a box or part selects
+its leaf node.
+"""
+from __future__ import annotations
+
+import traceback
+
+import numpy as np
+from PySide6 import QtCore, QtWidgets
+
+from core.box import BOX_QUADS
+from core.render import PALETTE, VIEW
+from core.studio import Structure
+
+from .session import Session
+
+_QUAD_FACES = np.hstack([np.full((6, 1), 4), BOX_QUADS]).ravel()
+_GREY = np.array([0.75, 0.75, 0.75])
+_HIGHLIGHT_EDGE = np.array([0.9, 0.1, 0.1])
+
+
+def palette(i: int) -> np.ndarray:
+    return PALETTE[int(i) % len(PALETTE)]
+
+
+class BoxPool:
+    """Box actors in one renderer, reused: ``show(boxes, colors, opacity, edges)``."""
+
+    def __init__(self, plotter, col: int):
+        self.plotter = plotter
+        self.col = col
+        self.items: list[tuple[object, object]] = []  # (PolyData, actor)
+        self.count = 0
+
+    def _grow(self, n: int) -> None:
+        import pyvista as pv
+
+        self.plotter.subplot(0, self.col)
+        while len(self.items) < n:
+            pd = pv.PolyData(np.zeros((8, 3)), _QUAD_FACES.copy())
+            actor = self.plotter.add_mesh(pd, color="white", show_edges=True, edge_color="black",
+                                          line_width=1.0, reset_camera=False, render=False, pickable=True)
+            self.items.append((pd, actor))
+
+    def show(self, corners: np.ndarray, colors: np.ndarray, opacity: np.ndarray,
+             edge_colors: np.ndarray | None = None, edge_width: np.ndarray | None = None) -> None:
+        """corners (E, 8, 3); colors (E, 3); opacity (E,); edge colours (E, 3), widths (E,)."""
+        n = len(corners)
+        self._grow(n)
+        for i, (pd, actor) in enumerate(self.items):
+            if i < n:
+                pd.points = corners[i]
+                prop = actor.prop
+                prop.color = tuple(colors[i])
+                prop.opacity = float(opacity[i])
+                prop.edge_color = tuple(edge_colors[i]) if edge_colors is not None else (0, 0, 0)
+                prop.line_width = float(edge_width[i]) if edge_width is not None else 1.0
+                actor.SetVisibility(True)
+                actor.SetPickable(True)
+            else:
+                actor.SetVisibility(False)
+                actor.SetPickable(False)
+        self.count = n
+
+    def hide(self) -> None:
+        for _, actor in self.items:
+            actor.SetVisibility(False)
+            actor.SetPickable(False)
+        self.count = 0
+
+    def index_of(self, actor) -> int | None:
+        for i, (_, a) in enumerate(self.items[: self.count]):
+            if a is actor:
+                return i
+        return None
+
+    def visible(self) -> int:
+        return sum(1 for _, a in self.items if a.GetVisibility())
+
+
+class PartMeshes:
+    """One actor per part mesh; rebuilt when the shape changes, recoloured in place."""
+
+    def __init__(self, plotter, col: int):
+        self.plotter = plotter
+        self.col = col
+        self.actors: list = []
+        self._meshes = None
+
+    def set_meshes(self, meshes) -> None:
+        if meshes is self._meshes:
+            return
+        import pyvista as pv
+
+        self.clear()
+        self.plotter.subplot(0, self.col)
+        for m in meshes:
+            f = np.hstack([np.full((len(m.faces), 1), 3), np.asarray(m.faces)]).ravel()
+            pd = pv.PolyData(np.asarray(m.vertices, float), f)
+            self.actors.append(self.plotter.add_mesh(pd, color="white", reset_camera=False, render=False,
+                                                     pickable=True))
+        self._meshes = meshes
+
+    def color(self, colors: np.ndarray, opacity: np.ndarray) -> None:
+        for a, c, o in zip(self.actors, colors, opacity):
+            a.prop.color = tuple(c)
+            a.prop.opacity = float(o)
+
+    def clear(self) -> None:
+        for a in self.actors:
+            self.plotter.remove_actor(a, render=False)
+        self.actors = []
+        self._meshes = None
+
+    def index_of(self, actor) -> int | None:
+        for i, a in enumerate(self.actors):
+            if a is actor:
+                return i
+        return None
+
+    def visible(self) -> int:
+        return len(self.actors)
+
+
+class Viewports(QtWidgets.QWidget):
+    """Shape view (left) and hierarchy view (right) of the session's current structure."""
+
+    picked = QtCore.Signal(object)  # node key or None, after a click-pick
+
+    def __init__(self, session: Session, parent=None):
+        super().__init__(parent)
+        from pyvistaqt import QtInteractor
+
+        self.session = session
+        layout = QtWidgets.QVBoxLayout(self)
+        layout.setContentsMargins(0, 0, 0, 0)
+        # multi_samples=1: MSAA multiplies the fill cost of software GL several times (60 → 9 ms
+        # per frame here); auto_update=False: we render once per change, not on a timer.
+        self.plotter = QtInteractor(self, shape=(1, 2), border=True, border_color="lightgrey",
+                                    multi_samples=1, auto_update=False)
+        layout.addWidget(self.plotter.interactor)
+        for col in (0, 1):
+            self.plotter.subplot(0, col)
+            self.plotter.set_background("white")
+        self.plotter.link_views()
+        self.parts = PartMeshes(self.plotter, 0)
+        self.solid_boxes = BoxPool(self.plotter, 0)  # boxes as solid parts, no part geometry
+        self.boxes = BoxPool(self.plotter, 1)
+        self._notes = {0: "", 1: ""}
+        self._press = None
+        iren = self.plotter.iren
+        iren.add_observer("LeftButtonPressEvent", self._on_press)
+        iren.add_observer("LeftButtonReleaseEvent", self._on_release)
+        session.current_changed.connect(self._on_current)
+        session.node_selected.connect(self._on_node)
+        self._drawn_selection = None
+        session.display_changed.connect(self.refresh_colors)
+        self._label_index: dict[str, int] = {}
+        session.dataset_changed.connect(self._on_dataset)
+
+    # --- scene -------------------------------------------------------------------------------
+    def _on_dataset(self) -> None:
+        labels = set()
+        for s in self.session.dataset or []:
+            labels.update(s.labels or [])
+        self._label_index = {lab: i for i, lab in enumerate(sorted(labels))}
+
+    def _note(self, col: int, text: str) -> None:
+        if self._notes[col] == text:
+            return
+        self._notes[col] = text
+        self.plotter.subplot(0, col)
+        name = f"note{col}"
+        if text:
+            self.plotter.add_text(text, position="upper_left", font_size=9, color="black", name=name, render=False)
+        else:
+            self.plotter.remove_actor(name, render=False)
+
+    def _on_current(self, s: Structure | None) -> None:
+        if s is None:
+            self.parts.clear()
+            self.solid_boxes.hide()
+            self.boxes.hide()
+            self._note(0, "")
+            self._note(1, "")
+            self.plotter.render()
+            return
+        if s.has_geometry:
+            self.solid_boxes.hide()
+            self.parts.set_meshes(s.meshes)
+            self._note(0, s.name)
+        else:
+            self.parts.clear()
+            why = ("decoded structure: boxes shown as solid parts (no part geometry yet)"
+                   if s.source in ("decoded", "sample") else f"{s.note or 'no part meshes'}: boxes shown as solid parts")
+            self._note(0, f"{s.name}\n{why}")
+        v = s.view
+        self._note(1, f"hierarchy: {len(v.nodes)} nodes, {len(v)} boxes, depth {v.max_depth()}")
+        self.refresh_colors(render=False)
+        if s.source != "decoded":
+            self.reset_camera(render=False)
+        self.plotter.render()
+
+    def _part_colors(self, s: Structure, n: int, box_level: bool) -> np.ndarray:
+        """Colours of the left view's items: parts (or boxes drawn as parts)."""
+        v = s.view
+        if box_level:  # one item per expanded box
+            part = np.where(v.box_part >= 0, v.box_part, [v.nodes[v.node_of_box(i)].key for i in range(n)])
+        else:
+            part = np.arange(n)
+        if self.session.color_mode == "label" and s.labels:
+            idx = [self._label_index.get(s.labels[p], p) if 0 <= p < len(s.labels) else p for p in part]
+            return np.array([palette(i) for i in idx])
+        return np.array([palette(i) for i in part])
+
+    def _on_node(self, key) -> None:
+        if key != self._drawn_selection:
+            self.refresh_colors()
+
+    def refresh_colors(self, render: bool = True) -> None:
+        s = self.session.current
+        if s is None:
+            return
+        v = s.view
+        e = len(v)
+        sel = self.session.selected_node
+        self._drawn_selection = sel
+        sel_boxes = np.zeros(e, bool)
+        if sel is not None:
+            sel_boxes[v.boxes_of(sel)] = True
+        # right: grouping at the chosen depth; copies lighter and translucent
+        groups = v.groups_at_depth(self.session.group_depth)
+        colors = np.array([palette(g) for g in groups])
+        colors = np.where(v.generator[:, None], colors, 0.55 * colors + 0.45)
+        opacity = np.where(v.generator, 0.9, 0.35)
+        edge = np.tile(np.array([0.0, 0.0, 0.0]), (e, 1))
+        edge[~v.generator] = 0.45
+        width = np.ones(e)
+        if sel is not None:
+            opacity = np.where(sel_boxes, 1.0, 0.06)
+            edge[sel_boxes] = _HIGHLIGHT_EDGE
+            width[sel_boxes] = 3.0
+        corners = np.array([b.corners() for b in v.boxes]).reshape(e, 8, 3)
+        self.boxes.show(corners, colors, opacity, edge, width)
+        # left: parts (or boxes as solid parts)
+        if s.has_geometry:
+            n = len(s.meshes)
+            pc = self._part_colors(s, n, box_level=False)
+            po = np.ones(n)
+            if sel is not None:
+                on = np.zeros(n, bool)
+                on[v.parts_of(sel)] = True
+                pc = np.where(on[:, None], pc, _GREY)
+                po = np.where(on, 1.0, 0.15)
+            self.parts.color(pc, po)
+        else:
+            pc = self._part_colors(s, e, box_level=True)
+            po = np.ones(e)
+            if sel is not None:
+                pc = np.where(sel_boxes[:, None], pc, _GREY)
+                po = np.where(sel_boxes, 1.0, 0.15)
+            self.solid_boxes.show(corners, pc, po, np.zeros((e, 3)), np.ones(e) * 0.5)
+        if render:
+            self.plotter.render()
+
+    def reset_camera(self, render: bool = True) -> None:
+        """Three-quarter view from the front, +y up, fitted to the boxes."""
+        self.plotter.subplot(0, 1)
+        self.plotter.view_vector(VIEW, viewup=(0.0, 1.0, 0.0))
+        self.plotter.reset_camera(render=False)
+        if render:
+            self.plotter.render()
+
+    # --- picking -----------------------------------------------------------------------------
+    def _on_press(self, obj, _event) -> None:
+        self._press = obj.GetEventPosition()
+
+    def _on_release(self, obj, _event) -> None:
+        try:
+            pos = obj.GetEventPosition()
+            if self._press is not None and abs(pos[0] - self._press[0]) + abs(pos[1] - self._press[1]) <= 3:
+                self.pick_at(*pos)
+        except Exception:  # an exception inside a VTK callback would abort the process
+            traceback.print_exc()
+        self._press = None
+
+    def pick_at(self, x: int, y: int) -> int | None:
+        """Select the leaf node of the box or part at display position (x, y) (VTK pixels,
+        origin bottom-left); returns its key, or None when nothing is there."""
+        import vtk
+
+        s = self.session.current
+        if s is None:
+            return None
+        picker = vtk.vtkPropPicker()
+        for col, ren in enumerate(self.plotter.renderers):
+            vx0, vy0, vx1, vy1 = ren.GetViewport()
+            w, h = self.plotter.render_window.GetSize()
+            if not (vx0 * w <= x < vx1 * w and vy0 * h <= y < vy1 * h):
+                continue
+            if not picker.Pick(x, y, 0, ren):
+                break
+            actor = picker.GetActor()
+            v = s.view
+            if col == 1 or not s.has_geometry:
+                pool = self.boxes if col == 1 else self.solid_boxes
+                i = pool.index_of(actor)
+                key = None if i is None else v.node_of_box(i)
+            else:
+                p = self.parts.index_of(actor)
+                hits = [] if p is None else np.nonzero(v.box_part == p)[0]
+                key = v.node_of_box(int(hits[0])) if len(hits) else None
+            if key is not None:
+                self.session.select_node(key)
+            self.picked.emit(key)
+            return key
+        self.picked.emit(None)
+        return None
+
+    def display_position(self, col: int, point) -> tuple[int, int]:
+        """Display coordinates (x, y) of world point ``point`` in viewport ``col``."""
+        ren = self.plotter.renderers[col]
+        ren.SetWorldPoint(*point, 1.0)
+        ren.WorldToDisplay()
+        x, y, _ = ren.GetDisplayPoint()
+        return int(round(x)), int(round(y))
+
+    # --- images ------------------------------------------------------------------------------
+    def screenshot(self, which: str = "both") -> np.ndarray:
+        """(H, W, 3) uint8 image of the shape view, the hierarchy view or both."""
+        self.plotter.render()
+        img = self.plotter.screenshot(return_img=True)
+        if which == "both":
+            return img
+        w = img.shape[1]
+        col = 0 if which == "shape" else 1
+        x0, _, x1, _ = self.plotter.renderers[col].GetViewport()
+        return np.ascontiguousarray(img[:, int(x0 * w): int(x1 * w)])
+
+    def close(self) -> None:
+        self.parts.clear()
+        self.plotter.close()

@@ -1,0 +1,141 @@
+"""Background work for the app: a cancellable task on a QThreadPool with progress signals.
+
+A :class:`Task` runs ``fn(ctx)`` off the Qt thread, where ``ctx.progress(done, total, text)``
+reports progress and ``ctx.cancelled()`` says whether the user pressed Cancel. Results and errors
+come back through Qt signals (queued onto the GUI thread); an exception never escapes into Qt:
+core's GrassError becomes its message, anything else a message with the traceback.
+"""
+from __future__ import annotations
+
+import threading
+import traceback
+from typing import Any, Callable
+
+from PySide6 import QtCore
+
+from core.errors import GrassError
+
+
+class Cancelled(Exception):
+    """Raised inside a task (by ``ctx.check()``) to stop it early."""
+
+
+class TaskContext:
+    def __init__(self, task: "Task"):
+        self._task = task
+
+    def progress(self, done: int, total: int, text: str = "") -> None:
+        self._task.signals.progress.emit(int(done), int(total), str(text))
+
+    def partial(self, result: Any) -> None:
+        """Hand a piece of the result to the GUI thread now (e.g. a batch of thumbnails)."""
+        self._task.signals.partial.emit(result)
+
+    def cancelled(self) -> bool:
+        return self._task._cancel.is_set()
+
+    def check(self) -> None:
+        if self.cancelled():
+            raise Cancelled()
+
+
+class _Signals(QtCore.QObject):
+    progress = QtCore.Signal(int, int, str)
+    partial = QtCore.Signal(object)
+    finished = QtCore.Signal(object)
+    failed = QtCore.Signal(str)
+    cancelled = QtCore.Signal()
+    done = QtCore.Signal()  # after any of the three above
+
+
+class Task(QtCore.QRunnable):
+    def __init__(self, fn: Callable[[TaskContext], Any], title: str = ""):
+        super().__init__()
+        self.setAutoDelete(False)  # the runner keeps it until its signals have been delivered
+        self.fn = fn
+        self.title = title
+        self.signals = _Signals()
+        self._cancel = threading.Event()
+
+    def cancel(self) -> None:
+        self._cancel.set()
+
+    def run(self) -> None:
+        ctx = TaskContext(self)
+        try:
+            result = self.fn(ctx)
+            if self._cancel.is_set():
+                raise Cancelled()
+        except Cancelled:
+            self.signals.cancelled.emit()
+        except GrassError as e:
+            self.signals.failed.emit(str(e))
+        except MemoryError:
+            self.signals.failed.emit(f"{self.title or 'the task'} ran out of memory")
+        except Exception as e:  # never let an exception escape into Qt
+            self.signals.failed.emit(f"unexpected error in {self.title or 'a background task'}: "
+                                     f"{type(e).__name__}: {e}\n\n{traceback.format_exc()}")
+        else:
+            self.signals.finished.emit(result)
+        self.signals.done.emit()
+
+
+class TaskRunner(QtCore.QObject):
+    """Starts tasks on its own pool and tracks the running ones (for the progress bar and for
+    a clean shutdown)."""
+
+    changed = QtCore.Signal()  # a task started or ended
+    progress = QtCore.Signal(str, int, int)  # text, done, total of the newest running task
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.pool = QtCore.QThreadPool(self)
+        self.pool.setMaxThreadCount(2)
+        self.running: list[Task] = []
+
+    def start(self, fn: Callable[[TaskContext], Any], title: str,
+              on_done: Callable[[Any], None] | None = None,
+              on_error: Callable[[str], None] | None = None,
+              on_cancel: Callable[[], None] | None = None,
+              on_partial: Callable[[Any], None] | None = None) -> Task:
+        task = Task(fn, title)
+        if on_partial:
+            task.signals.partial.connect(on_partial)
+        if on_done:
+            task.signals.finished.connect(on_done)
+        if on_error:
+            task.signals.failed.connect(on_error)
+        if on_cancel:
+            task.signals.cancelled.connect(on_cancel)
+        task.signals.progress.connect(lambda d, t, s, task=task: self._on_progress(task, d, t, s))
+        task.signals.done.connect(lambda task=task: self._finish(task))
+        self.running.append(task)
+        self.changed.emit()
+        self.progress.emit(title, 0, 0)
+        self.pool.start(task)
+        return task
+
+    def _on_progress(self, task: Task, done: int, total: int, text: str) -> None:
+        if self.running and task is self.running[-1]:
+            self.progress.emit(f"{task.title}: {text}" if text else task.title, done, total)
+
+    def _finish(self, task: Task) -> None:
+        if task in self.running:
+            self.running.remove(task)
+        self.changed.emit()
+        if self.running:
+            self.progress.emit(self.running[-1].title, 0, 0)
+
+    def busy(self) -> bool:
+        return bool(self.running)
+
+    def cancel_all(self) -> None:
+        for t in list(self.running):
+            t.cancel()
+
+    def shutdown(self, timeout_ms: int = 10_000) -> bool:
+        """Cancel everything and wait for the pool; True if it emptied in time."""
+        self.cancel_all()
+        ok = self.pool.waitForDone(timeout_ms)
+        QtCore.QCoreApplication.processEvents()
+        return ok

@@ -1,0 +1,58 @@
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from core.box import OrientedBox
+from core.errors import GeometryError, GrassWriteError
+from core.export import boxes_as_meshes, export_hierarchy_json, export_meshes, hierarchy_dict, part_names
+from core.hierarchy import AdjNode, BoxNode, Hierarchy, SymNode
+from core.segmented import load_parts
+from core.structure_view import structure_view
+from core.symmetry import Symmetry
+
+
+def _h():
+    seat = BoxNode(OrientedBox.axis_aligned([0, 0.5, 0], [1, 0.1, 1]), part=0)
+    leg = BoxNode(OrientedBox.axis_aligned([0.4, 0.2, 0.4], [0.1, 0.5, 0.1]), part=1)
+    return Hierarchy(AdjNode(seat, SymNode(leg, Symmetry.reflection([1, 0, 0], [0, 0, 0]))))
+
+
+@pytest.mark.parametrize("suffix", [".glb", ".obj", ".ply", ".stl"])
+def test_meshes_round_trip(tmp_path, suffix):
+    boxes = _h().expanded_boxes()
+    path = export_meshes(tmp_path / f"shape{suffix}", boxes_as_meshes(boxes), part_names(3, ["seat", "leg", "leg"]))
+    meshes, names = load_parts(path)
+    assert len(meshes) == 3  # nodes / groups, or connected components for PLY and STL
+    if suffix == ".glb":
+        assert sorted(names) == ["leg_1", "leg_2", "seat_0"]
+    vol = sorted(round(abs(m.volume), 6) for m in meshes)
+    assert vol == sorted(round(b.volume, 6) for b in boxes)
+    assert [p.name for p in tmp_path.iterdir()] == [f"shape{suffix}"]  # no temp file left
+
+
+def test_bad_exports_raise_and_write_nothing(tmp_path):
+    with pytest.raises(GrassWriteError, match="unknown mesh format"):
+        export_meshes(tmp_path / "x.fbx", boxes_as_meshes(_h().expanded_boxes()))
+    with pytest.raises(GeometryError, match="no parts"):
+        export_meshes(tmp_path / "x.glb", [])
+    with pytest.raises(GeometryError, match="empty mesh"):
+        export_meshes(tmp_path / "x.glb", [trimesh.Trimesh()])
+    bad = trimesh.Trimesh(np.array([[0, 0, 0], [1, 0, 0], [np.nan, 1, 0]]), [[0, 1, 2]], process=False)
+    with pytest.raises(GeometryError, match="non-finite"):
+        export_meshes(tmp_path / "x.glb", [bad])
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_hierarchy_json(tmp_path):
+    h = _h()
+    parts = np.array([b.to_vector() for b in h.expanded_boxes()])
+    v = structure_view(h, parts)
+    path = export_hierarchy_json(tmp_path / "h.json", h, v.box_part)
+    d = json.loads(path.read_text())
+    assert d["type"] == "ADJ" and [c["type"] for c in d["children"]] == ["BOX", "SYM"]
+    sym = d["children"][1]
+    assert sym["symmetry"] == "reflection" and sym["fold"] == 2 and sym["members"] == [1, 2]
+    assert len(sym["parameters"]) == 8 and sym["children"][0]["part"] == 1
+    assert "members" not in hierarchy_dict(h)["children"][1]

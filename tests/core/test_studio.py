@@ -1,0 +1,63 @@
+import numpy as np
+import pytest
+
+from core.assets import DEFAULT_DATASET, DEFAULT_MODEL
+from core.errors import GrassError
+from core.formats import load_dataset
+from core.model.grassae import CodeError
+from core.model.train import CheckpointError
+from core.studio import Studio, shape_structure
+
+
+@pytest.fixture(scope="module")
+def studio():
+    return Studio.load(DEFAULT_MODEL)
+
+
+@pytest.fixture(scope="module")
+def ds():
+    return load_dataset(DEFAULT_DATASET, max_hierarchies=1)
+
+
+def test_dataset_shape_structure_has_meshes_and_code(studio, ds):
+    s = studio.structure_of(ds[3], index=3)
+    assert s.has_geometry and len(s.meshes) == len(ds[3].parts) and s.index == 3
+    assert s.code.shape == (studio.feature_size,) and np.all(np.isfinite(s.code))
+    assert sorted(s.view.box_part.tolist()) == list(range(len(ds[3].parts)))
+    bare = shape_structure(ds[3], meshes=False)
+    assert bare.code is None and bare.meshes is None
+
+
+def test_interpolation_end_points_decode_like_the_shapes(studio, ds):
+    za, zb = studio.encode([ds[0].hierarchy, ds[300].hierarchy])
+    strip = studio.interpolate(za, zb, [0.0, 0.5, 1.0])
+    assert [s.source for s in strip] == ["decoded"] * 3
+    np.testing.assert_allclose(strip[0].code, za, atol=1e-6)
+    np.testing.assert_allclose(strip[2].code, zb, atol=1e-6)
+    np.testing.assert_allclose(strip[1].code, (za + zb) / 2, atol=1e-6)
+    assert len(strip[0].view) > 0 and len(strip[2].view) > 0
+
+
+def test_sampling_is_deterministic_in_the_seed(studio):
+    a = studio.sample(6, seed=5, spread=1.0)
+    b = studio.sample(6, seed=5, spread=1.0)
+    c = studio.sample(6, seed=6, spread=1.0)
+    assert all(x.hierarchy.equals(y.hierarchy) for x, y in zip(a, b))
+    assert not np.allclose(np.array([x.code for x in a]), np.array([x.code for x in c]))
+    zero = studio.sample(2, seed=1, spread=0.0)
+    assert np.all(zero[0].code == 0) and zero[0].hierarchy.equals(zero[1].hierarchy)
+    with pytest.raises(GrassError):
+        studio.sample(0, seed=1)
+    with pytest.raises(GrassError):
+        studio.sample(2, seed=1, spread=float("nan"))
+    with pytest.raises(CodeError):
+        studio.decode(np.full(studio.feature_size, np.inf))
+
+
+def test_bad_checkpoint(tmp_path):
+    bad = tmp_path / "x.pt"
+    bad.write_bytes(b"garbage")
+    with pytest.raises(CheckpointError, match="x.pt"):
+        Studio.load(bad)
+    with pytest.raises(CheckpointError, match="not found"):
+        Studio.load(tmp_path / "missing.pt")

@@ -1,0 +1,30 @@
+import time
+
+from grass_app.workers import TaskRunner
+
+
+def test_results_errors_and_cancel(qtbot):
+    from core.errors import GrassFormatError
+
+    runner = TaskRunner()
+    got, errs, cancelled, parts = [], [], [], []
+    runner.start(lambda ctx: (ctx.partial(1), 7)[1], "ok", on_done=got.append, on_partial=parts.append)
+    runner.start(lambda ctx: (_ for _ in ()).throw(GrassFormatError("bad thing", "f.npz")), "bad", on_error=errs.append)
+    runner.start(lambda ctx: 1 / 0, "crash", on_error=errs.append)
+
+    def slow(ctx):
+        for i in range(1000):
+            ctx.check()
+            ctx.progress(i, 1000)
+            time.sleep(0.01)
+        return "finished"
+
+    t = runner.start(slow, "slow", on_done=got.append, on_cancel=lambda: cancelled.append(1))
+    qtbot.waitUntil(lambda: len(got) == 1 and len(errs) == 2, timeout=10_000)
+    assert runner.busy()
+    t.cancel()
+    qtbot.waitUntil(lambda: bool(cancelled), timeout=10_000)
+    assert got == [7] and parts == [1]
+    assert "bad thing" in errs[0] or "bad thing" in errs[1]
+    assert any("ZeroDivisionError" in e for e in errs)
+    assert runner.shutdown() and not runner.running
