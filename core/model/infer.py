@@ -1,10 +1,15 @@
 """Hierarchy inference for a flat, unlabelled part layout (§4 "Testing").
 
-Greedy local search with a two-step lookahead: at each step, every mergeable subset (adjacent
-pair or symmetry group, from the structure analysis) is a first candidate; each is followed by
-every second merge that involves its result; all these one- and two-step subtrees are encoded
-and decoded (teacher-forced, from their own root codes) in one batch, and the first merge whose
-best continuation reconstructs its leaves best is kept. Repeat until one root remains.
+Beam search over forests. The search starts from the forest of single parts; a step considers,
+for each kept forest, every mergeable subset (adjacent pair or symmetry group, from the structure
+analysis), optionally followed by every second merge that involves its result (two-step
+lookahead); all these candidate subtrees of all kept forests are encoded and decoded
+(teacher-forced, from their own root codes) in one batch. A candidate scores by the total
+reconstruction error of the forest it leads to — the sum over the forest's trees of their leaf-box
+and symmetry errors — so that candidates covering different parts compare on the same parts. The
+``beam`` best distinct forests are kept; when they are single trees, the one with the lowest mean
+error per leaf is the inferred hierarchy. Candidate plans are composed from their children's plans
+rather than re-planned. ``beam=1, lookahead=True, score="subtree"`` is the original greedy search.
 """
 from __future__ import annotations
 
@@ -18,7 +23,8 @@ from ..hierarchy import AdjNode, BoxNode, Hierarchy, SymNode
 from ..structure.symmetry_detect import DetectedSymmetry
 from ..structure.synthesis import DisconnectedShapeError, adjacency_sets, components, merge_options
 from .grassae import GrassAE
-from .plan import collate, plan_tree
+from .params import symmetry_to_param
+from .plan import ADJ, BOX, SYM, TreePlan, collate, plan_tree
 
 
 @dataclass
@@ -45,9 +51,82 @@ class InferredHierarchy:
         return self.node_parts[id(node)]
 
 
+SCORES = ("forest", "subtree")
+
+
+def _leaf_plan(box) -> TreePlan:
+    return plan_tree(Hierarchy(BoxNode(box)), subtrees=False)
+
+
+def _join_plan(kids: list[TreePlan], sym_param=None) -> TreePlan:
+    """The root-only plan of ADJ(kids[0], kids[1]) or, with ``sym_param``, SYM(kids[0]), made from
+    the children's plans (post-order: the children's nodes, then the new root; one decode instance
+    per node, the root's first) without re-planning the subtrees."""
+    t = sum(k.n_nodes for k in kids) + 1
+    root = t - 1
+    types = np.empty(t, np.int64)
+    left = np.full(t, -1, np.int64)
+    right = np.full(t, -1, np.int64)
+    height = np.empty(t, np.int64)
+    boxes = np.zeros((t, 12), np.float32)
+    syms = np.zeros((t, 8), np.float32)
+    inst_node = np.empty(t, np.int64)
+    inst_parent = np.empty(t, np.int64)
+    inst_slot = np.empty(t, np.int64)
+    inst_level = np.empty(t, np.int64)
+    inst_node[0], inst_parent[0], inst_slot[0], inst_level[0] = root, -1, 0, 0
+    o = 0
+    for slot, k in enumerate(kids):
+        m = k.n_nodes
+        sl = slice(o, o + m)
+        types[sl], height[sl], boxes[sl], syms[sl] = k.types, k.height, k.boxes, k.syms
+        inner = k.types != BOX
+        left[sl][inner] = k.left[inner] + o
+        adj = k.types == ADJ
+        right[sl][adj] = k.right[adj] + o
+        isl = slice(1 + o, 1 + o + m)  # instance ids follow the node offsets (one instance per node)
+        inst_node[isl] = k.inst_node + o
+        inst_parent[isl] = k.inst_parent + 1 + o
+        inst_parent[1 + o] = 0  # the kid's root instance (its first) hangs under the new root
+        inst_slot[isl] = k.inst_slot
+        inst_slot[1 + o] = slot
+        inst_level[isl] = k.inst_level + 1
+        o += m
+    types[root] = ADJ if sym_param is None else SYM
+    left[root] = kids[0].n_nodes - 1
+    if sym_param is None:
+        right[root] = o - 1
+    else:
+        syms[root] = sym_param
+    height[root] = 1 + max(int(k.height[-1]) for k in kids)
+    return TreePlan(types, left, right, height, boxes, syms, inst_node, inst_parent, inst_slot, inst_level,
+                    np.ones(t, bool))
+
+
+@dataclass
+class _Forest:
+    items: list
+    maps: list
+    score: float  # Σ of the trees' summed reconstruction errors
+
+
 def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
-                    symmetries: list[DetectedSymmetry]) -> InferredHierarchy:
-    """The inferred hierarchy (leaves carry their part index) and the parts under each node."""
+                    symmetries: list[DetectedSymmetry], score: str = "forest", beam: int = 8,
+                    lookahead: bool = False) -> InferredHierarchy:
+    """The inferred hierarchy (leaves carry their part index) and the parts under each node.
+
+    ``score``: how a candidate merge (with its best two-step continuation) is judged —
+    ``"forest"`` (default): the total reconstruction error of the whole forest after the merges
+    (Σ over the forest's trees of their summed leaf and symmetry errors), so that candidates that
+    cover different parts are compared on the same parts; ``"subtree"``: the mean error per leaf of
+    the merged subtree alone (the first implementation). ``beam`` (forest score only): how many
+    partial forests are kept at each step (all their candidates still run as one batch); of the
+    finished hierarchies the one with the lowest mean error per leaf is returned. ``lookahead``:
+    score each first merge by its best second merge (two steps) or by itself alone."""
+    if score not in SCORES:
+        raise ValueError(f"score must be one of {SCORES}, got {score!r}")
+    forest = score == "forest"
+    beam = max(1, int(beam)) if forest else 1
     n = len(boxes)
     if n == 0:
         raise HierarchyError("no parts to infer a hierarchy for")
@@ -55,65 +134,102 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
         raise DisconnectedShapeError("parts are not one component under adjacency ∪ symmetry; "
                                      "no hierarchy joins them")
     adj = adjacency_sets(n, adjacency)
-    maps = [(s, s.part_maps()) for s in symmetries]
     items = [_Item(BoxNode(boxes[i], part=i), frozenset([i])) for i in range(n)]
-    plan_cache: dict[int, object] = {}
-
-    def plan(node):
-        key = id(node)
-        if key not in plan_cache:
-            plan_cache[key] = plan_tree(Hierarchy(node), subtrees=False)
-        return plan_cache[key]
-
+    plans: dict[int, TreePlan] = {id(it.node): _leaf_plan(boxes[i]) for i, it in enumerate(items)}
     keep: list = []  # keep candidate nodes alive so that id() keys stay unique
     node_parts = {id(it.node): it.parts for it in items}
-    while len(items) > 1:
-        adj_opts, sym_opts = merge_options(items, adj, maps)
-        firsts = [("adj", o) for o in adj_opts] + [("sym", o) for o in sym_opts]
-        if not firsts:
-            maps = []  # a stranded symmetry: finish by adjacency (components() says it is connected)
-            adj_opts, _ = merge_options(items, adj, maps)
-            firsts = [("adj", o) for o in adj_opts]
-            if not firsts:
-                raise HierarchyError("hierarchy inference got stuck: no mergeable parts left")
-        cand_trees, owner, second = [], [], []
-        firsts_made = []
-        for f, (kind, opt) in enumerate(firsts):
-            new, drop = _merge(items, opt, kind)
-            keep.append(new)
-            firsts_made.append((new, drop))
-            cand_trees.append(new.node)
-            owner.append(f)
-            second.append(False)
-            rest = [it for k, it in enumerate(items) if k not in drop] + [new]
-            a2, s2 = merge_options(rest, adj, maps)
-            last = len(rest) - 1
-            for o in a2:
-                if last in o:
-                    nn, _ = _merge(rest, o, "adj")
-                    keep.append(nn)
-                    cand_trees.append(nn.node)
-                    owner.append(f)
-                    second.append(True)
-            for o in s2:
-                if o[1] == last:
-                    nn, _ = _merge(rest, o, "sym")
-                    keep.append(nn)
-                    cand_trees.append(nn.node)
-                    owner.append(f)
-                    second.append(True)
-        errs = model.recon_errors(collate([plan(t) for t in cand_trees]))
-        owner, second = np.array(owner), np.array(second)
-        # a first merge scores by its best two-step continuation, or by itself if it has none
-        score = np.full(len(firsts), np.inf)
-        np.minimum.at(score, owner[second], errs[second])
-        alone = ~np.isfinite(score)
-        score[alone] = errs[~second][alone]
-        best = int(np.argmin(score))
-        new, drop = firsts_made[best]
+    sig = {id(it.node): i for i, it in enumerate(items)}  # structural signature, to merge equal forests
+
+    def merged(its, opt, kind):
+        new, drop = _merge(its, opt, kind)
+        keep.append(new)
+        if kind == "adj":
+            a, b = opt
+            plans[id(new.node)] = _join_plan([plans[id(its[a].node)], plans[id(its[b].node)]])
+            sig[id(new.node)] = ("A", sig[id(its[a].node)], sig[id(its[b].node)])
+        else:
+            sym, idx, _ = opt
+            plans[id(new.node)] = _join_plan([plans[id(its[idx].node)]], symmetry_to_param(sym.symmetry))
+            sig[id(new.node)] = ("S", sig[id(its[idx].node)], id(sym))
         node_parts[id(new.node)] = new.parts
-        items = [it for k, it in enumerate(items) if k not in drop] + [new]
-    return InferredHierarchy(Hierarchy(items[0].node), node_parts)
+        return new, drop
+
+    total: dict[int, float] = {}  # each tree's summed error
+    if n > 1:
+        e = model.recon_errors(collate([plans[id(it.node)] for it in items]))
+        total = {id(it.node): float(v) for it, v in zip(items, e)}
+    maps0 = [(s, s.part_maps()) for s in symmetries]
+    active = [_Forest(items, maps0, sum(total.values()))]
+    done: list[_Forest] = [active[0]] if n == 1 else []
+    while active:
+        cand_trees, owner, second, minus, firsts_made = [], [], [], [], []
+        for st in active:
+            adj_opts, sym_opts = merge_options(st.items, adj, st.maps)
+            firsts = [("adj", o) for o in adj_opts] + [("sym", o) for o in sym_opts]
+            maps = st.maps
+            if not firsts:
+                maps = []  # a stranded symmetry: finish by adjacency (components() says it is connected)
+                adj_opts, _ = merge_options(st.items, adj, maps)
+                firsts = [("adj", o) for o in adj_opts]
+                if not firsts:
+                    raise HierarchyError("hierarchy inference got stuck: no mergeable parts left")
+            for kind, opt in firsts:
+                f = len(firsts_made)
+                new, drop = merged(st.items, opt, kind)
+                rest = [it for k, it in enumerate(st.items) if k not in drop] + [new]
+                firsts_made.append((st, new, rest, maps))
+                cand_trees.append(new.node)
+                owner.append(f)
+                second.append(False)
+                gone = sum(total[id(st.items[k].node)] for k in drop)
+                minus.append(gone)
+                if not lookahead:
+                    continue
+                a2, s2 = merge_options(rest, adj, maps)
+                last = len(rest) - 1
+                for kind2, opts in (("adj", [o for o in a2 if last in o]), ("sym", [o for o in s2 if o[1] == last])):
+                    for o in opts:
+                        nn, drop2 = merged(rest, o, kind2)
+                        cand_trees.append(nn.node)
+                        owner.append(f)
+                        second.append(True)
+                        minus.append(gone + sum(total[id(rest[k].node)] for k in drop2 if k != last))
+        errs = model.recon_errors(collate([plans[id(t)] for t in cand_trees]))
+        leaves = np.array([int((plans[id(t)].types == BOX).sum()) for t in cand_trees])
+        sums = errs * leaves
+        for t, v in zip(cand_trees, sums):
+            total[id(t)] = float(v)
+        owner, second = np.array(owner), np.array(second)
+        base = np.array([st.score for st, _, _, _ in firsts_made])
+        # the forest's total after the merges, or (subtree score) the merged tree's mean error
+        val = base[owner] - np.array(minus) + sums if forest else errs
+        # a first merge scores by its best two-step continuation, or by itself if it has none
+        sc = np.full(len(firsts_made), np.inf)
+        np.minimum.at(sc, owner[second], val[second])
+        alone = ~np.isfinite(sc)
+        sc[alone] = val[~second][alone]
+        nxt, seen = [], set()
+        for f in np.argsort(sc, kind="stable"):
+            if len(nxt) == beam:
+                break
+            st, new, rest, maps = firsts_made[f]
+            key = frozenset(sig[id(it.node)] for it in rest)
+            if key not in seen:
+                seen.add(key)
+                nxt.append(_Forest(rest, maps, st.score - minus[int(np.nonzero(~second)[0][f])] + total[id(new.node)]))
+        done += [st for st in nxt if len(st.items) == 1]
+        active = [st for st in nxt if len(st.items) > 1]
+    # of the finished hierarchies, the lowest mean error per leaf
+    best = min(done, key=lambda st: total.get(id(st.items[0].node), 0.0)
+               / max(int((plans[id(st.items[0].node)].types == BOX).sum()), 1))
+    root = best.items[0].node
+    in_tree = set()
+    stack = [root]
+    while stack:
+        x = stack.pop()
+        in_tree.add(id(x))
+        stack.extend(x.children)
+    return InferredHierarchy(Hierarchy(root), {k: v for k, v in node_parts.items() if k in in_tree})
 
 
 def hierarchy_json(inferred: InferredHierarchy) -> dict:

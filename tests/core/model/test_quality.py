@@ -114,3 +114,55 @@ def test_augmented_frame_free_training_learns(grass_chairs, tmp_path):
     other = TrainConfig(model=ModelConfig(feature_size=16, hidden_size=48), epochs=1)
     with pytest.raises(CheckpointError, match="another model config"):
         train(ds, other, tmp_path / "bad", split=Split([0], []), progress=False, init=tmp_path / "aug" / "last.pt")
+
+
+def _tree_error(model, h):
+    return float(model.recon_errors(collate([plan_tree(h, subtrees=False)]))[0])
+
+
+def test_composed_candidate_plans_equal_fresh_plans(trees):
+    from core.model.infer import _join_plan
+    from core.model.params import symmetry_to_param
+
+    def composed(node):
+        if not node.children:
+            return plan_tree(Hierarchy(node), subtrees=False)
+        if node.type.name == "SYM":
+            return _join_plan([composed(node.children[0])], symmetry_to_param(node.symmetry))
+        return _join_plan([composed(c) for c in node.children])
+
+    torch.manual_seed(0)
+    model = GrassAE()
+    fresh = model.recon_errors(collate([plan_tree(h, subtrees=False) for h in trees]))
+    made = model.recon_errors(collate([composed(h.root) for h in trees]))
+    assert np.allclose(fresh, made, rtol=1e-6, atol=1e-9)
+
+
+def test_forest_score_and_beam_give_valid_hierarchies(grass_chairs, tmp_path):
+    from core.formats import load_dataset
+    from core.model.evaluate import layout_of
+    from core.model.infer import infer_hierarchy
+    from core.procedural import generate
+    from core.structure.analyze import analyze_meshes
+    from core.structure.synthesis import validate_hierarchy
+
+    ds = load_dataset(grass_chairs)
+    ds.shapes = ds.shapes[:40]
+    train(ds, _small(3, lr=3e-3), tmp_path / "run", split=Split(list(range(40)), []), progress=False)
+    model, _ = load_model(tmp_path / "run" / "last.pt")
+    a = analyze_meshes(generate("chair", 8, 0).meshes)
+    errs = {}
+    for kw in ({"score": "subtree"}, {"beam": 1}, {"beam": 3}):
+        inf = infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, **kw)
+        validate_hierarchy(inf.hierarchy, a.boxes, 1e-3)
+        for node in inf.hierarchy.post_order():  # every node's parts are recorded, and only these
+            assert inf.parts_of(node)
+        assert len(inf.node_parts) == len(inf.hierarchy.post_order())
+        errs[str(kw)] = _tree_error(model, inf.hierarchy)
+    assert all(np.isfinite(v) for v in errs.values())
+    with pytest.raises(ValueError, match="score"):
+        infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, score="best")
+    # a shape's own layout: the forest search on a real chair covers all its parts
+    boxes, adj, syms = layout_of(ds[0])
+    inf = infer_hierarchy(model, boxes, adj, syms, beam=2)
+    assert inf.parts_of(inf.hierarchy.root) == frozenset(range(len(boxes)))
