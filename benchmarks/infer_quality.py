@@ -2,6 +2,8 @@
 of the shape's synthesised training hierarchies (the issue's bound: within 1.5×).
 
 Run by hand:  python benchmarks/infer_quality.py --model RUN/last.pt [--data assets/default_dataset.npz] [--shapes 100]
+              [--beam B] [--score forest|subtree] [--lookahead]
+(``--beam 1 --score subtree --lookahead`` is the original greedy two-step search.)
 Uses the shapes the run held out for validation when its config has a validation fraction,
 else every 10th shape.
 """
@@ -26,6 +28,9 @@ def main() -> None:
     ap.add_argument("--model", required=True)
     ap.add_argument("--data", default=str(DEFAULT_DATASET))
     ap.add_argument("--shapes", type=int, default=100)
+    ap.add_argument("--beam", type=int, default=None, help="search width (default: infer_hierarchy's)")
+    ap.add_argument("--score", choices=("forest", "subtree"), default="forest")
+    ap.add_argument("--lookahead", action="store_true", help="two-step lookahead")
     args = ap.parse_args()
     torch.set_num_threads(2)
     model, cfg = load_model(args.model)
@@ -33,12 +38,13 @@ def main() -> None:
     held = split_shapes(ds, cfg.validation_fraction, cfg.seed).validation if cfg.validation_fraction else \
         list(range(0, len(ds), 10))
     held = held[: args.shapes]
+    kw = {"score": args.score, "lookahead": args.lookahead} | ({"beam": args.beam} if args.beam else {})
     ratios, times = [], []
     for i in held:
         s = ds[i]
         boxes, adj, syms = layout_of(s)
         t = time.perf_counter()
-        inf = infer_hierarchy(model, boxes, adj, syms).hierarchy
+        inf = infer_hierarchy(model, boxes, adj, syms, **kw).hierarchy
         times.append(time.perf_counter() - t)
         errs = model.recon_errors(collate([plan_tree(h, subtrees=False) for h in [inf] + s.hierarchies]))
         ratios.append(errs[0] / max(errs[1:].min(), 1e-12))

@@ -221,9 +221,15 @@ def _cmd_eval_recon(args: argparse.Namespace) -> int:
     from .model.train import load_model
 
     torch.set_num_threads(2)
-    model, _ = load_model(_model_path(args.model))
+    model, cfg = load_model(_model_path(args.model))
     ds = load_dataset(args.data)
     idx = _indices(args.indices, len(ds)) if args.indices else list(range(len(ds)))
+    if args.held_out:  # the shapes the checkpoint's run held out for validation (by shape)
+        from .model.train import split_shapes
+
+        if not cfg.validation_fraction:
+            raise GrassError("--held-out: the checkpoint's run held no shapes out (validation fraction 0)")
+        idx = split_shapes(ds, cfg.validation_fraction, cfg.seed).validation
     res = eval_recon(model, ds, idx)
     if args.json:
         json.dump(res, sys.stdout)
@@ -314,6 +320,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", help="checkpoint (default: the pretrained one in assets/)")
     p.add_argument("--data", required=True)
     p.add_argument("--indices", help="shapes A:B")
+    p.add_argument("--held-out", action="store_true",
+                   help="only the shapes the checkpoint's training run held out (its --val-fraction, by shape)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_eval_recon)
     from .evaluation.cli import add_eval_commands
