@@ -117,6 +117,14 @@ def _codes(args, mpath, model, dpath, ds, indices):
     return shape_codes(mpath, dpath, None if full else indices, cache_dir=args.cache, model=model, ds=ds)
 
 
+def _need_labels(ds, sel, what: str) -> None:
+    from .descriptors import EvaluationError
+
+    if not any(ds[i].labels for i in sel):
+        raise EvaluationError(f"{what} needs per-part semantic labels; no selected shape of the data set has them "
+                              "(the default data set has them: assets/default_dataset.npz)")
+
+
 def _emit(args, res: dict, text: str) -> None:
     if args.json:
         json.dump(res, sys.stdout)
@@ -188,8 +196,9 @@ def _cmd_consistency(args, model_path) -> int:
     from .descriptors import EvaluationError, compute_codes
 
     mpath, model, cfg, dpath, ds = _load(args, model_path)
-    train_idx, test, note = _split_note(cfg, ds, args)
     sel = _selection(args, ds)
+    _need_labels(ds, sel, "consistency")
+    train_idx, test, note = _split_note(cfg, ds, args)
     cats = [c.strip() for c in args.categories.split(",")] if args.categories else None
     if train_idx is not None:
         keep = set(train_idx)
@@ -267,7 +276,9 @@ def _cmd_partial(args, model_path) -> int:
     from .partial import evaluate_partial, partial_figure
 
     mpath, model, _, dpath, ds = _load(args, model_path)
-    codes = _codes(args, mpath, model, dpath, ds, _selection(args, ds))
+    sel = _selection(args, ds)
+    _need_labels(ds, sel, "partial matching")
+    codes = _codes(args, mpath, model, dpath, ds, sel)
     r = evaluate_partial(codes, include_leaves=args.include_leaves)
     res = r.to_json()
     lines = [f"{r.queries} query subtrees; hit = same set of part labels; mean over categories",

@@ -150,6 +150,8 @@ def evaluate_partial(codes: ShapeCodes, ks=(1, 5, 10), include_leaves: bool = Fa
             top = np.take_along_axis(top, np.argsort(np.take_along_axis(d, top, 1), axis=1, kind="stable"), 1)
             valid = np.isfinite(np.take_along_axis(d, top, 1))
             h = (lab[sel][top] == lab[sel][qb][:, None]) & valid
+            if h.shape[1] < kmax:  # fewer candidates than k: the missing ranks are misses
+                h = np.hstack([h, np.zeros((len(h), kmax - h.shape[1]), bool)])
             hits.append(h)
         h = np.concatenate(hits)
         all_hits.append(h)

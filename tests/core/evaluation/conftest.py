@@ -1,0 +1,39 @@
+from __future__ import annotations
+
+import pytest
+
+from core.assets import DEFAULT_DATASET, DEFAULT_MODEL
+
+
+@pytest.fixture(scope="session")
+def ae_model():
+    """The shipped pretrained autoencoder (a real model; whatever checkpoint is shipped)."""
+    if not DEFAULT_MODEL.is_file():
+        pytest.skip(f"pretrained model not found at {DEFAULT_MODEL}")
+    import torch
+
+    from core.model.train import load_model
+
+    torch.set_num_threads(1)
+    return load_model(DEFAULT_MODEL)[0]
+
+
+@pytest.fixture(scope="session")
+def small_data(tmp_path_factory):
+    """A small native data set: the first 6 shapes of each category of the default data set
+    (sub-classes cycle, so at least two share one; labelled parts, stored adjacency and symmetries)."""
+    if not DEFAULT_DATASET.is_file():
+        pytest.skip(f"default data set not found at {DEFAULT_DATASET}")
+    from core.formats import load_dataset, save_dataset
+
+    ds = load_dataset(DEFAULT_DATASET, max_hierarchies=1)
+    seen: dict[str, int] = {}
+    keep = []
+    for s in ds.shapes:
+        if seen.get(s.category, 0) < 6:
+            seen[s.category] = seen.get(s.category, 0) + 1
+            keep.append(s)
+    ds.shapes = keep
+    path = tmp_path_factory.mktemp("evaldata") / "small.npz"
+    save_dataset(ds, path)
+    return path

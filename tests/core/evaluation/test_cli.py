@@ -1,0 +1,68 @@
+import json
+
+import pytest
+
+from core.cli import main
+from core.formats import load_dataset, save_dataset
+
+
+def run_json(capsys, *args):
+    assert main(["eval", *map(str, args), "--json", "--threads", "1"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_rules_json_and_plots(capsys, tmp_path):
+    r = run_json(capsys, "rules", "--plots", tmp_path)
+    assert r["total"] == 7 and 0 <= r["passed"] <= 7 and set(r["per_rule"]) == {"M1", "M2", "G1", "G2", "G3", "A1", "A2"}
+    assert (tmp_path / "rules.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_consistency_json(capsys, small_data):
+    r = run_json(capsys, "consistency", "--data", small_data, "--test-per-category", 1,
+                 "--categories", "chair,candelabra")
+    assert 0 <= r["train"] <= 1 and 0 <= r["test"] <= 1
+    assert set(r["per_category"]) == {"chair", "candelabra"} and "fresh procedural" in r["split"]
+    assert set(r["paper_categories"]) == {"categories", "train", "test"}
+
+
+def test_retrieval_json(capsys, small_data, tmp_path):
+    r = run_json(capsys, "retrieval", "--data", small_data, "--plots", tmp_path)
+    assert r["shapes"] == 30 and 0 <= r["accuracy"] <= 1 and 0 <= r["mean_average_precision"] <= 1
+    assert set(r["baselines"]) == {"root", "d2"} and set(r["per_category"]) == {
+        "chair", "bike", "airplane", "excavator", "candelabra"}
+    assert (tmp_path / "retrieval_pr.png").is_file()
+
+
+def test_partial_json(capsys, small_data):
+    r = run_json(capsys, "partial", "--data", small_data, "--per-category", 2)
+    for k in (1, 5, 10):
+        assert 0 <= r[f"precision_at_{k}"] <= 1
+
+
+def test_generation_json(capsys, small_data):
+    r = run_json(capsys, "generation", "--data", small_data, "--samples", 6, "--references", 6)
+    for k in ("coverage", "mmd", "one_nn_accuracy", "connected_fraction"):
+        assert k in r
+    assert r["samples"] == 6 and r["references"] == 6 and 0 < r["coverage"] <= 1
+
+
+def test_bad_inputs_exit_2_with_a_message(capsys, small_data, tmp_path):
+    assert main(["eval", "retrieval", "--model", str(tmp_path / "none.pt"), "--data", str(small_data)]) == 2
+    assert "not found" in capsys.readouterr().err
+    ds = load_dataset(small_data)
+    for s in ds.shapes:
+        s.labels = None
+    save_dataset(ds, tmp_path / "nolabels.npz")
+    assert main(["eval", "partial", "--data", str(tmp_path / "nolabels.npz")]) == 2
+    assert "labels" in capsys.readouterr().err
+    assert main(["eval", "retrieval", "--data", str(small_data), "--categories", "teapot"]) == 2
+    assert "teapot" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("cmd", ["rules", "consistency", "retrieval", "partial", "generation"])
+def test_help_lists_the_common_options(cmd, capsys):
+    with pytest.raises(SystemExit):
+        main(["eval", cmd, "--help"])
+    out = capsys.readouterr().out
+    for opt in ("--model", "--data", "--json", "--plots"):
+        assert opt in out

@@ -1,0 +1,62 @@
+import math
+
+import pytest
+
+from core.evaluation.consistency import LabelledTree, consistency, label_distances
+from core.evaluation.descriptors import EvaluationError
+
+
+def tree(labels, nodes):
+    """nodes: (parts, depth) pairs."""
+    return LabelledTree(labels, [frozenset(p) for p, _ in nodes], [d for _, d in nodes])
+
+
+# ((a, b), c) over parts 0 = a, 1 = b, 2 = c
+AB_C = [({0}, 2), ({1}, 2), ({0, 1}, 1), ({2}, 1), ({0, 1, 2}, 0)]
+# ((a, c), b)
+AC_B = [({0}, 2), ({2}, 2), ({0, 2}, 1), ({1}, 1), ({0, 1, 2}, 0)]
+
+
+def test_h_is_the_distance_to_the_first_shared_ancestor():
+    h = label_distances(tree(["a", "b", "c"], AB_C))
+    assert h[0] == {"a": 0, "b": 1, "c": 2}
+    assert h[2] == {"a": 1, "b": 1, "c": 0}
+
+
+def test_perfectly_consistent_hierarchies_give_one():
+    trees = [tree(["a", "b", "c"], AB_C) for _ in range(5)]
+    r = consistency(trees)
+    assert r.c == pytest.approx(1.0)
+    assert r.triplets == 3  # centre a, b and c, each with the other two
+
+
+def test_half_and_half_orders_give_a_known_value():
+    # centre a: P(b≺c) = ½ → entropy 1; centre b: ½ first, ½ tie → ½; centre c: likewise ½
+    trees = [tree(["a", "b", "c"], AB_C), tree(["a", "b", "c"], AC_B)]
+    r = consistency(trees)
+    assert r.c == pytest.approx(1 - (1 + 0.5 + 0.5) / 3)
+    assert r.c < 1
+
+
+def test_symmetry_images_hang_below_their_sym_node():
+    # parts 0, 1 = leg (1 is the image of 0 under a SYM over leaf 0), 2 = seat; SYM{0,1} joined with seat
+    t = tree(["leg", "leg", "seat"], [({0}, 2), ({0, 1}, 1), ({2}, 1), ({0, 1, 2}, 0)])
+    h = label_distances(t)
+    assert h[0]["seat"] == 2 and h[1]["seat"] == 2  # the image sits at the generator's depth
+
+
+def test_triplets_need_all_three_labels_in_a_shape():
+    trees = [tree(["a", "b", "c"], AB_C), tree(["a", "b", "d"], AB_C)]
+    r = consistency(trees)
+    assert {tuple([t["label"], *t["pair"]]) for t in r.per_triplet} == {
+        ("a", "b", "c"), ("b", "a", "c"), ("c", "a", "b"), ("a", "b", "d"), ("b", "a", "d"), ("d", "a", "b")}
+    with pytest.raises(EvaluationError):
+        consistency([tree(["a", "b"], [({0}, 1), ({1}, 1), ({0, 1}, 0)])])
+
+
+def test_entropy_is_binary_in_bits():
+    # four shapes: three ((a,b),c), one ((a,c),b): centre a has P = ¾ / ¼
+    trees = [tree(["a", "b", "c"], AB_C)] * 3 + [tree(["a", "b", "c"], AC_B)]
+    r = consistency(trees)
+    ea = next(t for t in r.per_triplet if t["label"] == "a")["entropy"]
+    assert ea == pytest.approx(-(0.75 * math.log2(0.75) + 0.25 * math.log2(0.25)))

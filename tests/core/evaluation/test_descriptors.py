@@ -1,0 +1,49 @@
+import numpy as np
+import pytest
+
+from core.evaluation import descriptors as D
+from core.formats import load_dataset
+
+
+@pytest.fixture(scope="module")
+def small(small_data):
+    return load_dataset(small_data)
+
+
+def test_codes_of_every_node_and_their_averages(ae_model, small):
+    idx = D.select_indices(small, per_category=2)
+    assert len(idx) == 10
+    c = D.compute_codes(ae_model, small, idx)
+    assert len(c) == 10 and not c.failed
+    for pos in range(len(c)):
+        rows = c.rows_of(pos)
+        assert np.allclose(c.mean_codes[pos], c.node_codes[rows.start:rows.stop].mean(0), atol=1e-6)
+        assert np.allclose(c.subtree_codes[c.root_row(pos)], c.mean_codes[pos], atol=1e-6)
+        assert np.allclose(c.root_codes[pos], c.node_codes[c.root_row(pos)])
+        assert c.node_parts[c.root_row(pos)] == frozenset(range(len(small[int(c.indices[pos])].parts)))
+        assert c.node_depth[c.root_row(pos)] == 0
+        inf = c.inferred(pos)
+        assert inf.parts_of(inf.hierarchy.root) == c.node_parts[c.root_row(pos)]
+    # batched encoding equals encoding one tree at a time
+    one = D.encode_hierarchies(ae_model, [c.hierarchies[3]])
+    assert np.allclose(one[2][0], c.node_codes[c.rows_of(3).start:c.rows_of(3).stop], atol=1e-5)
+
+
+def test_cache_in_memory_and_on_disk(ae_model, small, small_data, tmp_path):
+    from core.assets import DEFAULT_MODEL
+
+    idx = [0, 3]
+    a = D.shape_codes(DEFAULT_MODEL, small_data, idx, cache_dir=tmp_path, model=ae_model, ds=small)
+    assert D.shape_codes(DEFAULT_MODEL, small_data, idx, cache_dir=tmp_path) is a
+    assert len(list(tmp_path.glob("*.pkl"))) == 1
+    D.clear_memory_cache()
+    b = D.shape_codes(DEFAULT_MODEL, small_data, idx, cache_dir=tmp_path)
+    assert b is not a and np.array_equal(a.node_codes, b.node_codes)
+    assert b.inferred(1).hierarchy.describe() == a.inferred(1).hierarchy.describe()
+    assert D.cache_key(DEFAULT_MODEL, small_data, idx) != D.cache_key(DEFAULT_MODEL, small_data, [0])
+
+
+def test_selection_errors(small):
+    with pytest.raises(D.EvaluationError, match="categories"):
+        D.select_indices(small, categories=["teapot"])
+    assert D.select_indices(small, categories=["bike"], per_category=1) == [6]

@@ -1,0 +1,61 @@
+import numpy as np
+import pytest
+from scipy.spatial.distance import cdist
+
+from core.box import OrientedBox
+from core.evaluation.generation import (chamfer_matrix, coverage, interpenetration, mmd, one_nn_accuracy,
+                                        structure_ok)
+
+
+def test_a_set_against_itself_has_full_coverage_and_zero_mmd():
+    x = np.random.default_rng(0).normal(size=(30, 4))
+    d = cdist(x, x)
+    assert coverage(d) == 1.0
+    assert mmd(d) == 0.0
+
+
+def test_coverage_counts_distinct_nearest_references():
+    d_sr = np.array([[0.0, 5, 5], [0.1, 5, 5], [5, 5, 0.2]])  # samples 0, 1 → ref 0; sample 2 → ref 2
+    assert coverage(d_sr) == pytest.approx(2 / 3)
+    assert mmd(d_sr) == pytest.approx((0.0 + 5 + 0.2) / 3)
+
+
+def test_one_nn_accuracy():
+    rng = np.random.default_rng(1)
+    a, b = rng.normal(size=(300, 2)), rng.normal(size=(300, 2))
+    # two independent draws of one distribution: indistinguishable, near ½
+    assert abs(one_nn_accuracy(cdist(a, a), cdist(b, b), cdist(a, b)) - 0.5) < 0.08
+    # an exact copy: every point's nearest other point is its copy in the other set → 0
+    assert one_nn_accuracy(cdist(a, a), cdist(a, a), cdist(a, a)) == 0.0
+    # far apart: always told apart → 1
+    assert one_nn_accuracy(cdist(a, a), cdist(b + 100, b + 100), cdist(a, b + 100)) == 1.0
+
+
+def test_one_nn_ties_count_half():
+    # two samples and two references all at distance 1 from each other: every point ties
+    d = np.ones((2, 2))
+    assert one_nn_accuracy(d, d, d) == 0.5
+
+
+def test_chamfer_matrix_is_the_mean_of_the_two_directed_means():
+    rng = np.random.default_rng(2)
+    a = [rng.normal(size=(50, 3)) for _ in range(3)]
+    b = [rng.normal(size=(50, 3)) + 1 for _ in range(2)]
+    m = chamfer_matrix(a, b)
+    for i in range(3):
+        for j in range(2):
+            d = cdist(a[i], b[j])
+            assert m[i, j] == pytest.approx(0.5 * (d.min(1).mean() + d.min(0).mean()))
+    assert np.allclose(np.diag(chamfer_matrix(a, a)), 0.0)
+
+
+def _box(x, y, w=1.0, h=1.0):
+    return OrientedBox.axis_aligned([x, y, 0], [w, h, 1.0])
+
+
+def test_connected_and_interpenetrating_structures():
+    assert structure_ok([_box(0, 0), _box(1, 0)])[:2] == (True, True)  # touching
+    assert structure_ok([_box(0, 0), _box(3, 0)])[0] is False  # apart
+    ok, no_overlap, worst = structure_ok([_box(0, 0), _box(0, 0)])  # on top of each other
+    assert ok and not no_overlap and worst == pytest.approx(1.0)
+    assert interpenetration(_box(0, 0), _box(0.9, 0)) < 0.15  # slightly sunk in

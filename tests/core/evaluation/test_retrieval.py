@@ -1,0 +1,51 @@
+import numpy as np
+import pytest
+
+from core.evaluation.descriptors import EvaluationError
+from core.evaluation.retrieval import RECALL_GRID, evaluate_descriptor, pr_figure, rank, save_figure
+
+
+def test_a_perfect_ranking_has_precision_one_everywhere():
+    # two tight, far-apart clusters = two sub-classes of one category
+    desc = np.array([[0.0, 0], [0.1, 0], [0, 0.1], [10, 10], [10.1, 10], [10, 10.1]])
+    r = evaluate_descriptor(desc, ["c"] * 6, ["x"] * 3 + ["y"] * 3)
+    pc = r.per_category["c"]
+    assert r.accuracy == 1.0 and r.mean_average_precision == pytest.approx(1.0)
+    assert np.allclose(pc.precision, 1.0) and np.array_equal(pc.recall, RECALL_GRID)
+
+
+def test_a_known_imperfect_ranking():
+    # query 0 (x): ranked 1 (y), 2 (x) → AP ½; the other queries are checked through the mean
+    desc = np.array([[0.0], [1.0], [3.0], [100.0]])
+    r = evaluate_descriptor(desc, ["c"] * 4, ["x", "y", "x", "y"])
+    # nearest neighbours: 0→1 (wrong), 1→0 (wrong), 2→1 (wrong), 3→2 (wrong)
+    assert r.per_category["c"].accuracy == 0.0
+    # AP per query: 0: rel 2 at rank 2 → ½; 1: rel 3 at rank 3 → ⅓; 2: rel 0 at rank 2 → ½; 3: rel 1 at rank 2 → ½
+    assert r.per_category["c"].average_precision == pytest.approx((0.5 + 1 / 3 + 0.5 + 0.5) / 4)
+
+
+def test_retrieval_stays_within_a_category_and_averages_categories():
+    desc = np.array([[0.0], [0.1], [5.0], [5.1], [0.0], [5.0], [0.05], [5.05]])
+    cats = ["a"] * 4 + ["b"] * 4
+    subs = ["x", "x", "y", "y", "u", "v", "v", "u"]  # b's sub-classes are crossed: all wrong
+    r = evaluate_descriptor(desc, cats, subs)
+    assert r.per_category["a"].accuracy == 1.0 and r.per_category["b"].accuracy == 0.0
+    assert r.accuracy == 0.5
+
+
+def test_rank_sorts_by_distance_without_the_query():
+    desc = np.array([[0.0], [3.0], [1.0], [2.0]])
+    pos, d = rank(desc, 0)
+    assert pos.tolist() == [2, 3, 1] and d.tolist() == [1.0, 2.0, 3.0]
+
+
+def test_no_subclasses_is_an_error():
+    with pytest.raises(EvaluationError):
+        evaluate_descriptor(np.zeros((3, 2)), ["a"] * 3, ["x"] * 3)
+
+
+def test_pr_figure_writes_a_png(tmp_path):
+    desc = np.array([[0.0], [0.1], [5.0], [5.1]])
+    r = evaluate_descriptor(desc, ["c"] * 4, ["x", "x", "y", "y"])
+    save_figure(pr_figure({"mean": r}), tmp_path / "pr.png")
+    assert (tmp_path / "pr.png").read_bytes()[:4] == b"\x89PNG"

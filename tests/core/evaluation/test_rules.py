@@ -1,0 +1,57 @@
+import numpy as np
+
+from core.evaluation.rules import RULES, RuleCase, box, has_node, mirror_x, rule_cases, run_rules
+from core.hierarchy import AdjNode, BoxNode, Hierarchy, NodeType, SymNode
+from core.model.infer import InferredHierarchy
+from core.structure.adjacency import box_adjacency
+
+
+def inferred(root, parts):
+    """An InferredHierarchy from a hand-built tree and {node: parts}."""
+    return InferredHierarchy(Hierarchy(root), {id(n): frozenset(p) for n, p in parts.items()})
+
+
+def test_every_rule_has_several_variants_and_consistent_geometry():
+    cases = rule_cases()
+    for r in RULES:
+        assert sum(c.rule == r for c in cases) >= 3, r
+    for c in cases:
+        assert sorted(box_adjacency(c.boxes)) == sorted(c.adjacency), (c.rule, c.variant)
+        for s in c.symmetries:  # each orbit really is mapped member to member
+            tr = s.symmetry.transforms()
+            for o in s.orbits:
+                for j in range(1, s.symmetry.fold):
+                    img = c.boxes[o[0]].transformed(*tr[j])
+                    assert img.same_geometry(c.boxes[o[j % len(o)]], 1e-6), (c.rule, c.variant)
+
+
+def test_m1_check_tells_the_expected_order_from_the_other():
+    case = next(c for c in rule_cases() if c.rule == "M1")
+    b = [BoxNode(x, part=i) for i, x in enumerate(case.boxes)]
+    sym = SymNode(b[1], case.symmetries[0].symmetry)
+    good = AdjNode(b[0], sym)
+    assert case.check(inferred(good, {b[0]: {0}, b[1]: {1}, sym: {1, 2}, good: {0, 1, 2}}))
+    b = [BoxNode(x, part=i) for i, x in enumerate(case.boxes)]
+    inner = AdjNode(b[0], b[1])
+    bad = AdjNode(inner, b[2])
+    assert not case.check(inferred(bad, {b[0]: {0}, b[1]: {1}, b[2]: {2}, inner: {0, 1}, bad: {0, 1, 2}}))
+
+
+def test_a_forced_arrangement_passes_with_a_real_model(ae_model):
+    # two mirrored boxes, not touching: the only merge there is, is the symmetry
+    boxes = [box(-0.4, 0, 0.2, 0.5), box(0.4, 0, 0.2, 0.5)]
+    forced = RuleCase("M1", "forced", boxes, [], [mirror_x([(0, 1)])], "SYM{0, 1}",
+                      lambda inf: has_node(inf, {0, 1}, NodeType.SYM, kind="reflection"))
+    res = run_rules(ae_model, [forced])
+    assert res == {"passed": 1, "total": 1, "per_rule": res["per_rule"]}
+    assert res["per_rule"]["M1"]["cases"][0]["tree"] == "SYM-refl2(0)→[0, 1]"
+
+
+def test_run_rules_reports_every_rule(ae_model):
+    cases = [c for c in rule_cases() if c.variant in {"tall posts", "long legs", "3 posts", "close", "rows",
+                                                      "narrow top", "weak right"}]
+    res = run_rules(ae_model, cases)
+    assert res["total"] == 7 and set(res["per_rule"]) == set(RULES)
+    assert 0 <= res["passed"] <= 7
+    assert all(isinstance(v["passed"], bool) for v in res["per_rule"].values())
+    assert np.all([len(v["cases"]) == 1 for v in res["per_rule"].values()])
