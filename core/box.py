@@ -31,7 +31,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import lsq_linear
 
 from .errors import GeometryError
 
@@ -229,17 +228,51 @@ def box_distance(a: OrientedBox, b: OrientedBox) -> float:
     mb = b.axes.T * b.half_lengths
     m = np.hstack([ma, -mb])  # x − y = (ca − cb) + m @ [u; v], u, v ∈ [−1, 1]^3
     rhs = b.center - a.center
+    from scipy.optimize import lsq_linear
+
     res = lsq_linear(m, rhs, bounds=(-1.0, 1.0), method="bvls")
     d = m @ res.x - rhs
     return float(np.linalg.norm(d))
 
 
 def boxes_from_array(arr) -> list[OrientedBox]:
-    """(N, 12) array → list of boxes."""
-    arr = np.asarray(arr, dtype=float)
-    if arr.ndim != 2 or arr.shape[1] != 12:
-        raise GeometryError(f"box array must have shape (N, 12), got {arr.shape}")
-    return [OrientedBox.from_vector(r) for r in arr]
+    """(N, 12) array → list of boxes, as :meth:`OrientedBox.from_vector` row by row, but
+    validated and orthonormalised in one vectorised pass (data sets hold thousands)."""
+    a = np.asarray(arr, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 12:
+        raise GeometryError(f"box array must have shape (N, 12), got {a.shape}")
+    if len(a) == 0:
+        return []
+
+    def fail(mask, what):
+        i = int(np.nonzero(mask)[0][0])
+        raise GeometryError(f"box {i}: {what}: {a[i].tolist()}")
+
+    if not np.isfinite(a).all():
+        fail(~np.isfinite(a).all(1), "box vector has non-finite values")
+    if (a[:, 3:6] < 0).any():
+        fail((a[:, 3:6] < 0).any(1), "box lengths must be ≥ 0")
+    a0, a1 = a[:, 6:9], a[:, 9:12]
+    n0 = np.linalg.norm(a0, axis=1)
+    if (n0 < _AXIS_EPS).any():
+        fail(n0 < _AXIS_EPS, "first box axis is zero")
+    e0 = a0 / n0[:, None]
+    r1 = a1 - np.einsum("ij,ij->i", a1, e0)[:, None] * e0
+    n1 = np.linalg.norm(r1, axis=1)
+    bad = (n1 < 1e-6 * np.maximum(1.0, n1)) | (n1 < _AXIS_EPS)
+    if bad.any():
+        fail(bad, "second box axis is zero or parallel to the first")
+    e1 = r1 / n1[:, None]
+    axes = np.stack([e0, e1, np.cross(e0, e1)], axis=1)  # (N, 3, 3)
+    out = []
+    new = object.__new__
+    for i in range(len(a)):  # already validated: set the frozen fields directly
+        b = new(OrientedBox)
+        for name, v in (("center", a[i, 0:3].copy()), ("lengths", a[i, 3:6].copy()), ("axes", axes[i].copy())):
+            v.setflags(write=False)
+            object.__setattr__(b, name, v)
+        out.append(b)
+    return out
 
 
 def boxes_to_array(boxes) -> np.ndarray:

@@ -10,8 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
-
 from .box import OrientedBox
 from .hierarchy import Hierarchy, NodeType
 
@@ -131,6 +129,11 @@ def match_parts(boxes: list[OrientedBox], parts) -> np.ndarray:
     s1 = np.sort(np.array([b.lengths for b in boxes]), axis=1)
     s2 = np.sort(np.array([b.lengths for b in parts]), axis=1)
     cost = np.linalg.norm(c1[:, None] - c2[None], axis=2) + np.abs(s1[:, None] - s2[None]).sum(2)
+    nearest = cost.argmin(1)
+    if len(boxes) == len(parts) and len(np.unique(nearest)) == len(parts):
+        return nearest.astype(np.int64)  # the usual case: each box's nearest part is its own
+    from scipy.optimize import linear_sum_assignment
+
     rows, cols = linear_sum_assignment(cost)
     out = np.full(len(boxes), -1, np.int64)
     out[rows] = cols

@@ -111,7 +111,7 @@ class Browser(QtWidgets.QWidget):
                 batch.append((i, paint_boxes(s.view.boxes, structure_colors(s), THUMB)))
                 if len(batch) == 50:
                     ctx.partial((ds, batch))
-                    ctx.progress(i + 1, len(ds), "thumbnails")
+                    ctx.progress(i + 1, len(ds), "")
                     batch = []
             if batch:
                 ctx.partial((ds, batch))

@@ -16,7 +16,6 @@ from pathlib import Path
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from core.errors import GrassError
-from core.segmented import MESH_SUFFIXES
 
 from .browser import Browser
 from .panels import HierarchyPanel, InterpolationPanel, SamplingPanel
@@ -62,12 +61,15 @@ class MainWindow(QtWidgets.QMainWindow):
         self.interp = InterpolationPanel(self.session, self.runner, self)
         self.interp.error = self.show_error
         self.sampling = SamplingPanel(self.session, self.runner, self)
-        self._dock("Shapes", self.browser, QtCore.Qt.DockWidgetArea.LeftDockWidgetArea)
-        self._dock("Hierarchy", self.hierarchy, QtCore.Qt.DockWidgetArea.RightDockWidgetArea)
+        left = self._dock("Shapes", self.browser, QtCore.Qt.DockWidgetArea.LeftDockWidgetArea)
+        self.resizeDocks([left], [260], QtCore.Qt.Orientation.Horizontal)
+        right = self._dock("Hierarchy", self.hierarchy, QtCore.Qt.DockWidgetArea.RightDockWidgetArea)
+        self.resizeDocks([right], [300], QtCore.Qt.Orientation.Horizontal)
         self.tabs = QtWidgets.QTabWidget()
         self.tabs.addTab(self.interp, "Interpolation")
         self.tabs.addTab(self.sampling, "Sampling")
-        self._dock("Explore", self.tabs, QtCore.Qt.DockWidgetArea.BottomDockWidgetArea)
+        explore = self._dock("Explore", self.tabs, QtCore.Qt.DockWidgetArea.BottomDockWidgetArea)
+        self.resizeDocks([explore], [190], QtCore.Qt.Orientation.Vertical)
 
         self.progress = QtWidgets.QProgressBar(self)
         self.progress.setMaximumWidth(200)
@@ -84,8 +86,16 @@ class MainWindow(QtWidgets.QMainWindow):
         self.viewports.picked.connect(lambda k: None)
         self._build_menus()
         self._restore()
+        # The model (and torch) load after the first data set is on screen, so that launching
+        # shows a shape sooner; a timer starts it anyway when no data set is being opened.
         self.model_path = model_path
-        self.load_model(model_path)
+        self._model_started = False
+        QtCore.QTimer.singleShot(1500, self._start_model)
+
+    def _start_model(self) -> None:
+        if not self._model_started:
+            self._model_started = True
+            self.load_model(self.model_path)
 
     def _dock(self, title: str, widget, area) -> QtWidgets.QDockWidget:
         d = QtWidgets.QDockWidget(title, self)
@@ -244,8 +254,13 @@ class MainWindow(QtWidgets.QMainWindow):
             if len(ds):
                 self.browser.select_index(0)
             self.dataset_loaded.emit(ds)
+            QtCore.QTimer.singleShot(0, self._start_model)
 
-        self.runner.start(work, f"Opening {path.name}", on_done=done, on_error=self._on_failed)
+        def failed(message):
+            self._on_failed(message)
+            QtCore.QTimer.singleShot(0, self._start_model)
+
+        self.runner.start(work, f"Opening {path.name}", on_done=done, on_error=failed)
 
     def _on_failed(self, message: str) -> None:
         self.show_error(message)
@@ -288,6 +303,8 @@ class MainWindow(QtWidgets.QMainWindow):
 
     def open_any(self, path: str | Path) -> None:
         """A data set opens; a mesh or JSON layout is imported; anything else is refused."""
+        from core.segmented import MESH_SUFFIXES
+
         p = Path(path)
         if is_dataset_path(p):
             self.open_path(p)

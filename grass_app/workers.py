@@ -117,7 +117,7 @@ class TaskRunner(QtCore.QObject):
 
     def _on_progress(self, task: Task, done: int, total: int, text: str) -> None:
         if self.running and task is self.running[-1]:
-            self.progress.emit(f"{task.title}: {text}" if text else task.title, done, total)
+            self.progress.emit(f"{task.title}: {text}" if text and text not in task.title else task.title, done, total)
 
     def _finish(self, task: Task) -> None:
         if task in self.running:

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_path
-from ..box import OrientedBox
+from ..box import OrientedBox, boxes_from_array
 from ..dataset import DataSet, Shape
 from ..errors import GeometryError, GrassFormatError, GrassWriteError, HierarchyError
 from ..hierarchy import Hierarchy
@@ -199,13 +199,24 @@ def load_native(path: str | Path, max_hierarchies: int | None = None) -> DataSet
     oo = np.concatenate([[0], np.cumsum(counts["ops"])])
     bo = np.concatenate([[0], np.cumsum(counts["boxes"])])
     so = np.concatenate([[0], np.cumsum(counts["syms"])])
-    kept = np.zeros(n, np.int64)
-    for j in range(nh):
+    if max_hierarchies is None:
+        keep = list(range(nh))
+    else:
+        kept = np.zeros(n, np.int64)
+        keep = []
+        for j in range(nh):
+            s = int(h_shape[j])
+            if kept[s] < max_hierarchies:
+                kept[s] += 1
+                keep.append(j)
+    if keep:  # build every box the kept trees use in one vectorised pass
+        need = np.unique(np.concatenate([h_box_idx[bo[j]:bo[j + 1]] for j in keep]))
+        try:
+            box_objects.update(zip(need.tolist(), boxes_from_array(box_table[need])))
+        except GeometryError:
+            pass  # the loop below names the hierarchy with the bad box
+    for j in keep:
         s = int(h_shape[j])
-        if max_hierarchies is not None:
-            if kept[s] >= max_hierarchies:
-                continue
-            kept[s] += 1
         try:
             rows = h_box_idx[bo[j]:bo[j + 1]].tolist()
             for r in rows:
