@@ -218,16 +218,21 @@ def _cmd_consistency(args, model_path) -> int:
     tst = summary(consistency_by_category(test_codes, cats))
     per = {c: {"train": train["per_category"].get(c), "test": tst["per_category"].get(c)}
            for c in sorted(set(train["per_category"]) | set(tst["per_category"]))}
+    res_random = _random_baseline(ds, train_sel, cats)
     paper = [c for c in ("chair", "candelabra") if c in train["per_category"] and c in tst["per_category"]]
     res = {"train": train["c"], "test": tst["c"], "per_category": per, "split": note,
            "definition": "1 − mean binary entropy of the order of ℓ1, ℓ2 below ℓ over label triplets; "
                          "per category, averaged over categories (core/evaluation/consistency.py)"}
+    if res_random is not None:
+        res["random_hierarchies"] = res_random
     if paper:
         res["paper_categories"] = {
             "categories": paper,
             "train": float(np.mean([train["per_category"][c]["c"] for c in paper])),
             "test": float(np.mean([tst["per_category"][c]["c"] for c in paper]))}
-    lines = [f"consistency C: train {res['train']:.3f}  held-out {res['test']:.3f}", f"split: {note}",
+    lines = [f"consistency C: train {res['train']:.3f}  held-out {res['test']:.3f}"
+             + (f"  (random hierarchies of the same shapes: {res_random['c']:.3f})" if res_random else ""),
+             f"split: {note}",
              f"{'category':<12}{'train':>8}{'test':>8}{'ties':>8}"]
     for c, v in per.items():
         tr, te = v["train"], v["test"]
@@ -252,6 +257,27 @@ def _cmd_consistency(args, model_path) -> int:
 
     _plot(args, "consistency.png", fig)
     return 0
+
+
+def _random_baseline(ds, indices, cats):
+    """C of the data set's own first hierarchy per shape (for the procedural data set: merged at
+    random), on the same shapes — what C is without a model; None when there are none."""
+    from .consistency import consistency, given_trees
+    from .descriptors import EvaluationError
+
+    by = given_trees(ds, indices)
+    per = {}
+    for c, trees in sorted(by.items()):
+        if cats and c not in cats:
+            continue
+        try:
+            per[c] = consistency(trees).c
+        except EvaluationError:
+            continue
+    if not per:
+        return None
+    return {"c": float(sum(per.values()) / len(per)), "per_category": per,
+            "what": "the data set's first stored hierarchy of each training shape (synthesised by random merging)"}
 
 
 def _cmd_retrieval(args, model_path) -> int:

@@ -159,3 +159,32 @@ def heldout_dataset(ds: DataSet, per_category: int, seed: int) -> DataSet:
     cats = list(ds.metadata.get("counts") or sorted({s.category for s in ds}))
     shapes = [build_shape(c, i, seed, 1) for c in cats for i in range(per_category)]
     return DataSet(shapes, name=f"held-out (seed {seed})", metadata={"kind": "procedural", "seed": seed})
+
+
+def given_trees(ds: DataSet, indices, which: int = 0) -> dict[str, list[LabelledTree]]:
+    """Labelled trees per category from the data set's own hierarchies (``which``: the index among
+    each shape's hierarchies — for the procedural data set, randomly synthesised training
+    hierarchies: the reference point of what C is for merges made at random). The parts under a
+    node are found by matching its subtree's expanded boxes to the nearest part centres."""
+    from scipy.spatial import cKDTree
+
+    out: dict[str, list[LabelledTree]] = {}
+    for i in indices:
+        s = ds[int(i)]
+        if s.labels is None or s.parts is None or len(s.hierarchies) <= which:
+            continue
+        h = s.hierarchies[which]
+        tree = cKDTree(s.parts[:, :3])
+        depth = {id(h.root): 0}
+        for n in reversed(h.post_order()):
+            for c in n.children:
+                depth[id(c)] = depth[id(n)] + 1
+        parts, depths = [], []
+        for n in h.post_order():
+            from ..hierarchy import Hierarchy
+
+            centers = np.array([e.box.center for e in Hierarchy(n).expand()])
+            parts.append(frozenset(int(j) for j in tree.query(centers)[1]))
+            depths.append(depth[id(n)])
+        out.setdefault(s.category or "", []).append(LabelledTree(list(s.labels), parts, depths))
+    return out

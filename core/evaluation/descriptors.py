@@ -243,9 +243,17 @@ def file_digest(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def _code_version() -> str:
+    """Digest of the code that produces cached values (hierarchy inference and this module), so
+    that a changed inference never serves stale hierarchies from a disk cache."""
+    from ..model import infer
+
+    return file_digest(infer.__file__) + file_digest(__file__)
+
+
 def cache_key(model_path: str | Path, data_path: str | Path, indices: list[int] | None, what: str = "codes") -> str:
     h = hashlib.sha1()
-    h.update(f"{what}/{CACHE_VERSION}/".encode())
+    h.update(f"{what}/{CACHE_VERSION}/{_code_version()}/".encode())
     h.update(file_digest(model_path).encode())
     p = Path(data_path)
     h.update((file_digest(p) if p.is_file() else str(p.resolve())).encode())

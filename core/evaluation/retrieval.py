@@ -198,3 +198,23 @@ def save_figure(fig, path) -> None:
     FigureCanvasAgg(fig)
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, dpi=110, format="png")
+
+
+def retrieval_results(model_path, data_path, indices: list[int] | None = None, cache_dir=None, model=None,
+                      ds=None, progress=None) -> tuple["ShapeCodes", dict[str, RetrievalResult]]:
+    """For the app's worker thread: the shapes' codes and the leave-one-out results of the three
+    descriptors ("mean", "root", "d2"), cached per model and data-set content and selection."""
+    from .descriptors import cache_key, cached, shape_codes
+
+    if ds is None:
+        from ..formats import load_dataset
+
+        ds = load_dataset(data_path)
+    codes = shape_codes(model_path, data_path, indices, cache_dir=cache_dir, model=model, ds=ds, progress=progress)
+
+    def compute():
+        from .d2 import d2_descriptors
+
+        return run_retrieval(codes, d2_descriptors(ds, list(codes.indices)))
+
+    return codes, cached(cache_key(model_path, data_path, indices, "retrieval"), compute, cache_dir)

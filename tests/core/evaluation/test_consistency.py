@@ -60,3 +60,16 @@ def test_entropy_is_binary_in_bits():
     r = consistency(trees)
     ea = next(t for t in r.per_triplet if t["label"] == "a")["entropy"]
     assert ea == pytest.approx(-(0.75 * math.log2(0.75) + 0.25 * math.log2(0.25)))
+
+
+def test_given_trees_recover_the_parts_under_each_node(small_data):
+    from core.evaluation.consistency import given_trees
+    from core.formats import load_dataset
+
+    ds = load_dataset(small_data)
+    by = given_trees(ds, range(len(ds)))
+    assert sum(len(v) for v in by.values()) == len(ds)
+    for trees in by.values():
+        for t in trees:
+            root = t.node_parts[t.node_depth.index(0)]
+            assert root == frozenset(range(len(t.labels)))  # the root covers every part

@@ -49,3 +49,26 @@ def test_pr_figure_writes_a_png(tmp_path):
     r = evaluate_descriptor(desc, ["c"] * 4, ["x", "x", "y", "y"])
     save_figure(pr_figure({"mean": r}), tmp_path / "pr.png")
     assert (tmp_path / "pr.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_d2_is_a_normalised_scale_free_histogram():
+    from core.evaluation.d2 import d2_histogram
+
+    pts = np.random.default_rng(0).uniform(size=(200, 3))
+    h = d2_histogram(pts)
+    assert h.sum() == pytest.approx(1.0)
+    assert np.allclose(d2_histogram(pts * 7.0), h)
+
+
+def test_retrieval_results_for_the_app_are_cached(ae_model, small_data, tmp_path):
+    from core.assets import DEFAULT_MODEL
+    from core.evaluation.retrieval import query_shape, retrieval_results
+
+    codes, res = retrieval_results(DEFAULT_MODEL, small_data, [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11],
+                                   cache_dir=tmp_path, model=ae_model)
+    assert set(res) == {"mean", "root", "d2"}
+    assert retrieval_results(DEFAULT_MODEL, small_data, [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11])[1] is res
+    n = query_shape(codes, 0, k=3)
+    assert len(n.positions) == 3 and 0 not in n.positions.tolist()
+    assert np.all(np.diff(n.distances) >= 0)
+    assert all(codes.categories[p] == codes.categories[0] for p in n.positions)
