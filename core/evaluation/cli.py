@@ -149,13 +149,18 @@ def _cmd_rules(args, model_path) -> int:
 
     _, model, _ = _setup(args, model_path)
     cases = rule_cases()
-    res = run_rules(model, cases)
+    res = run_rules(model, cases, diagnostics=True)
     lines = [f"rules passed: {res['passed']} / {res['total']}"]
     for r, v in res["per_rule"].items():
         lines.append(f"{r:<4}{'pass' if v['passed'] else 'FAIL':<6}{v['variants_passed']}/{v['variants']} variants"
                      f"  — {v['rule']}")
         for c in v["cases"]:
-            lines.append(f"      {'ok ' if c['passed'] else 'no '} {c['variant']:<22} {c['tree']}")
+            why = ""
+            if c.get("best_expected_error") is not None:
+                who = "model" if c["best_expected_error"] > c["inferred_error"] else "search"
+                why = (f"   [error inferred {c['inferred_error']:.4f}, best expected "
+                       f"{c['best_expected_error']:.4f}: the {who}'s miss]")
+            lines.append(f"      {'ok ' if c['passed'] else 'no '} {c['variant']:<22} {c['tree']}{why}")
     _emit(args, res, "\n".join(lines))
     _plot(args, "rules.png", lambda: rules_figure(cases, res))
     return 0

@@ -230,14 +230,53 @@ def _describe(inf: InferredHierarchy) -> str:
     return rec(inf.hierarchy.root)
 
 
-def run_rules(model, cases: list[RuleCase] | None = None) -> dict:
+def diagnose(model, case: RuleCase, inferred: InferredHierarchy, trees: int = 60) -> dict:
+    """Is a miss the search's or the model's? The model's reconstruction error (mean per leaf, as
+    inference scores finished trees) of the inferred tree beside the best of ``trees`` random
+    hierarchies of the arrangement that meet the expectation (None when none of them does)."""
+    from ..model.plan import collate, plan_tree
+    from ..structure.synthesis import synthesize_hierarchies
+
+    hs = synthesize_hierarchies(case.boxes, case.adjacency, case.symmetries, trees, seed=0)
+    ok = []
+    for h in hs:
+        parts = {}
+        for n in h.post_order():  # parts under each node: leaves' parts, images through the symmetry maps
+            parts[id(n)] = _parts_of(n, parts, case)
+        if case.check(InferredHierarchy(h, parts)):
+            ok.append(h)
+    errs = model.recon_errors(collate([plan_tree(h, subtrees=False) for h in [inferred.hierarchy] + ok]))
+    return {"inferred_error": float(errs[0]), "best_expected_error": float(errs[1:].min()) if ok else None,
+            "expected_trees_found": len(ok)}
+
+
+def _parts_of(n, parts, case: RuleCase) -> frozenset:
+    if n.type is NodeType.BOX:
+        return frozenset([n.part])
+    if n.type is NodeType.ADJ:
+        return parts[id(n.left)] | parts[id(n.right)]
+    child = parts[id(n.child)]
+    for s in case.symmetries:  # the detected group this SYM node stands for
+        if s.symmetry is n.symmetry:
+            out = set(child)
+            for m in s.part_maps():
+                out |= {m[p] for p in child if p in m}
+            return frozenset(out)
+    return child
+
+
+def run_rules(model, cases: list[RuleCase] | None = None, diagnostics: bool = False) -> dict:
     """Infer every arrangement with ``model`` and check it. JSON-ready:
-    {"passed": rules passed, "total": 7, "per_rule": {rule: {"passed", "variants": [...]}}}."""
+    {"passed": rules passed, "total": 7, "per_rule": {rule: {"passed", "variants": [...]}}}.
+    ``diagnostics``: add :func:`diagnose`'s errors to every case that fails."""
     cases = rule_cases() if cases is None else cases
     results = []
+    diag = {}
     for c in cases:
         inf = infer_hierarchy(model, c.boxes, c.adjacency, c.symmetries)
         results.append(CaseResult(c.rule, c.variant, bool(c.check(inf)), c.expected, _describe(inf)))
+        if diagnostics and not results[-1].passed:
+            diag[(c.rule, c.variant)] = diagnose(model, c, inf)
     per_rule = {}
     for r in RULES:
         rs = [x for x in results if x.rule == r]
@@ -246,7 +285,7 @@ def run_rules(model, cases: list[RuleCase] | None = None) -> dict:
         per_rule[r] = {"passed": all(x.passed for x in rs), "rule": RULE_TEXT[r],
                        "variants_passed": sum(x.passed for x in rs), "variants": len(rs),
                        "cases": [{"variant": x.variant, "passed": x.passed, "expected": x.expected, "tree": x.tree}
-                                 for x in rs]}
+                                 | diag.get((x.rule, x.variant), {}) for x in rs]}
     return {"passed": sum(v["passed"] for v in per_rule.values()), "total": len(per_rule), "per_rule": per_rule}
 
 

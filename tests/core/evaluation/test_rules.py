@@ -55,3 +55,13 @@ def test_run_rules_reports_every_rule(ae_model):
     assert 0 <= res["passed"] <= 7
     assert all(isinstance(v["passed"], bool) for v in res["per_rule"].values())
     assert np.all([len(v["cases"]) == 1 for v in res["per_rule"].values()])
+
+
+def test_diagnosis_compares_the_inferred_tree_with_expected_ones(ae_model):
+    from core.evaluation.rules import diagnose
+    from core.model.infer import infer_hierarchy
+
+    case = next(c for c in rule_cases() if c.rule == "G2")
+    inf = infer_hierarchy(ae_model, case.boxes, case.adjacency, case.symmetries)
+    d = diagnose(ae_model, case, inf, trees=20)
+    assert d["expected_trees_found"] > 0 and d["best_expected_error"] >= 0 and d["inferred_error"] >= 0
