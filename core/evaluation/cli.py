@@ -63,6 +63,9 @@ def add_eval_commands(esub, model_path) -> None:
                    help="training shapes to compare with, drawn at random (default 200)")
     p.add_argument("--points", type=int, default=None, help="points per structure for the box Chamfer (default 256)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--baselines", action="store_true",
+                   help="also score other training shapes (an ideal sampler) and their reconstructions "
+                        "against the same references, for scale")
     p.set_defaults(func=lambda a: _cmd_generation(a, model_path))
 
 
@@ -335,15 +338,33 @@ def _cmd_generation(args, model_path) -> int:
         sel = [i for i in sel if i in train]
     sel = [i for i in sel if ds[i].parts is not None or ds[i].hierarchy is not None]
     rng = np.random.default_rng(args.seed)
-    if len(sel) > args.references:
-        sel = sorted(rng.choice(sel, args.references, replace=False).tolist())
-    refs = [ds[i].part_boxes() if ds[i].parts is not None else ds[i].hierarchy.expanded_boxes() for i in sel]
-    r, samples = evaluate_generation(model, refs, args.samples, args.seed, args.points or GEN_POINTS)
+    order = rng.permutation(sel).tolist()
+    ref_idx, other_idx = sorted(order[:args.references]), sorted(order[args.references:args.references + args.samples])
+
+    def boxes_of(i):
+        return ds[i].part_boxes() if ds[i].parts is not None else ds[i].hierarchy.expanded_boxes()
+
+    refs = [boxes_of(i) for i in ref_idx]
+    points = args.points or GEN_POINTS
+    r, samples = evaluate_generation(model, refs, args.samples, args.seed, points)
     res = r.to_json()
+    if args.baselines:
+        from .generation import compare_sets, reconstructions
+
+        if len(other_idx) < 2:
+            raise GrassError("--baselines needs training shapes beyond the references")
+        res["baselines"] = {
+            "training_shapes": compare_sets([boxes_of(i) for i in other_idx], refs, points, args.seed).to_json(),
+            "reconstructions": compare_sets(reconstructions(model, [ds[i].hierarchy for i in other_idx
+                                                                    if ds[i].hierarchy is not None]),
+                                            refs, points, args.seed).to_json()}
     lines = [f"{r.samples} samples of the prior vs {r.references} training shapes (box Chamfer, {r.points} points)",
              f"coverage {r.coverage:.3f}  MMD {r.mmd:.4f}  1-NN accuracy {r.one_nn_accuracy:.3f} (0.5 is best)",
              f"connected, no interpenetration: {r.connected_fraction:.3f} of samples "
              f"({r.reference_connected_fraction:.3f} of training shapes)"]
+    for name, b in res.get("baselines", {}).items():
+        lines.append(f"  {name:<18} coverage {b['coverage']:.3f}  MMD {b['mmd']:.4f}  1-NN accuracy "
+                     f"{b['one_nn_accuracy']:.3f}  connected {b['connected_fraction']:.3f}")
     _emit(args, res, "\n".join(lines))
     _plot(args, "generation.png", lambda: generation_figure(r, samples))
     return 0

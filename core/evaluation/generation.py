@@ -141,18 +141,14 @@ def sample_structures(model, n: int, seed: int = 0):
     return model.decode(z)
 
 
-def evaluate_generation(model, references: list[list[OrientedBox]], n: int = 200, seed: int = 0,
-                        points: int = GEN_POINTS, penetration: float = PENETRATION,
-                        progress=None) -> tuple[GenerationResult, list]:
-    """Sample ``n`` structures and compare them with ``references`` (lists of boxes). Returns the
-    result and the sampled hierarchies."""
-    if n < 2 or len(references) < 2:
+def compare_sets(sboxes: list[list[OrientedBox]], references: list[list[OrientedBox]], points: int = GEN_POINTS,
+                 seed: int = 0, penetration: float = PENETRATION) -> GenerationResult:
+    """The metrics of structures ``sboxes`` (lists of boxes) against ``references``."""
+    if len(sboxes) < 2 or len(references) < 2:
         raise EvaluationError("generation metrics need at least two samples and two reference shapes")
-    samples = sample_structures(model, n, seed)
-    sboxes = [h.expanded_boxes() for h in samples]
     empty = [i for i, b in enumerate(sboxes) if not b]
     if empty:
-        raise EvaluationError(f"{len(empty)} decoded samples have no boxes")
+        raise EvaluationError(f"{len(empty)} structures have no boxes")
     cs = point_clouds(sboxes, points, seed=10_000 + seed)
     cr = point_clouds(references, points, seed=20_000 + seed)
     d_sr = chamfer_matrix(cs, cr)
@@ -165,9 +161,26 @@ def evaluate_generation(model, references: list[list[OrientedBox]], n: int = 200
               "reference_boxes_mean": float(np.mean([len(b) for b in references])),
               "connected_only_fraction": float(np.mean([c for c, _, _ in ok_s])),
               "penetration_tolerance": penetration, "seed": seed}
-    res = GenerationResult(coverage(d_sr), mmd(d_sr), one_nn_accuracy(d_ss, d_rr, d_sr), frac(ok_s), frac(ok_r),
-                           n, len(references), points, extras)
-    return res, samples
+    return GenerationResult(coverage(d_sr), mmd(d_sr), one_nn_accuracy(d_ss, d_rr, d_sr), frac(ok_s), frac(ok_r),
+                            len(sboxes), len(references), points, extras)
+
+
+def evaluate_generation(model, references: list[list[OrientedBox]], n: int = 200, seed: int = 0,
+                        points: int = GEN_POINTS, penetration: float = PENETRATION) -> tuple[GenerationResult, list]:
+    """Sample ``n`` structures of the prior and compare them with ``references`` (lists of
+    boxes). Returns the result and the sampled hierarchies."""
+    if n < 2:
+        raise EvaluationError("generation metrics need at least two samples")
+    samples = sample_structures(model, n, seed)
+    return compare_sets([h.expanded_boxes() for h in samples], references, points, seed, penetration), samples
+
+
+def reconstructions(model, hierarchies) -> list[list[OrientedBox]]:
+    """The expanded boxes of the free-decoded root means of ``hierarchies`` (the autoencoder's
+    reconstructions: what a sampler that reproduced the training codes would give)."""
+    from ..model.evaluate import reconstruct
+
+    return [h.expanded_boxes() for h in reconstruct(model, hierarchies)]
 
 
 def generation_figure(result: GenerationResult, samples, max_shapes: int = 8):

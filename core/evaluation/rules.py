@@ -34,6 +34,7 @@ RULE_TEXT = {
     "A2": "otherwise, the stronger (closer, longer) contact first",
 }
 THICKNESS = 0.08
+SHAPE_EXTENT = 1.4  # the data set's shapes: centred, longest extent 1.4
 _X = np.array([1.0, 0.0, 0.0])
 _Y = np.array([0.0, 1.0, 0.0])
 
@@ -201,8 +202,37 @@ def _a2(variant, strong_left, a_w, b_w, c_h):
                     lambda inf: has_node(inf, {0, 1}, NodeType.ADJ))
 
 
-def rule_cases() -> list[RuleCase]:
-    """Every variant of every rule, in RULES order."""
+def normalised(case: RuleCase, extent: float = SHAPE_EXTENT) -> RuleCase:
+    """The arrangement moved and scaled as the data set's shapes are: bounding box centred at the
+    origin, longest in-plane extent ``extent``; boxes stay THICKNESS thin; symmetries follow."""
+    corners = np.concatenate([b.corners() for b in case.boxes])
+    lo, hi = corners.min(0), corners.max(0)
+    centre = 0.5 * (lo + hi)
+    centre[2] = 0.0
+    k = extent / float(max(hi[0] - lo[0], hi[1] - lo[1]))
+    boxes = [OrientedBox.axis_aligned((b.center - centre) * k, [b.lengths[0] * k, b.lengths[1] * k, THICKNESS])
+             for b in case.boxes]
+    syms = []
+    for d in case.symmetries:
+        s = d.symmetry
+        if s.kind.value == "translation":
+            t = Symmetry.translation(s.direction * k, s.fold)
+        elif s.kind.value == "reflection":
+            t = Symmetry.reflection(s.direction, (s.point - centre) * k)
+        else:
+            t = Symmetry.rotation(s.direction, (s.point - centre) * k, s.fold)
+        syms.append(DetectedSymmetry(t, list(d.orbits)))
+    return RuleCase(case.rule, case.variant, boxes, case.adjacency, syms, case.expected, case.check)
+
+
+def rule_cases(normalise: bool = True) -> list[RuleCase]:
+    """Every variant of every rule, in RULES order (``normalise``: as the data set's shapes, see
+    :func:`normalised`)."""
+    cases = _raw_cases()
+    return [normalised(c) for c in cases] if normalise else cases
+
+
+def _raw_cases() -> list[RuleCase]:
     return [
         _m1("tall posts", 0.1, 0.6, 0.8, False), _m1("short wide posts", 0.3, 0.25, 0.7, False),
         _m1("legs below", 0.1, 0.5, 1.0, True),

@@ -40,9 +40,9 @@ def test_partial_json(capsys, small_data):
 
 
 def test_generation_json(capsys, small_data):
-    r = run_json(capsys, "generation", "--data", small_data, "--samples", 6, "--references", 6)
+    r = run_json(capsys, "generation", "--data", small_data, "--samples", 6, "--references", 6, "--baselines")
     for k in ("coverage", "mmd", "one_nn_accuracy", "connected_fraction"):
-        assert k in r
+        assert k in r and k in r["baselines"]["training_shapes"] and k in r["baselines"]["reconstructions"]
     assert r["samples"] == 6 and r["references"] == 6 and 0 < r["coverage"] <= 1
 
 
