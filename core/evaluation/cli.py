@@ -169,10 +169,24 @@ def _cmd_rules(args, model_path) -> int:
     return 0
 
 
-def _split_note(cfg, ds, args):
+def recorded_split(model_path):
+    """(train, validation) shape indices when the checkpoint records them (a ``"split"`` entry with
+    ``train`` / ``validation`` lists), else None."""
+    from ..model.train import load_checkpoint
+
+    sp = load_checkpoint(model_path).get("split")
+    if isinstance(sp, dict) and "train" in sp and "validation" in sp:
+        return [int(i) for i in sp["train"]], [int(i) for i in sp["validation"]]
+    return None
+
+
+def _split_note(cfg, ds, args, mpath=None):
     """(train indices, held-out data set or indices, description of the split)."""
     from ..model.train import split_shapes
 
+    rec = recorded_split(mpath) if mpath is not None and not args.test_data else None
+    if rec is not None and rec[1]:
+        return rec[0], rec[1], "the split recorded in the checkpoint"
     if args.test_data:
         from ..formats import load_dataset
 
@@ -180,7 +194,8 @@ def _split_note(cfg, ds, args):
     if cfg.validation_fraction:
         sp = split_shapes(ds, cfg.validation_fraction, cfg.seed)
         return sp.train, sp.validation, (f"the checkpoint's validation split (fraction {cfg.validation_fraction}, "
-                                         f"seed {cfg.seed}, by shape)")
+                                         f"seed {cfg.seed}, by shape; a run made with --val-group or "
+                                         f"--val-indices is not recorded: pass --test-data)")
     if ds.metadata.get("kind") == "procedural":
         from .consistency import heldout_dataset
 
@@ -206,7 +221,7 @@ def _cmd_consistency(args, model_path) -> int:
     mpath, model, cfg, dpath, ds = _load(args, model_path)
     sel = _selection(args, ds)
     _need_labels(ds, sel, "consistency")
-    train_idx, test, note = _split_note(cfg, ds, args)
+    train_idx, test, note = _split_note(cfg, ds, args, mpath)
     cats = [c.strip() for c in args.categories.split(",")] if args.categories else None
     if train_idx is not None:
         keep = set(train_idx)
@@ -333,8 +348,9 @@ def _cmd_generation(args, model_path) -> int:
 
     mpath, model, cfg, dpath, ds = _load(args, model_path)
     sel = _selection(args, ds)
-    if cfg.validation_fraction:
-        train = set(split_shapes(ds, cfg.validation_fraction, cfg.seed).train)
+    rec = recorded_split(mpath)
+    if rec is not None or cfg.validation_fraction:  # compare with the shapes the model trained on
+        train = set(rec[0] if rec is not None else split_shapes(ds, cfg.validation_fraction, cfg.seed).train)
         sel = [i for i in sel if i in train]
     sel = [i for i in sel if ds[i].parts is not None or ds[i].hierarchy is not None]
     rng = np.random.default_rng(args.seed)

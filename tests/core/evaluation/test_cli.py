@@ -66,3 +66,17 @@ def test_help_lists_the_common_options(cmd, capsys):
     out = capsys.readouterr().out
     for opt in ("--model", "--data", "--json", "--plots"):
         assert opt in out
+
+
+def test_consistency_uses_a_split_recorded_in_the_checkpoint(capsys, small_data, tmp_path):
+    import torch
+
+    from core.assets import DEFAULT_MODEL
+
+    state = torch.load(DEFAULT_MODEL, map_location="cpu", weights_only=False)
+    state["split"] = {"train": list(range(0, 30, 2)), "validation": list(range(1, 30, 2))}
+    ckpt = tmp_path / "split.pt"
+    torch.save(state, ckpt)
+    r = run_json(capsys, "consistency", "--model", ckpt, "--data", small_data, "--categories", "chair,bike")
+    assert r["split"] == "the split recorded in the checkpoint"
+    assert set(r["per_category"]) == {"chair", "bike"}
