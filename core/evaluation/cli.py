@@ -308,7 +308,13 @@ def _cmd_retrieval(args, model_path) -> int:
     from .retrieval import pr_figure, retrieval_json, run_retrieval
 
     mpath, model, _, dpath, ds = _load(args, model_path)
-    codes = _codes(args, mpath, model, dpath, ds, _selection(args, ds))
+    sel = _selection(args, ds)
+    if not any(ds[i].subclass for i in sel):
+        from .descriptors import EvaluationError
+
+        raise EvaluationError("retrieval needs shapes with sub-classes (fine-grained classes within a category); "
+                              "no selected shape has one (the default data set has them)")
+    codes = _codes(args, mpath, model, dpath, ds, sel)
     results = run_retrieval(codes, d2_descriptors(ds, list(codes.indices)))
     res = retrieval_json(results, len(codes))
     lines = [f"{len(codes)} shapes; leave-one-out within each category, L2, nearest-neighbour sub-class",

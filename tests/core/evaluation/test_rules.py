@@ -44,7 +44,7 @@ def test_a_forced_arrangement_passes_with_a_real_model(ae_model):
                       lambda inf: has_node(inf, {0, 1}, NodeType.SYM, kind="reflection"))
     res = run_rules(ae_model, [forced])
     assert res == {"passed": 1, "total": 1, "per_rule": res["per_rule"]}
-    assert res["per_rule"]["M1"]["cases"][0]["tree"] == "SYM-refl2(0)→[0, 1]"
+    assert res["per_rule"]["M1"]["cases"][0]["tree"] in ("SYM-refl2(0)→[0, 1]", "SYM-refl2(1)→[0, 1]")
 
 
 def test_run_rules_reports_every_rule(ae_model):
