@@ -21,5 +21,6 @@ set content, selection and inference code):
   that matches it best); ``partial.find_similar_subtrees(codes, row, k=10) -> [SubtreeMatch]``
   (``shape_index``, ``position``, ``row``, ``parts``, ``labels``, ``distance``), or with an (n,)
   code from ``partial.subtree_descriptor(model, node)`` for a node of any hierarchy and
-  ``query_shape=pos``.
+  ``query_shape=pos``; ``partial.similar_to_selection(codes, pos, parts, k=10) -> (row, [SubtreeMatch])``
+  does both steps for a selection.
 """

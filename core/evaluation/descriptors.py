@@ -244,11 +244,12 @@ def file_digest(path: str | Path) -> str:
 
 
 def _code_version() -> str:
-    """Digest of the code that produces cached values (hierarchy inference and this module), so
-    that a changed inference never serves stale hierarchies from a disk cache."""
-    from ..model import infer
+    """Digest of the code that produces cached values (inference, encoding, hierarchies and this
+    module), so that changed code never serves stale results from a disk cache."""
+    from .. import hierarchy
+    from ..model import grassae, infer, params, plan
 
-    return file_digest(infer.__file__) + file_digest(__file__)
+    return "".join(file_digest(m.__file__) for m in (infer, grassae, plan, params, hierarchy)) + file_digest(__file__)
 
 
 def cache_key(model_path: str | Path, data_path: str | Path, indices: list[int] | None, what: str = "codes") -> str:

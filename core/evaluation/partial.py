@@ -117,6 +117,14 @@ def find_similar_subtrees(codes: ShapeCodes, query, k: int = 10, same_category: 
     return out
 
 
+def similar_to_selection(codes: ShapeCodes, pos: int, parts, k: int = 10, same_category: bool = True,
+                         include_leaves: bool = False) -> tuple[int, list[SubtreeMatch]]:
+    """The app's "Find similar": parts selected in shape ``pos`` → (the inferred node row used as
+    the query, its ``k`` nearest subtrees in other shapes)."""
+    row = row_for_parts(codes, pos, parts)
+    return row, find_similar_subtrees(codes, row, k, same_category=same_category, include_leaves=include_leaves)
+
+
 def precision_at_k(hits: np.ndarray, ks=(1, 5, 10)) -> dict[int, float]:
     """hits (Q, K) bool, each row a query's ranked results → {k: mean fraction of hits in the top k}."""
     hits = np.asarray(hits, bool)

@@ -72,3 +72,11 @@ def test_partial_needs_labels():
     codes.labels = [None, None]
     with pytest.raises(EvaluationError, match="labels"):
         evaluate_partial(codes)
+
+
+def test_similar_to_selection():
+    from core.evaluation.partial import similar_to_selection
+
+    codes = make_codes([(0.0, 5.0), (0.1, 5.1), (5.05, 0.05)])
+    row, matches = similar_to_selection(codes, 0, {1, 2}, k=1)
+    assert row == 2 and matches[0].row == 15
