@@ -80,3 +80,9 @@ def test_consistency_uses_a_split_recorded_in_the_checkpoint(capsys, small_data,
     r = run_json(capsys, "consistency", "--model", ckpt, "--data", small_data, "--categories", "chair,bike")
     assert r["split"] == "the split recorded in the checkpoint"
     assert set(r["per_category"]) == {"chair", "bike"}
+
+
+def test_consistency_with_held_out_data(capsys, small_data):
+    r = run_json(capsys, "consistency", "--data", small_data, "--test-data", small_data, "--categories", "candelabra")
+    assert r["train"] == pytest.approx(r["test"])  # the same shapes on both sides
+    assert r["split"].startswith("held-out shapes from")
