@@ -19,6 +19,7 @@ from core.errors import GrassError
 
 from .browser import Browser
 from .panels import HierarchyPanel, InterpolationPanel, SamplingPanel
+from .retrieval_tab import RetrievalTab
 from .session import Session
 from .viewports import Viewports
 from .workers import TaskRunner
@@ -68,8 +69,12 @@ class MainWindow(QtWidgets.QMainWindow):
         self.tabs = QtWidgets.QTabWidget()
         self.tabs.addTab(self.interp, "Interpolation")
         self.tabs.addTab(self.sampling, "Sampling")
+        cache = QtCore.QStandardPaths.writableLocation(QtCore.QStandardPaths.StandardLocation.CacheLocation)
+        self.retrieval = RetrievalTab(self.session, self.runner, cache_dir=str(Path(cache) / "retrieval"), parent=self)
+        self.retrieval.error = self.show_error
+        self.tabs.addTab(self.retrieval, "Retrieval")
         explore = self._dock("Explore", self.tabs, QtCore.Qt.DockWidgetArea.BottomDockWidgetArea)
-        self.resizeDocks([explore], [190], QtCore.Qt.Orientation.Vertical)
+        self.resizeDocks([explore], [230], QtCore.Qt.Orientation.Vertical)
 
         self.progress = QtWidgets.QProgressBar(self)
         self.progress.setMaximumWidth(200)

@@ -244,7 +244,7 @@ class Viewports(QtWidgets.QWidget):
         groups = v.groups_at_depth(self.session.group_depth)
         colors = np.array([palette(g) for g in groups])
         colors = np.where(v.generator[:, None], colors, 0.55 * colors + 0.45)
-        opacity = np.where(v.generator, 0.9, 0.35)
+        opacity = np.where(v.generator, 1.0, 0.35)  # opaque generators also render faster
         edge = np.tile(np.array([0.0, 0.0, 0.0]), (e, 1))
         edge[~v.generator] = 0.45
         width = np.ones(e)

@@ -9,6 +9,7 @@ def _isolated_settings(tmp_path_factory):
     from PySide6 import QtCore
 
     folder = tmp_path_factory.mktemp("settings")
+    QtCore.QStandardPaths.setTestModeEnabled(True)  # caches go to a test location too
     QtCore.QSettings.setPath(QtCore.QSettings.Format.IniFormat, QtCore.QSettings.Scope.UserScope, str(folder))
     yield folder
 

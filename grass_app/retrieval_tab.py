@@ -1,0 +1,259 @@
+"""The Retrieval tab: precision–recall curves, a query shape's ranked neighbours, and partial
+structure matching ("Find similar" for the subtree selected in the hierarchy panel).
+
+The heavy step — inferring and encoding every shape of the data set — runs in a worker through
+:func:`core.evaluation.retrieval.retrieval_results`, cached per model and data set (in memory
+and on disk), so a second visit is instant.
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from PySide6 import QtCore, QtGui, QtWidgets
+
+from .session import Session
+from .thumbs import paint_boxes, structure_colors
+from .workers import TaskRunner
+
+THUMB = 88
+
+
+def _canvas(fig):
+    os.environ.setdefault("QT_API", "pyside6")
+    from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
+
+    return FigureCanvasQTAgg(fig)
+
+
+class RetrievalTab(QtWidgets.QWidget):
+    computed = QtCore.Signal()
+    queried = QtCore.Signal()
+    matched = QtCore.Signal()
+
+    def __init__(self, session: Session, runner: TaskRunner, cache_dir: str | None = None, parent=None):
+        super().__init__(parent)
+        self.session = session
+        self.runner = runner
+        self.cache_dir = cache_dir
+        self.codes = None
+        self.results = None
+        self.neighbours = None
+        self.matches: list = []
+        self.match_highlight: list[np.ndarray] = []
+        self._task = None
+        self._key = None
+
+        outer = QtWidgets.QHBoxLayout(self)
+        left = QtWidgets.QVBoxLayout()
+        row = QtWidgets.QHBoxLayout()
+        self.per_category = QtWidgets.QSpinBox()
+        self.per_category.setRange(0, 100000)
+        self.per_category.setValue(0)
+        self.per_category.setSpecialValueText("all shapes")
+        self.per_category.setSuffix(" per category")
+        self.per_category.setToolTip("index all shapes, or the first N of each category (faster)")
+        self.compute_btn = QtWidgets.QPushButton("Index the data set")
+        self.compute_btn.setEnabled(False)
+        self.status = QtWidgets.QLabel("Index the data set to compare shapes by their codes.")
+        self.status.setWordWrap(True)
+        row.addWidget(self.per_category)
+        row.addWidget(self.compute_btn)
+        left.addLayout(row)
+        left.addWidget(self.status)
+        self.plot_holder = QtWidgets.QVBoxLayout()
+        left.addLayout(self.plot_holder, 1)
+        self.canvas = None
+        outer.addLayout(left, 3)
+
+        right = QtWidgets.QVBoxLayout()
+        qrow = QtWidgets.QHBoxLayout()
+        self.query_label = QtWidgets.QLabel("Query: the shape on screen")
+        self.descriptor = QtWidgets.QComboBox()
+        self.descriptor.addItems(["mean", "root"])
+        self.descriptor.setToolTip("mean: the average of all node codes (the paper); root: the root code alone")
+        qrow.addWidget(self.query_label, 1)
+        qrow.addWidget(self.descriptor)
+        right.addLayout(qrow)
+        self.neighbour_list = self._gallery()
+        right.addWidget(self.neighbour_list)
+        prow = QtWidgets.QHBoxLayout()
+        self.find_btn = QtWidgets.QPushButton("Find similar subtrees")
+        self.find_btn.setToolTip("select a node in the hierarchy panel, then find subtrees like it in other shapes")
+        self.find_btn.setEnabled(False)
+        self.match_label = QtWidgets.QLabel("")
+        prow.addWidget(self.find_btn)
+        prow.addWidget(self.match_label, 1)
+        right.addLayout(prow)
+        self.match_list = self._gallery()
+        right.addWidget(self.match_list)
+        outer.addLayout(right, 4)
+
+        self.compute_btn.clicked.connect(self.compute)
+        self.find_btn.clicked.connect(self.find_similar)
+        self.descriptor.currentTextChanged.connect(lambda _t: self.query())
+        self.neighbour_list.itemDoubleClicked.connect(self._open_item)
+        self.match_list.itemDoubleClicked.connect(self._open_item)
+        session.model_changed.connect(self._reset)
+        session.dataset_changed.connect(self._reset)
+        session.current_changed.connect(lambda _s: self.query())
+        session.node_selected.connect(lambda _k: self._update_buttons())
+        self.error = None  # set by the window
+
+    def _gallery(self) -> QtWidgets.QListWidget:
+        g = QtWidgets.QListWidget()
+        g.setViewMode(QtWidgets.QListView.ViewMode.IconMode)
+        g.setIconSize(QtCore.QSize(THUMB, THUMB))
+        g.setGridSize(QtCore.QSize(THUMB + 18, THUMB + 34))
+        g.setMovement(QtWidgets.QListView.Movement.Static)
+        g.setResizeMode(QtWidgets.QListView.ResizeMode.Adjust)
+        g.setWordWrap(True)
+        g.setMinimumHeight(THUMB + 40)
+        return g
+
+    # --- indexing ----------------------------------------------------------------------------
+    def _reset(self) -> None:
+        if self._task is not None:
+            self._task.cancel()
+        self.codes = self.results = self.neighbours = None
+        self.matches, self.match_highlight = [], []
+        self.neighbour_list.clear()
+        self.match_list.clear()
+        if self.canvas is not None:
+            self.plot_holder.removeWidget(self.canvas)
+            self.canvas.deleteLater()
+            self.canvas = None
+        ok = self.session.studio is not None and self.session.dataset is not None and bool(self.session.dataset.source)
+        self.compute_btn.setEnabled(ok)
+        self.status.setText("Index the data set to compare shapes by their codes." if ok
+                            else "Needs a model and a data set opened from a file.")
+        self._update_buttons()
+
+    def compute(self) -> None:
+        from core.evaluation.descriptors import select_indices
+
+        s = self.session
+        if s.studio is None or s.dataset is None or not s.dataset.source:
+            return
+        ds, studio = s.dataset, s.studio
+        n = self.per_category.value()
+        indices = select_indices(ds, per_category=n) if n else None
+        cache_dir = self.cache_dir
+
+        def work(ctx):
+            from core.evaluation.retrieval import retrieval_results
+
+            def progress(done, total):
+                ctx.check()
+                ctx.progress(done, total, "inferring hierarchies")
+
+            return ds, retrieval_results(studio.path, ds.source, indices, cache_dir=cache_dir,
+                                         model=studio.model, ds=ds, progress=progress)
+
+        self.compute_btn.setEnabled(False)
+        self.status.setText("Indexing…")
+        self._task = self.runner.start(work, "Indexing the data set for retrieval", on_done=self._on_computed,
+                                       on_error=self._on_error, on_cancel=self._reset)
+
+    def _on_error(self, message: str) -> None:
+        self._reset()
+        if self.error:
+            self.error(message)
+
+    def _on_computed(self, result) -> None:
+        from core.evaluation.retrieval import pr_figure
+
+        ds, (codes, results) = result
+        if ds is not self.session.dataset:
+            return
+        self._task = None
+        self.codes, self.results = codes, results
+        if self.canvas is not None:
+            self.plot_holder.removeWidget(self.canvas)
+            self.canvas.deleteLater()
+        self.canvas = _canvas(pr_figure(results))
+        self.plot_holder.addWidget(self.canvas)
+        self.canvas.draw()
+        mean = results["mean"]
+        parts = [f"{len(codes)} shapes indexed",
+                 f"nearest-neighbour sub-class accuracy {mean.accuracy:.1%}",
+                 f"mAP {mean.mean_average_precision:.3f}"]
+        if codes.failed:
+            parts.append(f"{len(codes.failed)} shapes could not be inferred")
+        self.status.setText("; ".join(parts))
+        self.compute_btn.setEnabled(True)
+        self.computed.emit()
+        self.query()
+
+    # --- whole-shape query -------------------------------------------------------------------
+    def _query_pos(self) -> int | None:
+        cur = self.session.current
+        if self.codes is None or cur is None or cur.source != "dataset" or cur.index is None:
+            return None
+        hit = np.nonzero(self.codes.indices == cur.index)[0]
+        return int(hit[0]) if len(hit) else None
+
+    def _update_buttons(self) -> None:
+        self.find_btn.setEnabled(self._query_pos() is not None and self.session.selected_node is not None)
+
+    def query(self) -> None:
+        from core.evaluation.retrieval import query_shape
+
+        self._update_buttons()
+        pos = self._query_pos()
+        if pos is None:
+            if self.codes is not None:
+                self.query_label.setText("Query: pick an indexed data-set shape")
+            return
+        nb = query_shape(self.codes, pos, k=10, descriptor=self.descriptor.currentText())
+        self.neighbours = nb
+        self.query_label.setText(f"Query: {self.codes.names[pos]} ({self.codes.subclasses[pos] or '—'})")
+        self.neighbour_list.clear()
+        ds = self.session.dataset
+        for idx, dist, same in zip(nb.indices, nb.distances, nb.same_subclass):
+            st = self.session.structure_at(int(idx))
+            img = paint_boxes(st.view.boxes, structure_colors(st), THUMB,
+                              background=(255, 255, 255) if same else (255, 236, 236))
+            it = QtWidgets.QListWidgetItem(QtGui.QIcon(QtGui.QPixmap.fromImage(img)),
+                                           f"{ds[int(idx)].name}\n{dist:.3f}")
+            it.setData(QtCore.Qt.ItemDataRole.UserRole, int(idx))
+            it.setToolTip(f"{ds[int(idx)].subclass}: {'same' if same else 'other'} sub-class")
+            self.neighbour_list.addItem(it)
+        self.queried.emit()
+
+    # --- partial matching --------------------------------------------------------------------
+    def find_similar(self) -> None:
+        from core.evaluation.partial import similar_to_selection
+
+        pos = self._query_pos()
+        key = self.session.selected_node
+        if pos is None or key is None:
+            return
+        cur = self.session.current
+        parts = cur.view.parts_of(key).tolist()
+        if not parts:
+            if self.error:
+                self.error("the selected node covers no parts of the shape")
+            return
+        row, matches = similar_to_selection(self.codes, pos, parts, k=10)
+        self.matches = matches
+        self.match_highlight = []
+        self.match_list.clear()
+        ds = self.session.dataset
+        for m in matches:
+            st = self.session.structure_at(int(m.shape_index))
+            hl = np.isin(st.view.box_part, list(m.parts))
+            self.match_highlight.append(hl)
+            img = paint_boxes(st.view.boxes, structure_colors(st), THUMB, highlight=hl)
+            it = QtWidgets.QListWidgetItem(QtGui.QIcon(QtGui.QPixmap.fromImage(img)),
+                                           f"{ds[m.shape_index].name}\n{m.distance:.3f}")
+            it.setData(QtCore.Qt.ItemDataRole.UserRole, int(m.shape_index))
+            it.setToolTip(", ".join(sorted(m.labels)) or "no labels")
+            self.match_list.addItem(it)
+        labels = sorted(self.codes.row_labels(row))
+        self.match_label.setText(f"{len(matches)} subtrees like {{{', '.join(labels)}}}" if labels
+                                 else f"{len(matches)} similar subtrees")
+        self.matched.emit()
+
+    def _open_item(self, item) -> None:
+        self.session.show_index(int(item.data(QtCore.Qt.ItemDataRole.UserRole)))
