@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 import traceback
 from pathlib import Path
 
@@ -135,6 +136,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._action(f, "&Quit", self.close, QtGui.QKeySequence.StandardKey.Quit)
         v = self.menuBar().addMenu("&View")
         self._action(v, "&Reset camera", self.viewports.reset_camera, "Ctrl+0")
+        self._action(v, "&Fit to view", self.viewports.fit, "Ctrl+F")
         g = self.menuBar().addMenu("&Explore")
         self._action(g, "Set &A ← current", self.session.set_a, "Ctrl+1")
         self._action(g, "Set &B ← current", self.session.set_b, "Ctrl+2")
@@ -420,11 +422,34 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("path", nargs="?",
                         help="a GRASS folder, trainingData .mat or native .npz data set (default: the shipped one)")
     parser.add_argument("--model", help="autoencoder checkpoint (default: the shipped assets/ae.pt)")
+    parser.add_argument("--check", action="store_true",
+                        help="start-up check: open the data set and model, draw the first shape, print one "
+                             "line (seconds since launch, shapes, model) and exit; status 1 on an error")
     args = parser.parse_args(argv)
+    t0 = time.time()
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
     app.setOrganizationName(ORG)
     app.setApplicationName(APP)
     win = MainWindow(model_path=args.model)
+    status = {"rc": 0}
+    if args.check:
+        def ready():
+            s = win.session
+            if s.current is not None and s.studio is not None and not win.runner.busy():
+                win.viewports.plotter.render()
+                print(f"shown {time.time() - t0:.3f} s after launch: {len(s.dataset)} shapes, "
+                      f"{s.current.name}, model {s.studio.path}", flush=True)
+                win.close()
+
+        def failed(message):
+            print(f"error: {message}", file=sys.stderr, flush=True)
+            status["rc"] = 1
+            win.close()
+
+        win.session.current_changed.connect(lambda _s: ready())
+        win.model_loaded.connect(lambda _s: ready())
+        win.runner.changed.connect(ready)
+        win.error_shown.connect(failed)
     win.show()
     if args.path:
         win.open_path(args.path)
@@ -432,7 +457,8 @@ def main(argv: list[str] | None = None) -> int:
         from core.assets import DEFAULT_DATASET
 
         win.open_path(DEFAULT_DATASET)  # a missing file comes back as a dialog with the command to make it
-    return app.exec()
+    rc = app.exec()
+    return status["rc"] or rc
 
 
 if __name__ == "__main__":  # pragma: no cover

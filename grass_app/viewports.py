@@ -283,6 +283,12 @@ class Viewports(QtWidgets.QWidget):
         if render:
             self.plotter.render()
 
+    def fit(self) -> None:
+        """Fit the shape into the views, keeping the viewing direction."""
+        self.plotter.subplot(0, 1)
+        self.plotter.reset_camera(render=False)
+        self.plotter.render()
+
     # --- picking -----------------------------------------------------------------------------
     def _on_press(self, obj, _event) -> None:
         self._press = obj.GetEventPosition()

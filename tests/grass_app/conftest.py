@@ -17,7 +17,7 @@ def _isolated_settings(tmp_path_factory):
 @pytest.fixture(autouse=True)
 def _no_leftovers(qapp):
     """No plotter and no running worker thread survives a test."""
-    import pyvista
+    import sys
 
     yield
     from PySide6 import QtCore
@@ -29,7 +29,9 @@ def _no_leftovers(qapp):
             assert runner.pool.activeThreadCount() == 0
     assert QtCore.QThreadPool.globalInstance().activeThreadCount() == 0
     gc.collect()
-    alive = [p for p in pyvista.plotting.plotter._ALL_PLOTTERS.values() if not getattr(p, "_closed", False)]
+    plotter = sys.modules.get("pyvista.plotting.plotter")  # not loaded: no plotter was ever made
+    plotters = plotter._ALL_PLOTTERS.values() if plotter is not None else []
+    alive = [p for p in plotters if not getattr(p, "_closed", False)]
     assert not alive, f"plotters left open: {alive}"
 
 

@@ -264,3 +264,23 @@ def test_settings_recent_files_and_shortcuts(window, qtbot, tmp_path):
         _wait_idle(again, qtbot)
     finally:
         again.close()
+
+
+
+def test_grass_studio_command_opens_a_path_with_a_model(grass_chairs, tmp_path):
+    """`grass-studio PATH --model CKPT` (here with --check, which exits once the first shape is drawn)."""
+    import subprocess
+    import sys
+
+    from core.assets import DEFAULT_MODEL
+
+    env = dict(__import__("os").environ, XDG_CONFIG_HOME=str(tmp_path), XDG_CACHE_HOME=str(tmp_path))
+    r = subprocess.run([sys.executable, "-m", "grass_app", str(grass_chairs), "--model", str(DEFAULT_MODEL), "--check"],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 0, r.stderr
+    assert "300 shapes" in r.stdout and "grass_chairs_0000" in r.stdout and str(DEFAULT_MODEL) in r.stdout
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"junk")
+    r = subprocess.run([sys.executable, "-m", "grass_app", str(bad), "--check"],
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert r.returncode == 1 and "bad.npz" in r.stderr
