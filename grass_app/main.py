@@ -96,10 +96,11 @@ class MainWindow(QtWidgets.QMainWindow):
         # shows a shape sooner; a timer starts it anyway when no data set is being opened.
         self.model_path = model_path
         self._model_started = False
+        self._closing = False
         QtCore.QTimer.singleShot(1500, self._start_model)
 
     def _start_model(self) -> None:
-        if not self._model_started:
+        if not self._model_started and not self._closing:
             self._model_started = True
             self.load_model(self.model_path)
 
@@ -202,11 +203,14 @@ class MainWindow(QtWidgets.QMainWindow):
         busy = self.runner.busy()
         self.progress.setVisible(busy)
         self.cancel_btn.setVisible(busy)
+        if not busy and self.statusBar().currentMessage() == getattr(self, "_progress_text", None):
+            self.statusBar().clearMessage()
 
     def _on_progress(self, text: str, done: int, total: int) -> None:
         self.progress.setRange(0, max(total, 0))
         self.progress.setValue(done)
         self.progress.setFormat(f"{text} %p%" if total else text)
+        self._progress_text = text
         self.statusBar().showMessage(text)
 
     # --- model -------------------------------------------------------------------------------
@@ -407,6 +411,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     # --- life cycle --------------------------------------------------------------------------
     def closeEvent(self, event) -> None:
+        self._closing = True
         self.interp.play(False)
         self.settings.setValue("window/size", self.size())
         self.settings.setValue("window/pos", self.pos())

@@ -61,6 +61,12 @@ class RetrievalTab(QtWidgets.QWidget):
         row.addWidget(self.compute_btn)
         left.addLayout(row)
         left.addWidget(self.status)
+        crow = QtWidgets.QHBoxLayout()
+        crow.addWidget(QtWidgets.QLabel("Precision–recall of"))
+        self.category = QtWidgets.QComboBox()
+        self.category.setEnabled(False)
+        crow.addWidget(self.category, 1)
+        left.addLayout(crow)
         self.plot_holder = QtWidgets.QVBoxLayout()
         left.addLayout(self.plot_holder, 1)
         self.canvas = None
@@ -90,6 +96,7 @@ class RetrievalTab(QtWidgets.QWidget):
         outer.addLayout(right, 4)
 
         self.compute_btn.clicked.connect(self.compute)
+        self.category.currentTextChanged.connect(lambda _t: self.draw_curves())
         self.find_btn.clicked.connect(self.find_similar)
         self.descriptor.currentTextChanged.connect(lambda _t: self.query())
         self.neighbour_list.itemDoubleClicked.connect(self._open_item)
@@ -161,19 +168,21 @@ class RetrievalTab(QtWidgets.QWidget):
             self.error(message)
 
     def _on_computed(self, result) -> None:
-        from core.evaluation.retrieval import pr_figure
-
         ds, (codes, results) = result
         if ds is not self.session.dataset:
             return
         self._task = None
         self.codes, self.results = codes, results
-        if self.canvas is not None:
-            self.plot_holder.removeWidget(self.canvas)
-            self.canvas.deleteLater()
-        self.canvas = _canvas(pr_figure(results))
-        self.plot_holder.addWidget(self.canvas)
-        self.canvas.draw()
+        cats = sorted({c for r in results.values() for c in r.per_category})
+        self.category.blockSignals(True)
+        self.category.clear()
+        self.category.addItems(cats)
+        cur = self.session.current
+        if cur is not None and cur.category in cats:
+            self.category.setCurrentText(cur.category)
+        self.category.setEnabled(True)
+        self.category.blockSignals(False)
+        self.draw_curves()
         mean = results["mean"]
         parts = [f"{len(codes)} shapes indexed",
                  f"nearest-neighbour sub-class accuracy {mean.accuracy:.1%}",
@@ -184,6 +193,34 @@ class RetrievalTab(QtWidgets.QWidget):
         self.compute_btn.setEnabled(True)
         self.computed.emit()
         self.query()
+
+    def draw_curves(self) -> None:
+        """The PR curves of the chosen category, one per descriptor (embedded matplotlib)."""
+        from matplotlib.figure import Figure
+
+        if self.results is None:
+            return
+        cat = self.category.currentText()
+        names = {"mean": "mean of node codes", "root": "root code", "d2": "D2 (no structure)"}
+        fig = Figure(figsize=(4.2, 3.0), tight_layout=True)
+        ax = fig.add_subplot(1, 1, 1)
+        for key, r in self.results.items():
+            pc = r.per_category.get(cat)
+            if pc is not None:
+                ax.plot(pc.recall, pc.precision, label=f"{names.get(key, key)}: AP {pc.average_precision:.2f}, "
+                                                      f"NN {pc.accuracy:.0%}")
+        ax.set_xlim(0, 1)
+        ax.set_ylim(0, 1.02)
+        ax.set_xlabel("recall")
+        ax.set_ylabel("precision")
+        ax.set_title(f"{cat}: sub-class retrieval", fontsize=10)
+        ax.legend(fontsize=8, loc="lower left")
+        if self.canvas is not None:
+            self.plot_holder.removeWidget(self.canvas)
+            self.canvas.deleteLater()
+        self.canvas = _canvas(fig)
+        self.plot_holder.addWidget(self.canvas)
+        self.canvas.draw()
 
     # --- whole-shape query -------------------------------------------------------------------
     def _query_pos(self) -> int | None:

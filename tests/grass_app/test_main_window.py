@@ -260,7 +260,8 @@ def test_settings_recent_files_and_shortcuts(window, qtbot, tmp_path):
     try:
         assert again.size().width() == 1234
         assert again.recent_files()[0] == str(DEFAULT_DATASET)
-        qtbot.waitSignal(again.model_loaded, timeout=60_000)
+        with qtbot.waitSignal(again.model_loaded, timeout=60_000):
+            pass
         _wait_idle(again, qtbot)
     finally:
         again.close()

@@ -32,13 +32,15 @@ def test_pr_curves_query_and_partial_matching(window, qtbot, small_dataset, tmp_
     assert tab.compute_btn.isEnabled()
     with qtbot.waitSignal(tab.computed, timeout=240_000):
         tab.compute_btn.click()
-    # the PR plot: one panel per category, one curve per descriptor
-    fig = tab.canvas.figure
-    axes = [ax for ax in fig.axes if ax.lines]
-    assert len(axes) == 5 and all(len(ax.lines) == 3 for ax in axes)
-    for ax in axes:
-        x, y = ax.lines[0].get_data()
-        assert np.all((0 <= y) & (y <= 1)) and x[0] == 0 and x[-1] == 1
+    # the PR plot: per category (a chooser), one curve per descriptor
+    assert tab.category.count() == 5
+    for c in range(5):
+        tab.category.setCurrentIndex(c)
+        (ax,) = tab.canvas.figure.axes
+        assert len(ax.lines) == 3 and tab.category.currentText() in ax.get_title()
+        for line in ax.lines:
+            x, y = line.get_data()
+            assert np.all((0 <= y) & (y <= 1)) and x[0] == 0 and x[-1] == 1
     assert "accuracy" in tab.status.text()
     # a query: the shape on screen gets its ranked neighbours of the same category
     chair = next(i for i, s in enumerate(w.session.dataset) if s.category == "chair")
