@@ -21,7 +21,14 @@ class LossWeights:
     (0.2) so that geometry is not drowned but the classifier still learns fast enough for free
     decoding; KL is weighted low (β-VAE style) so that codes stay informative
     while the prior becomes usable for sampling. Subtree reconstructions count as much as the whole
-    tree's, per node, which keeps local reconstructions good for hierarchy inference."""
+    tree's, per node, which keeps local reconstructions good for hierarchy inference.
+
+    The shipped checkpoint (README, "The default data set") is trained with ``kl=1e-5`` and
+    ``box_frame=1``: at 1e-4 and above the posterior noise (σ ≈ 0.27) exceeded the spread of the
+    codes of one chair's variants and the decoder could only learn their average; the frame-free
+    box error stops near-equal box axes (legs, square seats), whose canonical order and sign flip
+    from shape to shape, from dominating the box loss. The defaults here stay as they were for
+    short runs and tests."""
 
     box: float = 1.0
     symmetry: float = 0.5
