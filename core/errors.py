@@ -39,5 +39,10 @@ class GrassFormatError(GrassError):
         super().__init__(f"{': '.join([', '.join(where), message]) if where else message}")
 
 
-class GrassWriteError(GrassError):
-    """Data cannot be written in the requested format (e.g. a tree exceeds the padding size)."""
+class GrassWriteError(GrassError, OSError):
+    """Data cannot be written: the requested format cannot hold it (e.g. a tree exceeds the
+    padding size), or the file system refused (read-only folder, disk full)."""
+
+
+class ModelNotReadyError(GrassError):
+    """An operation needs the autoencoder, which is not loaded (yet)."""

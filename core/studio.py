@@ -22,9 +22,15 @@ from typing import Callable
 import numpy as np
 
 from .dataset import Shape
-from .errors import GrassError, HierarchyError
+from .errors import GrassError, HierarchyError, ModelNotReadyError  # noqa: F401 (re-exported)
 from .hierarchy import Hierarchy
 from .structure_view import StructureView, structure_view
+
+
+def _code_error():
+    from .model.grassae import CodeError
+
+    return CodeError
 
 
 @dataclass(eq=False)
@@ -122,13 +128,21 @@ class Studio:
         return s
 
     # --- decoding ----------------------------------------------------------------------------
+    CHUNK = 16  # codes per locked decode: a long batch never holds the model for long
+
     def decode(self, codes: np.ndarray, names: list[str] | None = None, source: str = "decoded") -> list[Structure]:
-        """Free-decode codes (B, n) (or one (n,)) into structures; CodeError for bad codes."""
+        """Free-decode codes (B, n) (or one (n,)) into structures; CodeError for bad codes.
+        Large batches decode in chunks, releasing the model between them, so that the GUI
+        thread's live decodes (the slider) never wait long behind a worker's batch."""
         codes = np.asarray(codes, np.float32)
         if codes.ndim == 1:
             codes = codes[None]
-        with self._lock:
-            hs = self.model.decode(codes)
+        if codes.ndim != 2 or codes.shape[1] != self.feature_size:
+            raise _code_error()(f"codes must have shape (B, {self.feature_size}), got {codes.shape}")
+        hs = []
+        for i in range(0, len(codes), self.CHUNK):
+            with self._lock:
+                hs += self.model.decode(codes[i:i + self.CHUNK])
         names = names or [f"{source} {i}" for i in range(len(hs))]
         return [Structure(n, h, source, code=c.copy()) for n, h, c in zip(names, hs, codes)]
 
@@ -136,6 +150,10 @@ class Studio:
         """Structures decoded from (1 − t)·z_A + t·z_B for each t (one batch)."""
         ts = np.atleast_1d(np.asarray(ts, np.float32))
         za, zb = np.asarray(za, np.float32), np.asarray(zb, np.float32)
+        n = (self.feature_size,)
+        if za.shape != n or zb.shape != n:
+            raise _code_error()(f"interpolation end points must be codes of shape {n}, got {za.shape} and {zb.shape} "
+                            "(were they encoded by another model?)")
         codes = (1 - ts)[:, None] * za[None] + ts[:, None] * zb[None]
         return self.decode(codes, names=[f"t = {t:.2f}" for t in ts])
 
@@ -144,6 +162,8 @@ class Studio:
         deterministic in ``seed``."""
         if count < 1:
             raise GrassError("sample count must be at least 1")
+        if int(seed) < 0:
+            raise GrassError(f"the seed must be ≥ 0, got {seed}")
         if not np.isfinite(spread) or spread < 0:
             raise GrassError(f"spread must be a finite number ≥ 0, got {spread}")
         rng = np.random.default_rng(int(seed))
@@ -151,7 +171,8 @@ class Studio:
         return self.decode(z, names=[f"sample {seed}:{i}" for i in range(count)], source="sample")
 
     # --- import ------------------------------------------------------------------------------
-    def import_file(self, path: str | Path, progress: Callable[[int, int, str], None] | None = None) -> Structure:
+    def import_file(self, path: str | Path, progress: Callable[[int, int, str], None] | None = None,
+                    check: Callable[[], None] | None = None) -> Structure:
         """A segmented mesh (OBJ / GLB / PLY / STL / OFF) or a JSON box layout → fitted boxes,
         adjacency and symmetry → inferred hierarchy → root code. Raises GrassFormatError for an
         unreadable file, GeometryError / HierarchyError when the parts cannot be structured."""
@@ -162,18 +183,23 @@ class Studio:
 
         path = Path(path)
         say = progress or (lambda *a: None)
+        check = check or (lambda: None)  # raises to cancel between stages
         say(0, 3, "reading parts")
-        meshes = None
+        meshes, labels = None, None
         if path.suffix.lower() == ".json":
             a = analyze_boxes(load_boxes_json(path))
         else:
-            meshes, _names = load_parts(path)
+            meshes, names = load_parts(path)
+            if not all(n.startswith("component") for n in names):
+                labels = names  # OBJ groups / GLB nodes name the parts
+            check()
             say(1, 3, f"fitting {len(meshes)} parts")
             a = analyze_meshes(meshes)
+        check()
         say(2, 3, "inferring the hierarchy")
         with self._lock:
             inferred = infer_hierarchy(self.model, a.boxes, a.adjacency, a.symmetries)
         code = self.encode([inferred.hierarchy])[0]
         say(3, 3, "done")
         return Structure(path.stem, inferred.hierarchy, "imported", code=code, meshes=meshes,
-                         parts=boxes_to_array(a.boxes))
+                         parts=boxes_to_array(a.boxes), labels=labels)

@@ -57,6 +57,8 @@ class Browser(QtWidgets.QWidget):
         self.subclass.currentTextChanged.connect(lambda _t: self.apply_filter())
         self.search.textChanged.connect(lambda _t: self.apply_filter())
         self.grid.currentItemChanged.connect(self._on_item)
+        self.grid.itemClicked.connect(lambda it: self._on_item(it, None))  # re-show after a decode
+        session.current_changed.connect(self._follow)
         session.dataset_changed.connect(self.rebuild)
         session.imported_changed.connect(self._on_imported)
 
@@ -69,7 +71,7 @@ class Browser(QtWidgets.QWidget):
         ds = self.session.dataset
         self.items: list[QtWidgets.QListWidgetItem] = []
         for i, s in enumerate(ds or []):
-            it = QtWidgets.QListWidgetItem(f"{i}  {s.name}")
+            it = QtWidgets.QListWidgetItem(f"{i}  {s.name}" + ("" if s.hierarchy is not None else "\n(no hierarchy)"))
             it.setData(ROLE_KEY, f"dataset:{i}")
             it.setToolTip(f"{s.name}\n{s.category or ''} {s.subclass or ''}".strip())
             self.grid.addItem(it)
@@ -93,6 +95,9 @@ class Browser(QtWidgets.QWidget):
         j = len(self.session.imported) - 1
         it = self._add_imported_item(j, self.session.imported[j])
         self._fill_filters()
+        if self.category.currentText() not in (ALL, "imported"):
+            self.category.setCurrentText(ALL)  # show the new shape whatever the filter was
+        self.search.clear()
         self.apply_filter()
         self.grid.blockSignals(True)
         self.grid.setCurrentItem(it)
@@ -117,7 +122,7 @@ class Browser(QtWidgets.QWidget):
                 ctx.partial((ds, batch))
             return len(ds)
 
-        self._thumb_task = self.runner.start(work, "Drawing thumbnails", on_partial=self._on_thumbs)
+        self._thumb_task = self.runner.start(work, "Drawing thumbnails", on_partial=self._on_thumbs, priority=-1)
 
     def _on_thumbs(self, payload) -> None:
         ds, batch = payload
@@ -185,10 +190,29 @@ class Browser(QtWidgets.QWidget):
         if item is None:
             return
         kind, i = key_of(item)
+        cur = self.session.current
         if kind == "dataset":
-            self.session.show_index(i)
-        else:
+            if cur is None or cur.source != "dataset" or cur.index != i:
+                self.session.show_index(i)
+        elif cur is not self.session.imported[i]:
             self.session.set_current(self.session.imported[i])
+
+    def _follow(self, s) -> None:
+        """Keep the grid's selection on the shape shown (none for decoded or sampled ones)."""
+        target = None
+        if s is not None and s.source == "dataset" and s.index is not None and s.index < len(getattr(self, "items", [])):
+            target = self.items[s.index]
+        elif s is not None and s.source == "imported" and s in self.session.imported:
+            key = f"imported:{self.session.imported.index(s)}"
+            target = next((self.grid.item(r) for r in range(self.grid.count())
+                           if self.grid.item(r).data(ROLE_KEY) == key), None)
+        self.grid.blockSignals(True)
+        if target is None:
+            self.grid.setCurrentItem(None)
+            self.grid.clearSelection()
+        elif self.grid.currentItem() is not target:
+            self.grid.setCurrentItem(target)
+        self.grid.blockSignals(False)
 
     def select_index(self, index: int) -> None:
         """Select data-set shape ``index`` (shows it)."""

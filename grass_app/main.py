@@ -47,12 +47,17 @@ class MainWindow(QtWidgets.QMainWindow):
     imported = QtCore.Signal(object)
     error_shown = QtCore.Signal(str)
 
-    def __init__(self, model_path: str | Path | None = None, parent=None):
+    def __init__(self, model_path: str | Path | None = None, path: str | Path | None = None, parent=None):
+        """``path``: a data set to open; its loading starts first, while the window is built."""
         super().__init__(parent)
         self.setWindowTitle("GRASS Studio")
         self.setAcceptDrops(True)
         self.session = Session(self)
-        self.runner = TaskRunner(self)
+        self.runner = TaskRunner(self, guard=self._safe)  # callbacks' errors become dialogs
+        self._pending_imports: list[Path] = []
+        self._generation = {"model": 0, "dataset": 0}  # the newest request of each kind wins
+        if path is not None:
+            self.open_path(path)  # its result arrives through the event loop, after __init__
         self.error_dialog: QtWidgets.QMessageBox | None = None
         self.settings = settings()
 
@@ -62,7 +67,10 @@ class MainWindow(QtWidgets.QMainWindow):
         self.hierarchy = HierarchyPanel(self.session, self)
         self.interp = InterpolationPanel(self.session, self.runner, self)
         self.interp.error = self.show_error
+        self.interp.export_requested.connect(lambda: self._safe(self._ask_strip))
         self.sampling = SamplingPanel(self.session, self.runner, self)
+        self.sampling.error = self.show_error
+        self.session.error.connect(self.show_error)
         left = self._dock("Shapes", self.browser, QtCore.Qt.DockWidgetArea.LeftDockWidgetArea)
         self.resizeDocks([left], [260], QtCore.Qt.Orientation.Horizontal)
         right = self._dock("Hierarchy", self.hierarchy, QtCore.Qt.DockWidgetArea.RightDockWidgetArea)
@@ -89,7 +97,6 @@ class MainWindow(QtWidgets.QMainWindow):
         self.statusBar().addPermanentWidget(self.cancel_btn)
         self.runner.changed.connect(self._on_tasks)
         self.runner.progress.connect(self._on_progress)
-        self.viewports.picked.connect(lambda k: None)
         self._build_menus()
         self._restore()
         # The model (and torch) load after the first data set is on screen, so that launching
@@ -97,7 +104,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.model_path = model_path
         self._model_started = False
         self._closing = False
-        QtCore.QTimer.singleShot(1500, self._start_model)
+        QtCore.QTimer.singleShot(3000, self._start_model)
 
     def _start_model(self) -> None:
         if not self._model_started and not self._closing:
@@ -129,6 +136,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self._action(f, "Load &model…", self._ask_model, "Ctrl+M")
         f.addSeparator()
         self._action(f, "&Export shape…", self._ask_export, "Ctrl+E")
+        self._action(f, "Export shape as &boxes…", lambda: self._ask_export(what="boxes"), "Ctrl+Alt+E")
         self._action(f, "Export &hierarchy (JSON)…", self._ask_export_json, "Ctrl+Shift+E")
         self._action(f, "&Screenshot of the shape view…", lambda: self._ask_screenshot("shape"), "Ctrl+Shift+S")
         self._action(f, "Screenshot of the hie&rarchy view…", lambda: self._ask_screenshot("hierarchy"), "Ctrl+Shift+H")
@@ -192,6 +200,9 @@ class MainWindow(QtWidgets.QMainWindow):
             self.error_dialog.close()
         box = QtWidgets.QMessageBox(QtWidgets.QMessageBox.Icon.Warning, "GRASS Studio", message,
                                     QtWidgets.QMessageBox.StandardButton.Ok, self)
+        box.setAttribute(QtCore.Qt.WidgetAttribute.WA_DeleteOnClose)
+        box.finished.connect(lambda _r, box=box: setattr(self, "error_dialog", None)
+                             if self.error_dialog is box else None)
         box.setWindowModality(QtCore.Qt.WindowModality.WindowModal)
         box.open()  # not exec(): the event loop keeps running
         self.error_dialog = box
@@ -214,7 +225,15 @@ class MainWindow(QtWidgets.QMainWindow):
         self.statusBar().showMessage(text)
 
     # --- model -------------------------------------------------------------------------------
+    def _next(self, kind: str) -> int:
+        self._generation[kind] += 1
+        return self._generation[kind]
+
     def load_model(self, path: str | Path | None) -> None:
+        """Load a checkpoint in a worker; the newest request wins."""
+        self._model_started = True
+        gen = self._next("model")
+
         def work(ctx):
             import torch
 
@@ -224,9 +243,14 @@ class MainWindow(QtWidgets.QMainWindow):
             return Studio.load(path)
 
         def done(studio):
+            if gen != self._generation["model"]:
+                return  # a later request replaced this one
             self.session.set_studio(studio)
             self.statusBar().showMessage(f"model {studio.path.name} loaded", 4000)
             self.model_loaded.emit(studio)
+            pending, self._pending_imports = self._pending_imports, []
+            for p in pending:
+                self.import_path(p)
 
         self.runner.start(work, "Loading the model", on_done=done, on_error=self._on_failed)
 
@@ -251,14 +275,23 @@ class MainWindow(QtWidgets.QMainWindow):
     def open_path(self, path: str | Path) -> None:
         """Load a data set (GRASS folder, trainingData .mat, native .npz) in a worker."""
         path = Path(path)
+        gen = self._next("dataset")
 
         def work(ctx):
             from core.formats import load_dataset
 
             ctx.progress(0, 0, path.name)
-            return load_dataset(path, max_hierarchies=1)  # the app shows the primary hierarchy
+            ds = load_dataset(path, max_hierarchies=1)  # the app shows the primary hierarchy
+            # import here, off the GUI thread, what showing the first shape needs (trimesh, the
+            # generators): the GUI thread then only builds and draws
+            import core.procedural.dataset  # noqa: F401
+            import core.structure_view  # noqa: F401
+
+            return ds
 
         def done(ds):
+            if gen != self._generation["dataset"]:
+                return  # the user opened another data set meanwhile
             self._remember(path, recent=True)
             self.session.set_dataset(ds)
             self.statusBar().showMessage(f"{ds.name}: {len(ds)} shapes", 5000)
@@ -287,12 +320,13 @@ class MainWindow(QtWidgets.QMainWindow):
         """Segmented mesh or JSON boxes → inferred hierarchy → code, in a worker."""
         path = Path(path)
         studio = self.session.studio
-        if studio is None:
-            self.show_error("the model is still loading; import again in a moment")
+        if studio is None:  # imported as soon as the model is there
+            self._pending_imports.append(path)
+            self.statusBar().showMessage(f"{path.name} will be imported once the model has loaded", 5000)
             return
 
         def work(ctx):
-            return studio.import_file(path, progress=lambda d, t, s: ctx.progress(d, t, s))
+            return studio.import_file(path, progress=lambda d, t, s: ctx.progress(d, t, s), check=ctx.check)
 
         def done(s):
             self._remember(path, recent=False)
@@ -304,13 +338,15 @@ class MainWindow(QtWidgets.QMainWindow):
 
     # --- drag and drop -------------------------------------------------------------------------
     def dragEnterEvent(self, event) -> None:
-        if event.mimeData().hasUrls():
+        if any(u.isLocalFile() for u in event.mimeData().urls()):
             event.acceptProposedAction()
 
     def dropEvent(self, event) -> None:
-        for url in event.mimeData().urls():
-            self.open_any(url.toLocalFile())
-        event.acceptProposedAction()
+        urls = [u for u in event.mimeData().urls() if u.isLocalFile()]
+        for url in urls:
+            self._safe(lambda url=url: self.open_any(url.toLocalFile()))
+        if urls:
+            event.acceptProposedAction()
 
     def open_any(self, path: str | Path) -> None:
         """A data set opens; a mesh or JSON layout is imported; anything else is refused."""
@@ -327,19 +363,27 @@ class MainWindow(QtWidgets.QMainWindow):
 
     # --- export ------------------------------------------------------------------------------
     def _save_name(self, title: str, default: str, filters: str) -> Path | None:
-        path, _ = QtWidgets.QFileDialog.getSaveFileName(self, title, str(Path(self.last_folder()) / default), filters)
+        path, chosen = QtWidgets.QFileDialog.getSaveFileName(self, title, str(Path(self.last_folder()) / default), filters)
         if not path:
             return None
-        self._remember(Path(path), recent=False)
-        return Path(path)
+        path = Path(path)
+        if not path.suffix and "*." in chosen:  # the user typed a bare name: use the chosen filter's
+            ext = chosen.split("*.")[1].split(")")[0].split()[0]  # "GLB (*.glb)" → "glb"
+            path = path.with_suffix("." + ext)
+        self._remember(path, recent=False)
+        return path
 
-    def _ask_export(self) -> None:
+    def _default_name(self) -> str:
+        s = self.session.current
+        return "".join(c if c.isalnum() or c in "-_" else "_" for c in (s.name if s else "shape"))[:60]
+
+    def _ask_export(self, what: str = "auto") -> None:
         s = self.session.current
         if s is None:
             return
-        p = self._save_name("Export shape", f"{s.name.split()[0]}.glb", EXPORT_FILTER)
+        p = self._save_name("Export shape", f"{self._default_name()}.glb", EXPORT_FILTER)
         if p is not None:
-            self.export_shape(p)
+            self.export_shape(p, what=what)
 
     def export_shape(self, path: str | Path, what: str = "auto", on_done=None):
         """Write the current shape: part meshes (or its boxes when it has none, or when
@@ -367,7 +411,7 @@ class MainWindow(QtWidgets.QMainWindow):
         s = self.session.current
         if s is None:
             return
-        p = self._save_name("Export hierarchy", f"{s.name.split()[0]}_hierarchy.json", "JSON (*.json)")
+        p = self._save_name("Export hierarchy", f"{self._default_name()}_hierarchy.json", "JSON (*.json)")
         if p is not None:
             self.export_hierarchy(p)
 
@@ -435,12 +479,18 @@ def main(argv: list[str] | None = None) -> int:
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
     app.setOrganizationName(ORG)
     app.setApplicationName(APP)
-    win = MainWindow(model_path=args.model)
+    if args.path:
+        path = args.path
+    else:
+        from core.assets import DEFAULT_DATASET
+
+        path = DEFAULT_DATASET  # a missing file comes back as a dialog with the command to make it
+    win = MainWindow(model_path=args.model, path=path)
     status = {"rc": 0}
     if args.check:
         def ready():
             s = win.session
-            if s.current is not None and s.studio is not None and not win.runner.busy():
+            if s.current is not None and s.studio is not None and not win._closing:
                 win.viewports.plotter.render()
                 print(f"shown {time.time() - t0:.3f} s after launch: {len(s.dataset)} shapes, "
                       f"{s.current.name}, model {s.studio.path}", flush=True)
@@ -456,12 +506,6 @@ def main(argv: list[str] | None = None) -> int:
         win.runner.changed.connect(ready)
         win.error_shown.connect(failed)
     win.show()
-    if args.path:
-        win.open_path(args.path)
-    else:
-        from core.assets import DEFAULT_DATASET
-
-        win.open_path(DEFAULT_DATASET)  # a missing file comes back as a dialog with the command to make it
     rc = app.exec()
     return status["rc"] or rc
 

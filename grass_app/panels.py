@@ -81,7 +81,6 @@ class HierarchyPanel(QtWidgets.QWidget):
             for c in reversed(info.children):
                 stack.append((c, it))
         self.tree.expandAll()
-        self.depth.setMaximum(max(v.max_depth(), 0))
         self.tree.blockSignals(False)
 
     def _on_tree_selection(self) -> None:
@@ -104,6 +103,7 @@ class InterpolationPanel(QtWidgets.QWidget):
     """A and B end points, a slider over t, play / loop, and export of the in-between strip."""
 
     STEPS = 1000
+    export_requested = QtCore.Signal()  # the window asks for a folder, then calls export_strip
 
     def __init__(self, session: Session, runner: TaskRunner, parent=None):
         super().__init__(parent)
@@ -149,6 +149,11 @@ class InterpolationPanel(QtWidgets.QWidget):
 
         self.set_a_btn.clicked.connect(lambda: self._guard(session.set_a))
         self.set_b_btn.clicked.connect(lambda: self._guard(session.set_b))
+        self.export_btn.clicked.connect(self.export_requested.emit)
+        for b in (self.set_a_btn, self.set_b_btn):
+            b.setEnabled(False)
+            b.setToolTip("needs the model: it is loading")
+        session.current_changed.connect(self._on_current)
         self.slider.valueChanged.connect(lambda v: self._guard(lambda: session.set_t(v / self.STEPS)))
         self.play_btn.toggled.connect(self.play)
         session.ab_changed.connect(self._on_ab)
@@ -159,12 +164,20 @@ class InterpolationPanel(QtWidgets.QWidget):
     def _guard(self, fn) -> None:
         try:
             fn()
-        except Exception as e:  # e.g. the model is still loading
+        except Exception as e:  # e.g. the model is still loading, a code that cannot decode
+            self.play(False)  # never one dialog per frame
             if self.error:
                 self.error(str(e))
 
+    def _on_current(self, s) -> None:
+        if s is None or s.source != "decoded":
+            self.play(False)  # the user picked something else: stop moving along A–B
+
     def _on_ab(self) -> None:
         s = self.session
+        for b in (self.set_a_btn, self.set_b_btn):
+            b.setEnabled(s.studio is not None)
+            b.setToolTip("" if s.studio is not None else "needs the model: it is loading")
         self.a_label.setText(f"A: {s.a.name}" if s.a else "A: —")
         self.b_label.setText(f"B: {s.b.name}" if s.b else "B: —")
         ok = s.can_interpolate()
@@ -182,6 +195,7 @@ class InterpolationPanel(QtWidgets.QWidget):
             self.slider.blockSignals(False)
 
     def play(self, on: bool) -> None:
+        on = bool(on) and self.session.can_interpolate()
         if self.play_btn.isChecked() != on:
             self.play_btn.setChecked(on)
             return
@@ -215,6 +229,9 @@ class InterpolationPanel(QtWidgets.QWidget):
 
             structs = studio.interpolate(za, zb, np.linspace(0.0, 1.0, n))
             folder.mkdir(parents=True, exist_ok=True)
+            for old in folder.glob("frame_*.png"):  # frames of an earlier, longer strip
+                if old.stem[6:].isdigit() and int(old.stem[6:]) >= n:
+                    old.unlink()
             paths = []
             images = []
             for i, st in enumerate(structs):
@@ -223,7 +240,9 @@ class InterpolationPanel(QtWidgets.QWidget):
                 p = folder / f"frame_{i:03d}.png"
                 with atomic_path(p, suffix=".png") as tmp:
                     if not img.save(str(tmp), "PNG"):
-                        raise OSError(f"could not write {p}")
+                        from core.errors import GrassWriteError
+
+                        raise GrassWriteError(f"{p}: could not be written")
                 paths.append(p)
                 images.append(p)
                 ctx.progress(i + 1, n + 1, "frames")
@@ -283,11 +302,14 @@ class SamplingPanel(QtWidgets.QWidget):
         layout.addWidget(self.gallery)
         self.sample_btn.clicked.connect(self.sample)
         self.gallery.currentRowChanged.connect(self._on_pick)
+        self.gallery.itemClicked.connect(lambda it: self._on_pick(self.gallery.row(it)))
         self.to_a.clicked.connect(lambda: self._send(session.set_a))
         self.to_b.clicked.connect(lambda: self._send(session.set_b))
         session.model_changed.connect(lambda: self.sample_btn.setEnabled(session.studio is not None))
         session.samples_changed.connect(self._on_samples)
+        session.current_changed.connect(self._on_current)
         self._task = None
+        self.error = None  # set by the window
 
     def sample(self) -> None:
         studio = self.session.studio
@@ -306,13 +328,19 @@ class SamplingPanel(QtWidgets.QWidget):
                 ctx.progress(i + 1, count, "samples")
             return structs, images
 
-        def done(result):
+        def done(result, studio=studio):
+            if studio is not self.session.studio:
+                return  # drawn by a model that has been replaced meanwhile
             structs, images = result
             self._images = images
             self.session.set_samples(structs)
             self.sampled.emit()
 
-        self._task = self.runner.start(work, f"Sampling {count} structures", on_done=done)
+        def failed(message):
+            if self.error:
+                self.error(message)
+
+        self._task = self.runner.start(work, f"Sampling {count} structures", on_done=done, on_error=failed)
 
     def _on_samples(self) -> None:
         self.gallery.blockSignals(True)
@@ -322,6 +350,12 @@ class SamplingPanel(QtWidgets.QWidget):
             it.setToolTip(f"{s.name}: {len(s.view)} boxes")
             self.gallery.addItem(it)
         self.gallery.blockSignals(False)
+
+    def _on_current(self, s) -> None:
+        if s is None or s.source != "sample":
+            self.gallery.blockSignals(True)
+            self.gallery.setCurrentRow(-1)
+            self.gallery.blockSignals(False)
 
     def _on_pick(self, row: int) -> None:
         if 0 <= row < len(self.session.samples):

@@ -95,17 +95,33 @@ class RetrievalTab(QtWidgets.QWidget):
         right.addWidget(self.match_list)
         outer.addLayout(right, 4)
 
-        self.compute_btn.clicked.connect(self.compute)
+        self.compute_btn.clicked.connect(lambda: self._guarded(self.compute))
         self.category.currentTextChanged.connect(lambda _t: self.draw_curves())
-        self.find_btn.clicked.connect(self.find_similar)
-        self.descriptor.currentTextChanged.connect(lambda _t: self.query())
-        self.neighbour_list.itemDoubleClicked.connect(self._open_item)
-        self.match_list.itemDoubleClicked.connect(self._open_item)
+        self.find_btn.clicked.connect(lambda: self._guarded(self.find_similar))
+        self.descriptor.currentTextChanged.connect(lambda _t: self._guarded(self.query))
+        self.neighbour_list.itemDoubleClicked.connect(lambda it: self._guarded(lambda: self._open_item(it)))
+        self.match_list.itemDoubleClicked.connect(lambda it: self._guarded(lambda: self._open_item(it)))
         session.model_changed.connect(self._reset)
         session.dataset_changed.connect(self._reset)
-        session.current_changed.connect(lambda _s: self.query())
+        session.current_changed.connect(lambda _s: self._guarded(self.query))
         session.node_selected.connect(lambda _k: self._update_buttons())
         self.error = None  # set by the window
+
+    def _guarded(self, fn) -> None:
+        """Run a slot; an error becomes the window's dialog, never an exception inside Qt."""
+        try:
+            fn()
+        except Exception as e:
+            if self.error:
+                self.error(str(e))
+
+    def _thumb(self, index: int, highlight=None, background=(255, 255, 255)):
+        from core.studio import shape_structure
+
+        st = shape_structure(self.session.dataset[index], index=index, meshes=False)  # boxes only: fast
+        img = paint_boxes(st.view.boxes, structure_colors(st), THUMB, highlight=None if highlight is None
+                          else highlight(st), background=background)
+        return QtGui.QIcon(QtGui.QPixmap.fromImage(img))
 
     def _gallery(self) -> QtWidgets.QListWidget:
         g = QtWidgets.QListWidget()
@@ -154,8 +170,8 @@ class RetrievalTab(QtWidgets.QWidget):
                 ctx.check()
                 ctx.progress(done, total, "inferring hierarchies")
 
-            return ds, retrieval_results(studio.path, ds.source, indices, cache_dir=cache_dir,
-                                         model=studio.model, ds=ds, progress=progress)
+            return ds, studio, retrieval_results(studio.path, ds.source, indices, cache_dir=cache_dir,
+                                                 model=studio.model, ds=ds, progress=progress)
 
         self.compute_btn.setEnabled(False)
         self.status.setText("Indexing…")
@@ -168,9 +184,9 @@ class RetrievalTab(QtWidgets.QWidget):
             self.error(message)
 
     def _on_computed(self, result) -> None:
-        ds, (codes, results) = result
-        if ds is not self.session.dataset:
-            return
+        ds, studio, (codes, results) = result
+        if ds is not self.session.dataset or studio is not self.session.studio:
+            return  # indexed for a data set or model that has been replaced meanwhile
         self._task = None
         self.codes, self.results = codes, results
         cats = sorted({c for r in results.values() for c in r.per_category})
@@ -234,25 +250,22 @@ class RetrievalTab(QtWidgets.QWidget):
         self.find_btn.setEnabled(self._query_pos() is not None and self.session.selected_node is not None)
 
     def query(self) -> None:
-        from core.evaluation.retrieval import query_shape
-
         self._update_buttons()
         pos = self._query_pos()
         if pos is None:
             if self.codes is not None:
                 self.query_label.setText("Query: pick an indexed data-set shape")
             return
+        from core.evaluation.retrieval import query_shape  # loaded with the codes: no import cost here
+
         nb = query_shape(self.codes, pos, k=10, descriptor=self.descriptor.currentText())
         self.neighbours = nb
         self.query_label.setText(f"Query: {self.codes.names[pos]} ({self.codes.subclasses[pos] or '—'})")
         self.neighbour_list.clear()
         ds = self.session.dataset
         for idx, dist, same in zip(nb.indices, nb.distances, nb.same_subclass):
-            st = self.session.structure_at(int(idx))
-            img = paint_boxes(st.view.boxes, structure_colors(st), THUMB,
-                              background=(255, 255, 255) if same else (255, 236, 236))
-            it = QtWidgets.QListWidgetItem(QtGui.QIcon(QtGui.QPixmap.fromImage(img)),
-                                           f"{ds[int(idx)].name}\n{dist:.3f}")
+            icon = self._thumb(int(idx), background=(255, 255, 255) if same else (255, 236, 236))
+            it = QtWidgets.QListWidgetItem(icon, f"{ds[int(idx)].name}\n{dist:.3f}")
             it.setData(QtCore.Qt.ItemDataRole.UserRole, int(idx))
             it.setToolTip(f"{ds[int(idx)].subclass}: {'same' if same else 'other'} sub-class")
             self.neighbour_list.addItem(it)
@@ -278,12 +291,13 @@ class RetrievalTab(QtWidgets.QWidget):
         self.match_list.clear()
         ds = self.session.dataset
         for m in matches:
-            st = self.session.structure_at(int(m.shape_index))
-            hl = np.isin(st.view.box_part, list(m.parts))
-            self.match_highlight.append(hl)
-            img = paint_boxes(st.view.boxes, structure_colors(st), THUMB, highlight=hl)
-            it = QtWidgets.QListWidgetItem(QtGui.QIcon(QtGui.QPixmap.fromImage(img)),
-                                           f"{ds[m.shape_index].name}\n{m.distance:.3f}")
+            def hl(st, parts=list(m.parts)):
+                mask = np.isin(st.view.box_part, parts)
+                self.match_highlight.append(mask)
+                return mask
+
+            icon = self._thumb(int(m.shape_index), highlight=hl)
+            it = QtWidgets.QListWidgetItem(icon, f"{ds[m.shape_index].name}\n{m.distance:.3f}")
             it.setData(QtCore.Qt.ItemDataRole.UserRole, int(m.shape_index))
             it.setToolTip(", ".join(sorted(m.labels)) or "no labels")
             self.match_list.addItem(it)

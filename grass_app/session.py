@@ -13,6 +13,7 @@ import numpy as np
 from PySide6 import QtCore
 
 from core.dataset import DataSet
+from core.errors import GrassError, ModelNotReadyError
 from core.studio import Structure, Studio, shape_structure
 
 
@@ -26,6 +27,7 @@ class Session(QtCore.QObject):
     samples_changed = QtCore.Signal()
     imported_changed = QtCore.Signal()
     display_changed = QtCore.Signal()  # color mode or grouping depth
+    error = QtCore.Signal(str)  # a problem the user should see (the window shows a dialog)
 
     CACHE = 64
 
@@ -46,12 +48,22 @@ class Session(QtCore.QObject):
 
     # --- model and data set ------------------------------------------------------------------
     def set_studio(self, studio: Studio) -> None:
+        """A new model: codes of shapes are re-encoded on demand; samples and decoded structures
+        belong to the old model and are dropped."""
         self.studio = studio
         self._cache.clear()
-        for s in [self.a, self.b, self.current, *self.imported, *self.samples]:
+        for s in [self.a, self.b, self.current, *self.imported]:
             if s is not None and s.source in ("dataset", "imported"):
                 s.code = None  # codes belong to the model that made them
+        if self.a is not None and self.a.source in ("sample", "decoded"):
+            self.a = None
+        if self.b is not None and self.b.source in ("sample", "decoded"):
+            self.b = None
+        self.set_samples([])
         self.model_changed.emit()
+        self.ab_changed.emit()
+        if self.current is not None and self.current.source in ("sample", "decoded"):
+            self.set_current(None)
 
     def set_dataset(self, ds: DataSet) -> None:
         self.dataset = ds
@@ -77,7 +89,13 @@ class Session(QtCore.QObject):
         if self.dataset is None or not 0 <= index < len(self.dataset):
             self.set_current(None)
             return
-        self.set_current(self.structure_at(index))
+        try:
+            s = self.structure_at(index)
+        except GrassError as e:  # e.g. a shape stored without a hierarchy
+            self.set_current(None)
+            self.error.emit(str(e))
+            return
+        self.set_current(s)
 
     def set_current(self, s: Structure | None) -> None:
         self.current = s
@@ -108,7 +126,7 @@ class Session(QtCore.QObject):
         """The structure's root code, encoding it now if needed (a few milliseconds)."""
         if s.code is None:
             if self.studio is None:
-                raise RuntimeError("the model is still loading")
+                raise ModelNotReadyError("the model is still loading; try again in a moment")
             s.code = self.studio.encode([s.hierarchy])[0]
         return s.code
 
@@ -118,7 +136,9 @@ class Session(QtCore.QObject):
             return
         self.code_of(s)
         self.a = s
+        self.t = 0.0
         self.ab_changed.emit()
+        self.t_changed.emit(self.t)
 
     def set_b(self, s: Structure | None = None) -> None:
         s = s or self.current
@@ -126,7 +146,9 @@ class Session(QtCore.QObject):
             return
         self.code_of(s)
         self.b = s
+        self.t = 0.0  # a new end point: the slider starts again at A
         self.ab_changed.emit()
+        self.t_changed.emit(self.t)
 
     def can_interpolate(self) -> bool:
         return self.studio is not None and self.a is not None and self.b is not None

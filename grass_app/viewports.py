@@ -216,14 +216,18 @@ class Viewports(QtWidgets.QWidget):
     def _part_colors(self, s: Structure, n: int, box_level: bool) -> np.ndarray:
         """Colours of the left view's items: parts (or boxes drawn as parts)."""
         v = s.view
-        if box_level:  # one item per expanded box
-            part = np.where(v.box_part >= 0, v.box_part, [v.nodes[v.node_of_box(i)].key for i in range(n)])
+        if box_level:  # one item per expanded box: its part where known, else its leaf
+            part = v.box_part.copy()
+            leaf = np.array([v.node_of_box(i) for i in range(n)], np.int64)
         else:
             part = np.arange(n)
+            leaf = part
+        known = part >= 0
+        idx = np.where(known, part, leaf)
         if self.session.color_mode == "label" and s.labels:
-            idx = [self._label_index.get(s.labels[p], p) if 0 <= p < len(s.labels) else p for p in part]
-            return np.array([palette(i) for i in idx])
-        return np.array([palette(i) for i in part])
+            idx = np.array([self._label_index.get(s.labels[p], p) if k and p < len(s.labels) else q
+                            for p, k, q in zip(part, known, idx)], np.int64)
+        return np.array([palette(i) for i in idx])
 
     def _on_node(self, key) -> None:
         if key != self._drawn_selection:
@@ -290,12 +294,15 @@ class Viewports(QtWidgets.QWidget):
         self.plotter.render()
 
     # --- picking -----------------------------------------------------------------------------
-    def _on_press(self, obj, _event) -> None:
-        self._press = obj.GetEventPosition()
+    def _on_press(self, _obj, _event) -> None:
+        try:  # (mouse events reach the interactor style; the position is the interactor's)
+            self._press = self.plotter.iren.get_event_position()
+        except Exception:  # an exception inside a VTK callback would abort the process
+            traceback.print_exc()
 
-    def _on_release(self, obj, _event) -> None:
+    def _on_release(self, _obj, _event) -> None:
         try:
-            pos = obj.GetEventPosition()
+            pos = self.plotter.iren.get_event_position()
             if self._press is not None and abs(pos[0] - self._press[0]) + abs(pos[1] - self._press[1]) <= 3:
                 self.pick_at(*pos)
         except Exception:  # an exception inside a VTK callback would abort the process

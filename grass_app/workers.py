@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import threading
 import traceback
+import weakref
 from typing import Any, Callable
 
 from PySide6 import QtCore
@@ -72,12 +73,13 @@ class Task(QtCore.QRunnable):
             self.signals.failed.emit(str(e))
         except MemoryError:
             self.signals.failed.emit(f"{self.title or 'the task'} ran out of memory")
-        except Exception as e:  # never let an exception escape into Qt
+        except BaseException as e:  # never let an exception escape into Qt
             self.signals.failed.emit(f"unexpected error in {self.title or 'a background task'}: "
                                      f"{type(e).__name__}: {e}\n\n{traceback.format_exc()}")
         else:
             self.signals.finished.emit(result)
-        self.signals.done.emit()
+        finally:
+            self.signals.done.emit()
 
 
 class TaskRunner(QtCore.QObject):
@@ -87,32 +89,39 @@ class TaskRunner(QtCore.QObject):
     changed = QtCore.Signal()  # a task started or ended
     progress = QtCore.Signal(str, int, int)  # text, done, total of the newest running task
 
-    def __init__(self, parent=None):
+    instances: "weakref.WeakSet[TaskRunner]" = weakref.WeakSet()  # for the tests' leak check
+
+    def __init__(self, parent=None, guard: Callable[[Callable[[], None]], None] | None = None):
         super().__init__(parent)
         self.pool = QtCore.QThreadPool(self)
-        self.pool.setMaxThreadCount(2)
+        self.pool.setMaxThreadCount(3)
         self.running: list[Task] = []
+        self.guard = guard or (lambda fn: fn())  # runs callbacks; the window's shows errors as dialogs
+        TaskRunner.instances.add(self)
 
     def start(self, fn: Callable[[TaskContext], Any], title: str,
               on_done: Callable[[Any], None] | None = None,
               on_error: Callable[[str], None] | None = None,
               on_cancel: Callable[[], None] | None = None,
-              on_partial: Callable[[Any], None] | None = None) -> Task:
+              on_partial: Callable[[Any], None] | None = None, priority: int = 0) -> Task:
+        """Run ``fn(ctx)`` in the pool; the callbacks run on the GUI thread (through ``guard``).
+        Lower ``priority`` tasks (thumbnails: −1) wait behind the user's own requests."""
         task = Task(fn, title)
+        g = self.guard
         if on_partial:
-            task.signals.partial.connect(on_partial)
+            task.signals.partial.connect(lambda r: g(lambda: on_partial(r)))
         if on_done:
-            task.signals.finished.connect(on_done)
+            task.signals.finished.connect(lambda r: g(lambda: on_done(r)))
         if on_error:
-            task.signals.failed.connect(on_error)
+            task.signals.failed.connect(lambda m: g(lambda: on_error(m)))
         if on_cancel:
-            task.signals.cancelled.connect(on_cancel)
+            task.signals.cancelled.connect(lambda: g(on_cancel))
         task.signals.progress.connect(lambda d, t, s, task=task: self._on_progress(task, d, t, s))
         task.signals.done.connect(lambda task=task: self._finish(task))
         self.running.append(task)
         self.changed.emit()
         self.progress.emit(title, 0, 0)
-        self.pool.start(task)
+        self.pool.start(task, priority)
         return task
 
     def _on_progress(self, task: Task, done: int, total: int, text: str) -> None:

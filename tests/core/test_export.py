@@ -56,3 +56,23 @@ def test_hierarchy_json(tmp_path):
     assert sym["symmetry"] == "reflection" and sym["fold"] == 2 and sym["members"] == [1, 2]
     assert len(sym["parameters"]) == 8 and sym["children"][0]["part"] == 1
     assert "members" not in hierarchy_dict(h)["children"][1]
+
+
+def test_unwritable_target_is_a_typed_error(tmp_path):
+    import os
+
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    os.chmod(ro, 0o500)
+    try:
+        if os.access(ro, os.W_OK):  # running as root: a path under a file cannot be written either
+            target = tmp_path / "afile" / "x.glb"
+            (tmp_path / "afile").write_text("")
+        else:
+            target = ro / "x.glb"
+        with pytest.raises(GrassWriteError, match="x.glb"):
+            export_meshes(target, boxes_as_meshes(_h().expanded_boxes()))
+        with pytest.raises(OSError):  # GrassWriteError is an OSError too
+            export_hierarchy_json(target.with_suffix(".json"), _h())
+    finally:
+        os.chmod(ro, 0o700)

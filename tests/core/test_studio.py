@@ -61,3 +61,48 @@ def test_bad_checkpoint(tmp_path):
         Studio.load(bad)
     with pytest.raises(CheckpointError, match="not found"):
         Studio.load(tmp_path / "missing.pt")
+
+
+def test_import_json_layout_and_mesh(studio, tmp_path):
+    import json
+
+    from core.procedural import generate
+
+    from core.structure.fitting import fit_box
+
+    g = generate("chair", 2, 3)
+    p = tmp_path / "boxes.json"
+    p.write_text(json.dumps({"boxes": [fit_box(m).to_vector().tolist() for m in g.meshes]}))
+    seen = []
+    s = studio.import_file(p, progress=lambda d, t, msg: seen.append(d))
+    assert s.source == "imported" and s.meshes is None and s.labels is None
+    assert sorted(s.view.box_part.tolist()) == list(range(len(g.parts)))
+    assert np.abs(np.array([b.center for b in s.view.boxes]) - s.parts[s.view.box_part, :3]).max() < 1e-6
+    assert s.code.shape == (studio.feature_size,) and seen == [0, 2, 3]
+    from core.errors import GrassError
+
+    class Stop(Exception):
+        pass
+
+    def stop():
+        raise Stop()
+
+    with pytest.raises(Stop):  # cancelling between stages
+        studio.import_file(p, check=stop)
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"boxes": []}')
+    with pytest.raises(GrassError, match="bad.json"):
+        studio.import_file(bad)
+
+
+def test_interpolation_checks_its_end_points(studio):
+    z = np.zeros(studio.feature_size, np.float32)
+    with pytest.raises(CodeError, match="another model"):
+        studio.interpolate(z, np.zeros(3), [0.5])
+    with pytest.raises(CodeError):
+        studio.decode(np.zeros((2, studio.feature_size + 1)))
+    with pytest.raises(GrassError, match="seed"):
+        studio.sample(2, seed=-1)
+    many = studio.sample(40, seed=3)  # decoded in chunks, same as one batch
+    one = studio.decode(np.array([s.code for s in many]))
+    assert all(a.hierarchy.equals(b.hierarchy, atol=1e-5) for a, b in zip(many, one))

@@ -22,11 +22,15 @@ def _no_leftovers(qapp):
     yield
     from PySide6 import QtCore
 
-    for w in qapp.topLevelWidgets():
-        runner = getattr(w, "runner", None)
-        if runner is not None:
-            assert not runner.running, f"tasks still running: {[t.title for t in runner.running]}"
-            assert runner.pool.activeThreadCount() == 0
+    from grass_app.workers import TaskRunner
+
+    for runner in list(TaskRunner.instances):  # every runner any window or panel made
+        try:
+            running, active = runner.running, runner.pool.activeThreadCount()
+        except RuntimeError:  # its C++ side is gone with its window: nothing can run
+            continue
+        assert not running, f"tasks still running: {[t.title for t in running]}"
+        assert active == 0, "a worker thread is still busy"
     assert QtCore.QThreadPool.globalInstance().activeThreadCount() == 0
     gc.collect()
     plotter = sys.modules.get("pyvista.plotting.plotter")  # not loaded: no plotter was ever made

@@ -47,14 +47,20 @@ def test_browse_select_highlight_and_pick(default_window, qtbot):
     assert len(parts_on) == len(on)
     for p, actor in enumerate(vp.parts.actors):
         assert (actor.prop.opacity == 1.0) == (p in parts_on)
-    # clicking a box in the hierarchy view selects its leaf node
-    target = next(i for i in range(len(v)) if i not in on)
+    # clicking a box in the hierarchy view (a real mouse click) selects its leaf node: the box
+    # whose nearest corner is nearest the camera is the one in front at its centre's pixel
     vp.reset_camera()
+    cam = np.array(vp.plotter.renderers[1].GetActiveCamera().GetPosition())
+    target = min(range(len(v)), key=lambda i: np.linalg.norm(v.boxes[i].center - cam))
     x, y = vp.display_position(1, v.boxes[target].center)
-    key = vp.pick_at(x, y)
-    assert key is not None and v.nodes[key].type is NodeType.BOX
-    assert w.session.selected_node == key and w.hierarchy.items[key].isSelected()
-    assert target in v.boxes_of(key) or vp.boxes.items[v.boxes_of(key)[0]][1].prop.opacity == 1.0
+    h = vp.plotter.render_window.GetSize()[1]
+    ratio = vp.plotter.interactor.devicePixelRatioF()
+    pos = QtCore.QPoint(int(x / ratio), int((h - y) / ratio))  # Qt: logical pixels, y down
+    qtbot.mouseClick(vp.plotter.interactor, QtCore.Qt.MouseButton.LeftButton, pos=pos)
+    key = w.session.selected_node
+    assert key is not None and v.nodes[key].type is NodeType.BOX and key != sym
+    assert target in v.boxes_of(key).tolist()
+    assert w.hierarchy.items[key].isSelected()
     # filters and search
     w.browser.category.setCurrentText("bike")
     assert len(w.browser.visible_keys()) == 200
@@ -76,7 +82,7 @@ def test_browse_select_highlight_and_pick(default_window, qtbot):
     qtbot.waitUntil(lambda: w.browser.thumbnails_done() == 1000, timeout=120_000)
 
 
-def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot, tmp_path):
+def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot, tmp_path, monkeypatch):
     w = default_window
     ds = w.session.dataset
     a = 0
@@ -93,6 +99,9 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
         cur = w.session.current
         assert cur.source == "decoded" and w.session.t == v / 1000
         assert w.viewports.boxes.visible() == len(cur.view)  # the views follow
+        for i, bx in enumerate(cur.view.boxes):
+            np.testing.assert_allclose(w.viewports.boxes.items[i][0].points, bx.corners(), atol=1e-6)
+        assert len(w.hierarchy.items) == len(cur.view.nodes)
         assert w.viewports.solid_boxes.visible() == len(cur.view) and w.viewports.parts.visible() == 0
         assert "solid parts" in w.viewports._notes[0]
         seen.append(np.array([bx.center for bx in cur.view.boxes]))
@@ -108,11 +117,15 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
     qtbot.waitUntil(lambda: w.session.t > 0.1, timeout=10_000)
     w.interp.play(False)
     assert not w.interp.timer.isActive()
-    # the strip: N PNG frames and a GIF
+    # the strip: N PNG frames and a GIF; the button asks for a folder (the file dialog is the
+    # one thing answered for the test), then exports in a worker
     w.interp.frames.setValue(5)
-    got = []
-    w.interp.export_strip(tmp_path / "strip", on_done=got.append)
-    qtbot.waitUntil(lambda: bool(got), timeout=60_000)
+    folder = tmp_path / "strip"
+    monkeypatch.setattr(QtWidgets.QFileDialog, "getExistingDirectory", lambda *a, **k: str(folder))
+    assert w.interp.export_btn.isEnabled()
+    w.interp.export_btn.click()
+    qtbot.waitUntil(lambda: (folder / "strip.gif").exists() and not w.runner.busy(), timeout=60_000)
+    got = [sorted(folder.glob("frame_*.png")) + [folder / "strip.gif"]]
     paths = got[0]
     assert [p.name for p in paths] == [f"frame_{i:03d}.png" for i in range(5)] + ["strip.gif"]
     from PIL import Image
@@ -174,6 +187,9 @@ def test_import_obj_then_export_glb_json_and_screenshots(window, qtbot, tmp_path
     assert s.source == "imported" and w.session.current is s and s.code is not None
     v = s.view
     assert sorted(v.box_part.tolist()) == list(range(len(g.meshes)))  # the hierarchy covers every part
+    centers = np.array([b.center for b in v.boxes])
+    assert np.abs(centers - s.parts[v.box_part, :3]).max() < 1e-6  # each expanded box is its part
+    assert s.labels == [f"{lab}{i}" for i, lab in enumerate(g.labels)]  # the OBJ's group names
     assert w.viewports.parts.visible() == len(g.meshes) and w.viewports.boxes.visible() == len(g.meshes)
     assert w.browser.grid.count() == 1 and w.browser.category.findText("imported") >= 0
     # export: GLB keeps one node per part
@@ -285,3 +301,22 @@ def test_grass_studio_command_opens_a_path_with_a_model(grass_chairs, tmp_path):
     r = subprocess.run([sys.executable, "-m", "grass_app", str(bad), "--check"],
                        capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 1 and "bad.npz" in r.stderr
+
+
+def test_a_shape_without_hierarchy_gives_a_dialog_not_an_exception(window, qtbot, tmp_path):
+    from core.assets import DEFAULT_DATASET
+    from core.dataset import DataSet, Shape
+    from core.formats import load_dataset, save_dataset
+
+    ds = load_dataset(DEFAULT_DATASET, max_hierarchies=1)
+    bare = Shape(name="bare", parts=ds[0].parts, labels=ds[0].labels, category="chair")
+    path = tmp_path / "mixed.npz"
+    save_dataset(DataSet(shapes=[bare, ds[1]], name="mixed"), path)
+    with qtbot.waitSignal(window.error_shown, timeout=60_000) as err:
+        window.open_path(path)  # shape 0 is shown first: it has nothing to show
+    assert "bare" in err.args[0] and "hierarchy" in err.args[0]
+    assert window.session.current is None and window.browser.grid.count() == 2
+    assert "no hierarchy" in window.browser.grid.item(0).text()
+    window.browser.select_index(1)
+    assert window.session.current.name == ds[1].name
+    assert window.viewports.boxes.visible() == ds[1].hierarchy.expanded_count()
