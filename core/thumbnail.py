@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .box import BOX_QUADS, OrientedBox
+from .render import VIEW  # the project's one 3/4 view direction (render.py imports VTK lazily)
 
-VIEW = np.array([1.0, 0.8, 1.6])
 UP = np.array([0.0, 1.0, 0.0])
 _LIGHT = np.array([0.35, 0.8, 0.5])
 
