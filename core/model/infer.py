@@ -103,6 +103,17 @@ def _join_plan(kids: list[TreePlan], sym_param=None) -> TreePlan:
                     np.ones(t, bool))
 
 
+def _descriptors(boxes) -> np.ndarray:
+    return np.array([np.concatenate([b.center, np.sort(b.lengths)]) for b in boxes]).reshape(-1, 6)
+
+
+def _set_distance(a: np.ndarray, b: np.ndarray) -> float:
+    if not len(a) or not len(b):
+        return np.inf
+    d = np.linalg.norm(a[:, None] - b[None], axis=2)
+    return float(d.min(1).mean() + d.min(0).mean())
+
+
 @dataclass
 class _Forest:
     items: list
@@ -112,7 +123,7 @@ class _Forest:
 
 def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
                     symmetries: list[DetectedSymmetry], score: str = "forest", beam: int = 8,
-                    lookahead: bool = False) -> InferredHierarchy:
+                    lookahead: bool = False, pick: str = "decode") -> InferredHierarchy:
     """The inferred hierarchy (leaves carry their part index) and the parts under each node.
 
     ``score``: how a candidate merge (with its best two-step continuation) is judged —
@@ -122,9 +133,16 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     the merged subtree alone (the first implementation). ``beam`` (forest score only): how many
     partial forests are kept at each step (all their candidates still run as one batch); of the
     finished hierarchies the one with the lowest mean error per leaf is returned. ``lookahead``:
-    score each first merge by its best second merge (two steps) or by itself alone."""
+    score each first merge by its best second merge (two steps) or by itself alone. ``pick``: how
+    the result is chosen among the finished hierarchies — ``"decode"`` (default): encode each to
+    its latent mean and free-decode it, as reconstruction does, and keep the one whose decoded
+    boxes are nearest the input boxes (symmetric mean nearest-neighbour distance of center and
+    sorted lengths, so that lost or extra parts count); ``"recon"``: the lowest teacher-forced
+    mean error per leaf."""
     if score not in SCORES:
         raise ValueError(f"score must be one of {SCORES}, got {score!r}")
+    if pick not in ("decode", "recon"):
+        raise ValueError(f"pick must be 'decode' or 'recon', got {pick!r}")
     forest = score == "forest"
     beam = max(1, int(beam)) if forest else 1
     n = len(boxes)
@@ -219,10 +237,16 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
                 nxt.append(_Forest(rest, maps, st.score - minus[int(np.nonzero(~second)[0][f])] + total[id(new.node)]))
         done += [st for st in nxt if len(st.items) == 1]
         active = [st for st in nxt if len(st.items) > 1]
-    # of the finished hierarchies, the lowest mean error per leaf
-    best = min(done, key=lambda st: total.get(id(st.items[0].node), 0.0)
-               / max(int((plans[id(st.items[0].node)].types == BOX).sum()), 1))
-    root = best.items[0].node
+    # of the finished hierarchies, the lowest mean error per leaf …
+    recon = np.array([total.get(id(st.items[0].node), 0.0) / max(int((plans[id(st.items[0].node)].types == BOX).sum()), 1)
+                      for st in done])
+    order = np.argsort(recon, kind="stable")
+    if pick == "decode" and len(done) > 1:  # … or the best free-decoded reconstruction of the input
+        mu, _ = model.encode(collate([plans[id(done[i].items[0].node)] for i in order]))
+        want = _descriptors(boxes)
+        dist = [_set_distance(want, _descriptors(h.expanded_boxes())) for h in model.decode(mu)]
+        order = order[np.argsort(dist, kind="stable")]
+    root = done[int(order[0])].items[0].node
     in_tree = set()
     stack = [root]
     while stack:

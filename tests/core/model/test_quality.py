@@ -152,7 +152,8 @@ def test_forest_score_and_beam_give_valid_hierarchies(grass_chairs, tmp_path):
     model, _ = load_model(tmp_path / "run" / "last.pt")
     a = analyze_meshes(generate("chair", 8, 0).meshes)
     errs = {}
-    for kw in ({"score": "subtree"}, {"beam": 1}, {"beam": 3}):
+    for kw in ({"score": "subtree"}, {"beam": 1}, {"beam": 3}, {"beam": 3, "pick": "recon"},
+               {"beam": 2, "lookahead": True}):
         inf = infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, **kw)
         validate_hierarchy(inf.hierarchy, a.boxes, 1e-3)
         for node in inf.hierarchy.post_order():  # every node's parts are recorded, and only these
@@ -162,6 +163,12 @@ def test_forest_score_and_beam_give_valid_hierarchies(grass_chairs, tmp_path):
     assert all(np.isfinite(v) for v in errs.values())
     with pytest.raises(ValueError, match="score"):
         infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, score="best")
+    with pytest.raises(ValueError, match="pick"):
+        infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, pick="best")
+    # picking by teacher-forced error returns the finished tree with the lowest such error
+    by_recon = infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, beam=3, pick="recon")
+    assert errs[str({"beam": 3, "pick": "recon"})] == pytest.approx(_tree_error(model, by_recon.hierarchy))
+    assert errs[str({"beam": 3, "pick": "recon"})] <= errs[str({"beam": 1})] * 1.5
     # a shape's own layout: the forest search on a real chair covers all its parts
     boxes, adj, syms = layout_of(ds[0])
     inf = infer_hierarchy(model, boxes, adj, syms, beam=2)
