@@ -23,6 +23,27 @@ def _wait(app, cond, timeout=120):
         time.sleep(0.01)
 
 
+def _best_pair(studio, ds, sub_a: str, sub_b: str) -> tuple[int, int]:
+    """A chair of each sub-class for the strip: among the ten of each whose own code decodes
+    closest to them (exact box count, least center error), the pair whose codes are nearest —
+    the strip then starts and ends at faithful reconstructions and stays in a well-covered part
+    of the code space."""
+    import numpy as np
+
+    from core.model.metrics import center_error
+
+    picks = []
+    for sub in (sub_a, sub_b):
+        idx = [i for i, s in enumerate(ds) if s.subclass == sub][:60]
+        codes = studio.encode([ds[i].hierarchy for i in idx])
+        decoded = studio.decode(codes)
+        scored = sorted((center_error(ds[i].hierarchy.expanded_boxes(), d.view.boxes), i, z)
+                        for i, d, z in zip(idx, decoded, codes) if len(d.view) == ds[i].hierarchy.expanded_count())
+        picks.append(scored[:10] or [(0.0, idx[0], codes[0])])
+    best = min(((float(np.linalg.norm(za - zb)), a, b) for _, a, za in picks[0] for _, b, zb in picks[1]))
+    return best[1], best[2]
+
+
 def main() -> None:
     display = None
     if not os.environ.get("DISPLAY"):
@@ -39,6 +60,13 @@ def main() -> None:
         from core.hierarchy import NodeType
         from grass_app.main import MainWindow
 
+        import tempfile
+
+        from PySide6 import QtCore
+
+        # the pictures never depend on (or change) the user's saved window layout
+        QtCore.QSettings.setPath(QtCore.QSettings.Format.IniFormat, QtCore.QSettings.Scope.UserScope,
+                                 tempfile.mkdtemp())
         app = QtWidgets.QApplication(sys.argv[:1])
         win = MainWindow()
         win.resize(1500, 900)
@@ -49,14 +77,15 @@ def main() -> None:
         win.open_path(DEFAULT_DATASET)
         _wait(app, lambda: len(got) == 2 and not win.runner.busy())
         ds = win.session.dataset
-        a = next(i for i, s in enumerate(ds) if s.subclass == "swivel")
-        b = next(i for i, s in enumerate(ds) if s.subclass == "four-leg")
+        studio = win.session.studio
+        a, b = _best_pair(studio, ds, "armchair", "four-leg")
+        shown = next(i for i, s in enumerate(ds) if s.subclass == "swivel")
         win.browser.category.setCurrentText("chair")
-        # B first, then A: A stays on screen with its hierarchy
         win.browser.select_index(b)
         win.session.set_b()
         win.browser.select_index(a)
         win.session.set_a()
+        win.browser.select_index(shown)  # the window shows a swivel chair: it has a rotation group
         v = win.session.current.view
         sym = next(k for k, n in v.nodes.items() if n.type is NodeType.SYM and n.kind == "rotation")
         win.hierarchy.select_key(sym)
@@ -73,7 +102,6 @@ def main() -> None:
         Image.fromarray(img[..., :3]).save(OUT / "main_window.png")
         # the strip: N decoded in-betweens side by side (both views of the app, boxes as parts)
         frames = []
-        studio = win.session.studio
         za, zb = win.session.code_of(win.session.a), win.session.code_of(win.session.b)
         for t in np.linspace(0, 1, 6):
             s = studio.interpolate(za, zb, [t])[0]

@@ -72,9 +72,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self.sampling.error = self.show_error
         self.session.error.connect(self.show_error)
         left = self._dock("Shapes", self.browser, QtCore.Qt.DockWidgetArea.LeftDockWidgetArea)
-        self.resizeDocks([left], [260], QtCore.Qt.Orientation.Horizontal)
+
         right = self._dock("Hierarchy", self.hierarchy, QtCore.Qt.DockWidgetArea.RightDockWidgetArea)
-        self.resizeDocks([right], [300], QtCore.Qt.Orientation.Horizontal)
+
         self.tabs = QtWidgets.QTabWidget()
         self.tabs.addTab(self.interp, "Interpolation")
         self.tabs.addTab(self.sampling, "Sampling")
@@ -83,7 +83,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.retrieval.error = self.show_error
         self.tabs.addTab(self.retrieval, "Retrieval")
         explore = self._dock("Explore", self.tabs, QtCore.Qt.DockWidgetArea.BottomDockWidgetArea)
-        self.resizeDocks([explore], [230], QtCore.Qt.Orientation.Vertical)
+
 
         self.progress = QtWidgets.QProgressBar(self)
         self.progress.setMaximumWidth(200)
@@ -162,6 +162,13 @@ class MainWindow(QtWidgets.QMainWindow):
         state = self.settings.value("window/state")
         if state is not None:
             self.restoreState(state)
+        else:  # first start: docks sized once the window has its size
+            QtCore.QTimer.singleShot(0, self._default_layout)
+
+    def _default_layout(self) -> None:
+        docks = {d.objectName(): d for d in self.findChildren(QtWidgets.QDockWidget)}
+        self.resizeDocks([docks["Shapes"], docks["Hierarchy"]], [260, 320], QtCore.Qt.Orientation.Horizontal)
+        self.resizeDocks([docks["Explore"]], [250], QtCore.Qt.Orientation.Vertical)
 
     def last_folder(self) -> str:
         return str(self.settings.value("paths/last_folder", str(Path.home())))

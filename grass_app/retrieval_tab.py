@@ -131,7 +131,6 @@ class RetrievalTab(QtWidgets.QWidget):
         g.setMovement(QtWidgets.QListView.Movement.Static)
         g.setResizeMode(QtWidgets.QListView.ResizeMode.Adjust)
         g.setWordWrap(True)
-        g.setMinimumHeight(THUMB + 40)
         return g
 
     # --- indexing ----------------------------------------------------------------------------
