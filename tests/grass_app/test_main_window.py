@@ -9,6 +9,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from core.hierarchy import NodeType
 from core.procedural import generate
 from core.segmented import load_parts
+from tests.meshes import write_obj
 
 
 def _wait_idle(window, qtbot, timeout=60_000):
@@ -164,23 +165,11 @@ def test_sampling_twice_with_one_seed_gives_the_same_structures(default_window, 
     assert w.session.a is w.session.samples[2]
 
 
-def _write_obj(path, meshes, names):
-    with open(path, "w") as f:
-        off = 1
-        for name, m in zip(names, meshes):
-            f.write(f"o {name}\n")
-            for v in m.vertices:
-                f.write("v %.6f %.6f %.6f\n" % tuple(v))
-            for face in m.faces:
-                f.write("f %d %d %d\n" % tuple(face + off))
-            off += len(m.vertices)
-
-
 def test_import_obj_then_export_glb_json_and_screenshots(window, qtbot, tmp_path):
     w = window
     g = generate("chair", 3, 11)
     obj = tmp_path / "mychair.obj"
-    _write_obj(obj, g.meshes, [f"{lab}{i}" for i, lab in enumerate(g.labels)])
+    write_obj(obj, g.meshes, [f"{lab}{i}" for i, lab in enumerate(g.labels)])
     with qtbot.waitSignal(w.imported, timeout=60_000) as got:
         w.open_any(obj)  # the drop route: a mesh is imported
     s = got.args[0]

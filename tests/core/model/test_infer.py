@@ -16,6 +16,7 @@ from core.segmented import load_boxes_json, load_parts
 from core.errors import GrassFormatError
 from core.structure.analyze import analyze_meshes
 from core.structure.synthesis import validate_hierarchy
+from tests.meshes import write_obj
 
 
 @pytest.fixture(scope="module")
@@ -25,18 +26,6 @@ def checkpoint(tmp_path_factory, grass_chairs):
     out = tmp_path_factory.mktemp("run")
     train(ds, TrainConfig(epochs=2, batch_size=20), out, split=Split(list(range(40)), []), progress=False)
     return out / "last.pt"
-
-
-def _write_obj(path, meshes, names):
-    with open(path, "w") as f:
-        off = 1
-        for name, m in zip(names, meshes):
-            f.write(f"o {name}\n")
-            for v in m.vertices:
-                f.write("v %.6f %.6f %.6f\n" % tuple(v))
-            for face in m.faces:
-                f.write("f %d %d %d\n" % tuple(face + off))
-            off += len(m.vertices)
 
 
 def _members(node, out):
@@ -56,7 +45,7 @@ def _leaves(node):
 def test_infer_covers_every_part_of_a_segmented_obj(checkpoint, tmp_path):
     g = generate("chair", 7, 0)  # a swivel chair: a rotational group
     path = tmp_path / "chair.obj"
-    _write_obj(path, g.meshes, [f"{l}{i}" for i, l in enumerate(g.labels)])
+    write_obj(path, g.meshes, [f"{l}{i}" for i, l in enumerate(g.labels)])
     meshes, names = load_parts(path)
     assert len(meshes) == len(g.parts) and names[0] == "seat0"
     r = subprocess.run([sys.executable, "-m", "core", "infer", str(path), "--model", str(checkpoint), "--json"],
