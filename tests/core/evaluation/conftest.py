@@ -8,8 +8,7 @@ from core.assets import DEFAULT_DATASET, DEFAULT_MODEL
 @pytest.fixture(scope="session")
 def ae_model():
     """The shipped pretrained autoencoder (a real model; whatever checkpoint is shipped)."""
-    if not DEFAULT_MODEL.is_file():
-        pytest.skip(f"pretrained model not found at {DEFAULT_MODEL}")
+    assert DEFAULT_MODEL.is_file(), f"the shipped model is missing: {DEFAULT_MODEL} (see the README for its command)"
     import torch
 
     from core.model.train import load_model
@@ -22,8 +21,7 @@ def ae_model():
 def small_data(tmp_path_factory):
     """A small native data set: the first 6 shapes of each category of the default data set
     (sub-classes cycle, so at least two share one; labelled parts, stored adjacency and symmetries)."""
-    if not DEFAULT_DATASET.is_file():
-        pytest.skip(f"default data set not found at {DEFAULT_DATASET}")
+    assert DEFAULT_DATASET.is_file(), f"the shipped data set is missing: {DEFAULT_DATASET}"
     from core.formats import load_dataset, save_dataset
 
     ds = load_dataset(DEFAULT_DATASET, max_hierarchies=1)
