@@ -224,12 +224,21 @@ def _cmd_eval_recon(args: argparse.Namespace) -> int:
     model, cfg = load_model(_model_path(args.model))
     ds = load_dataset(args.data)
     idx = _indices(args.indices, len(ds)) if args.indices else list(range(len(ds)))
-    if args.held_out:  # the shapes the checkpoint's run held out for validation (by shape)
-        from .model.train import split_shapes
+    if args.held_out:  # the shapes the checkpoint's run held out for validation
+        from .model.train import load_checkpoint, recorded_split, split_shapes
 
-        if not cfg.validation_fraction:
+        state = load_checkpoint(_model_path(args.model))
+        rec = recorded_split(state, ds)
+        if rec is not None:
+            idx = rec.validation
+        elif state.get("split") is not None:
+            raise GrassError(f"--held-out: the checkpoint was trained on another data set than {args.data}")
+        elif not cfg.validation_fraction:
             raise GrassError("--held-out: the checkpoint's run held no shapes out (validation fraction 0)")
-        idx = split_shapes(ds, cfg.validation_fraction, cfg.seed).validation
+        else:  # older checkpoints record only the fraction
+            idx = split_shapes(ds, cfg.validation_fraction, cfg.seed).validation
+        if not idx:
+            raise GrassError("--held-out: the checkpoint's run held no shapes out")
     res = eval_recon(model, ds, idx)
     if args.json:
         json.dump(res, sys.stdout)

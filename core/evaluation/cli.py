@@ -169,29 +169,44 @@ def _cmd_rules(args, model_path) -> int:
     return 0
 
 
-def recorded_split(model_path):
-    """(train, validation) shape indices when the checkpoint records them (a ``"split"`` entry with
-    ``train`` / ``validation`` lists), else None."""
+def recorded_split(model_path, ds=None):
+    """(train, validation) shape indices when the checkpoint records its run's split and ``ds``
+    (when given) is the data set they index; else None."""
+    from ..model.train import load_checkpoint
+    from ..model.train import recorded_split as _recorded
+
+    state = load_checkpoint(model_path)
+    if ds is None:
+        sp = state.get("split")
+        if isinstance(sp, dict) and "train" in sp and "validation" in sp:
+            return [int(i) for i in sp["train"]], [int(i) for i in sp["validation"]]
+        return None
+    sp = _recorded(state, ds)
+    return None if sp is None else (sp.train, sp.validation)
+
+
+def _records_other_data(model_path, ds) -> bool:
+    """True when the checkpoint records a split over a different data set than ``ds``."""
     from ..model.train import load_checkpoint
 
-    sp = load_checkpoint(model_path).get("split")
-    if isinstance(sp, dict) and "train" in sp and "validation" in sp:
-        return [int(i) for i in sp["train"]], [int(i) for i in sp["validation"]]
-    return None
+    rec = load_checkpoint(model_path).get("split")
+    data = rec.get("data") if isinstance(rec, dict) else None
+    return isinstance(data, dict) and (data.get("shapes") != len(ds) or data.get("name") != ds.name)
 
 
 def _split_note(cfg, ds, args, mpath=None):
     """(train indices, held-out data set or indices, description of the split)."""
     from ..model.train import split_shapes
 
-    rec = recorded_split(mpath) if mpath is not None and not args.test_data else None
+    rec = recorded_split(mpath, ds) if mpath is not None and not args.test_data else None
     if rec is not None and rec[1]:
         return rec[0], rec[1], "the split recorded in the checkpoint"
+    other = mpath is not None and _records_other_data(mpath, ds)  # trained on another data set
     if args.test_data:
         from ..formats import load_dataset
 
         return None, load_dataset(args.test_data), f"held-out shapes from {args.test_data}"
-    if cfg.validation_fraction:
+    if cfg.validation_fraction and not other:
         sp = split_shapes(ds, cfg.validation_fraction, cfg.seed)
         return sp.train, sp.validation, (f"the checkpoint's validation split (fraction {cfg.validation_fraction}, "
                                          f"seed {cfg.seed}, by shape; a run made with --val-group or "
@@ -354,8 +369,9 @@ def _cmd_generation(args, model_path) -> int:
 
     mpath, model, cfg, dpath, ds = _load(args, model_path)
     sel = _selection(args, ds)
-    rec = recorded_split(mpath)
-    if rec is not None or cfg.validation_fraction:  # compare with the shapes the model trained on
+    rec = recorded_split(mpath, ds)
+    if rec is not None or (cfg.validation_fraction and not _records_other_data(mpath, ds)):
+        # compare with the shapes the model trained on
         train = set(rec[0] if rec is not None else split_shapes(ds, cfg.validation_fraction, cfg.seed).train)
         sel = [i for i in sel if i in train]
     sel = [i for i in sel if ds[i].parts is not None or ds[i].hierarchy is not None]

@@ -72,6 +72,25 @@ class Split:
     validation: list[int]
 
 
+def split_record(ds: DataSet, split: Split) -> dict:
+    """What a checkpoint records of its run's split: the shape indices and which data set they
+    index (name and shape count), so that evaluation can hold out exactly those shapes."""
+    return {"train": [int(i) for i in split.train], "validation": [int(i) for i in split.validation],
+            "data": {"name": ds.name, "shapes": len(ds)}}
+
+
+def recorded_split(state: dict, ds: DataSet) -> Split | None:
+    """The split a checkpoint's run used, if ``ds`` is the data set it indexes; else None (no
+    record, or the model was trained on another data set)."""
+    rec = state.get("split")
+    if not isinstance(rec, dict) or "train" not in rec or "validation" not in rec:
+        return None
+    data = rec.get("data")
+    if isinstance(data, dict) and (data.get("shapes") != len(ds) or data.get("name") != ds.name):
+        return None  # (a record without "data" predates it: trusted as it is)
+    return Split([int(i) for i in rec["train"]], [int(i) for i in rec["validation"]])
+
+
 def split_shapes(ds: DataSet, fraction: float, seed: int, group: int = 1) -> Split:
     """Shape indices for training and validation; ``group`` keeps runs of ``group`` consecutive
     shapes together (the GRASS release's 20 variants of one chair)."""
@@ -181,7 +200,8 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
             best = rec["val_total"]
         state = {"format": CHECKPOINT_FORMAT, "epoch": epoch + 1, "model": model.state_dict(),
                  "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "config": cfg.to_json(),
-                 "rng": torch.get_rng_state(), "history": history, "best": best}
+                 "rng": torch.get_rng_state(), "history": history, "best": best,
+                 "split": split_record(ds, split)}
         if rank == 0:
             save_checkpoint(out / "last.pt", state)
             if improved:

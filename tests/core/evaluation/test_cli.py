@@ -80,6 +80,11 @@ def test_consistency_uses_a_split_recorded_in_the_checkpoint(capsys, small_data,
     r = run_json(capsys, "consistency", "--model", ckpt, "--data", small_data, "--categories", "chair,bike")
     assert r["split"] == "the split recorded in the checkpoint"
     assert set(r["per_category"]) == {"chair", "bike"}
+    state["split"]["data"] = {"name": "some other data set", "shapes": 1000}  # not this data set: ignored
+    torch.save(state, ckpt)
+    r = run_json(capsys, "consistency", "--model", ckpt, "--data", small_data, "--categories", "chair,bike",
+                 "--test-per-category", 1)
+    assert r["split"] != "the split recorded in the checkpoint" and "fresh procedural" in r["split"]
 
 
 def test_consistency_with_held_out_data(capsys, small_data):

@@ -41,6 +41,13 @@ def test_checkpoint_layout_and_exact_resume(chairs, tmp_path):
     assert (tmp_path / "full" / "best.pt").is_file()
     model, cfg = load_model(tmp_path / "full" / "last.pt")
     assert cfg.epochs == 4 and not model.training
+    # the run's split is recorded with the data set it indexes
+    from core.model.train import recorded_split
+
+    rec = recorded_split(state, chairs)
+    assert rec.train == list(range(40)) and rec.validation == list(range(40, 60))
+    other = load_dataset(chairs.source)  # another data set: 300 shapes, not these 60
+    assert recorded_split(state, other) is None
 
 
 def test_bad_checkpoints_raise_typed_errors(tmp_path, chairs):
