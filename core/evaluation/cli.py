@@ -63,6 +63,8 @@ def add_eval_commands(esub, model_path) -> None:
                    help="training shapes to compare with, drawn at random (default 200)")
     p.add_argument("--points", type=int, default=None, help="points per structure for the box Chamfer (default 256)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--spread", type=float, default=1.0,
+                   help="standard deviation of the sampled codes (default 1: the VAE prior N(0, I))")
     p.add_argument("--baselines", action="store_true",
                    help="also score other training shapes (an ideal sampler) and their reconstructions "
                         "against the same references, for scale")
@@ -384,8 +386,9 @@ def _cmd_generation(args, model_path) -> int:
 
     refs = [boxes_of(i) for i in ref_idx]
     points = args.points or GEN_POINTS
-    r, samples = evaluate_generation(model, refs, args.samples, args.seed, points)
+    r, samples = evaluate_generation(model, refs, args.samples, args.seed, points, spread=args.spread)
     res = r.to_json()
+    res["spread"] = args.spread
     if args.baselines:
         from .generation import compare_sets, reconstructions
 
@@ -396,7 +399,7 @@ def _cmd_generation(args, model_path) -> int:
             "reconstructions": compare_sets(reconstructions(model, [ds[i].hierarchy for i in other_idx
                                                                     if ds[i].hierarchy is not None]),
                                             refs, points, args.seed).to_json()}
-    lines = [f"{r.samples} samples of the prior vs {r.references} training shapes (box Chamfer, {r.points} points)",
+    lines = [f"{r.samples} samples (spread {args.spread}) vs {r.references} training shapes (box Chamfer, {r.points} points)",
              f"coverage {r.coverage:.3f}  MMD {r.mmd:.4f}  1-NN accuracy {r.one_nn_accuracy:.3f} (0.5 is best)",
              f"connected, no interpenetration: {r.connected_fraction:.3f} of samples "
              f"({r.reference_connected_fraction:.3f} of training shapes)"]

@@ -132,12 +132,14 @@ def structure_ok(boxes: list[OrientedBox], penetration: float = PENETRATION,
     return connected, worst <= penetration, worst
 
 
-def sample_structures(model, n: int, seed: int = 0):
-    """``n`` hierarchies decoded from z ~ N(0, I) (the VAE prior), seeded."""
+def sample_structures(model, n: int, seed: int = 0, spread: float = 1.0):
+    """``n`` hierarchies decoded from z ~ N(0, spread² I) (spread 1: the VAE prior), seeded."""
     import torch
 
+    if not np.isfinite(spread) or spread < 0:
+        raise EvaluationError(f"--spread must be a finite number ≥ 0, got {spread}")
     g = torch.Generator().manual_seed(seed)
-    z = torch.randn(n, model.n, generator=g)
+    z = torch.randn(n, model.n, generator=g) * float(spread)
     return model.decode(z)
 
 
@@ -166,12 +168,13 @@ def compare_sets(sboxes: list[list[OrientedBox]], references: list[list[Oriented
 
 
 def evaluate_generation(model, references: list[list[OrientedBox]], n: int = 200, seed: int = 0,
-                        points: int = GEN_POINTS, penetration: float = PENETRATION) -> tuple[GenerationResult, list]:
-    """Sample ``n`` structures of the prior and compare them with ``references`` (lists of
-    boxes). Returns the result and the sampled hierarchies."""
+                        points: int = GEN_POINTS, penetration: float = PENETRATION,
+                        spread: float = 1.0) -> tuple[GenerationResult, list]:
+    """Sample ``n`` structures (z ~ N(0, spread² I)) and compare them with ``references`` (lists
+    of boxes). Returns the result and the sampled hierarchies."""
     if n < 2:
         raise EvaluationError("generation metrics need at least two samples")
-    samples = sample_structures(model, n, seed)
+    samples = sample_structures(model, n, seed, spread)
     return compare_sets([h.expanded_boxes() for h in samples], references, points, seed, penetration), samples
 
 

@@ -59,3 +59,15 @@ def test_connected_and_interpenetrating_structures():
     ok, no_overlap, worst = structure_ok([_box(0, 0), _box(0, 0)])  # on top of each other
     assert ok and not no_overlap and worst == pytest.approx(1.0)
     assert interpenetration(_box(0, 0), _box(0.9, 0)) < 0.15  # slightly sunk in
+
+
+def test_sampling_spread(ae_model):
+    from core.errors import GrassError
+    from core.evaluation.generation import sample_structures
+
+    same = sample_structures(ae_model, 3, seed=1, spread=0.0)  # every code is 0
+    assert all(h.equals(same[0], atol=1e-6) for h in same)
+    wide = sample_structures(ae_model, 3, seed=1, spread=1.0)
+    assert not all(h.equals(wide[0], atol=1e-6) for h in wide)
+    with pytest.raises(GrassError, match="spread"):
+        sample_structures(ae_model, 3, seed=1, spread=float("nan"))
