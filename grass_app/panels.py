@@ -277,11 +277,10 @@ class SamplingPanel(QtWidgets.QWidget):
         self.spread = QtWidgets.QDoubleSpinBox()
         self.spread.setRange(0.0, 5.0)
         self.spread.setSingleStep(0.1)
-        self.spread.setValue(0.25)
+        self.spread.setValue(1.0)
         self.spread.setPrefix("spread ")
-        self.spread.setToolTip("standard deviation of the latent codes: 1 is the VAE prior N(0, I); the shipped "
-                               "model's shape codes spread about 0.25 per dimension, so values near it stay among "
-                               "real structures")
+        self.spread.setToolTip("standard deviation of the latent codes: 1 is the VAE prior N(0, I); smaller "
+                               "values stay nearer the mean structure, larger ones explore further")
         self.count = QtWidgets.QSpinBox()
         self.count.setRange(1, 200)
         self.count.setValue(16)
