@@ -71,7 +71,10 @@ class HierarchyPanel(QtWidgets.QWidget):
         while stack:
             k, parent = stack.pop()
             info = v.nodes[k]
-            it = QtWidgets.QTreeWidgetItem([info.label(), str(counts.get(k, 0))])
+            text = info.label()
+            if info.part is not None and s.labels and 0 <= info.part < len(s.labels):
+                text = f"BOX  {s.labels[info.part]}  (part {info.part})"
+            it = QtWidgets.QTreeWidgetItem([text, str(counts.get(k, 0))])
             it.setData(0, ROLE_NODE, k)
             if parent is None:
                 self.tree.addTopLevelItem(it)

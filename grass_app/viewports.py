@@ -323,8 +323,8 @@ class Viewports(QtWidgets.QWidget):
             w, h = self.plotter.render_window.GetSize()
             if not (vx0 * w <= x < vx1 * w and vy0 * h <= y < vy1 * h):
                 continue
-            if not picker.Pick(x, y, 0, ren):
-                break
+            if not picker.Pick(x, y, 0, ren) or picker.GetActor() is None:
+                break  # empty space: clears the selection below
             actor = picker.GetActor()
             v = s.view
             if col == 1 or not s.has_geometry:
@@ -339,6 +339,7 @@ class Viewports(QtWidgets.QWidget):
                 self.session.select_node(key)
             self.picked.emit(key)
             return key
+        self.session.select_node(None)
         self.picked.emit(None)
         return None
 

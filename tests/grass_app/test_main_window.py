@@ -62,6 +62,9 @@ def test_browse_select_highlight_and_pick(default_window, qtbot):
     assert key is not None and v.nodes[key].type is NodeType.BOX and key != sym
     assert target in v.boxes_of(key).tolist()
     assert w.hierarchy.items[key].isSelected()
+    assert w.session.current.labels[v.nodes[key].part] in w.hierarchy.items[key].text(0)  # "BOX leg (part 3)"
+    qtbot.mouseClick(vp.plotter.interactor, QtCore.Qt.MouseButton.LeftButton, pos=QtCore.QPoint(3, 3))
+    assert w.session.selected_node is None  # a click on empty space clears the selection
     # filters and search
     w.browser.category.setCurrentText("bike")
     assert len(w.browser.visible_keys()) == 200
