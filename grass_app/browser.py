@@ -70,9 +70,15 @@ class Browser(QtWidgets.QWidget):
         self.grid.clear()
         ds = self.session.dataset
         self.items: list[QtWidgets.QListWidgetItem] = []
+        # every item starts with a blank icon of the final size: the grid's uniform item size is
+        # measured once, and a text-only first item would clip the thumbnails that arrive later
+        blank = QtGui.QPixmap(THUMB, THUMB)
+        blank.fill(QtGui.QColor(245, 245, 245))
+        self._blank = QtGui.QIcon(blank)
         for i, s in enumerate(ds or []):
             it = QtWidgets.QListWidgetItem(f"{i}  {s.name}" + ("" if s.hierarchy is not None else "\n(no hierarchy)"))
             it.setData(ROLE_KEY, f"dataset:{i}")
+            it.setIcon(self._blank)
             it.setToolTip(f"{s.name}\n{s.category or ''} {s.subclass or ''}".strip())
             self.grid.addItem(it)
             self.items.append(it)
@@ -132,7 +138,7 @@ class Browser(QtWidgets.QWidget):
             self.items[i].setIcon(QtGui.QIcon(QtGui.QPixmap.fromImage(img)))
 
     def thumbnails_done(self) -> int:
-        return sum(1 for it in getattr(self, "items", []) if not it.icon().isNull())
+        return sum(1 for it in getattr(self, "items", []) if it.icon().cacheKey() != self._blank.cacheKey())
 
     # --- filters -----------------------------------------------------------------------------
     def _fill_filters(self) -> None:
