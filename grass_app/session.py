@@ -131,21 +131,19 @@ class Session(QtCore.QObject):
         return s.code
 
     def set_a(self, s: Structure | None = None) -> None:
-        s = s or self.current
-        if s is None:
-            return
-        self.code_of(s)
-        self.a = s
-        self.t = 0.0
-        self.ab_changed.emit()
-        self.t_changed.emit(self.t)
+        """Make ``s`` (default: the structure on screen) end point A."""
+        self._set_end("a", s)
 
     def set_b(self, s: Structure | None = None) -> None:
+        """Make ``s`` (default: the structure on screen) end point B."""
+        self._set_end("b", s)
+
+    def _set_end(self, which: str, s: Structure | None) -> None:
         s = s or self.current
         if s is None:
             return
         self.code_of(s)
-        self.b = s
+        setattr(self, which, s)
         self.t = 0.0  # a new end point: the slider starts again at A
         self.ab_changed.emit()
         self.t_changed.emit(self.t)
