@@ -239,12 +239,17 @@ def _cmd_eval_recon(args: argparse.Namespace) -> int:
             idx = split_shapes(ds, cfg.validation_fraction, cfg.seed).validation
         if not idx:
             raise GrassError("--held-out: the checkpoint's run held no shapes out")
-    res = eval_recon(model, ds, idx)
+    if args.refine < 0:
+        raise GrassError(f"--refine must be ≥ 0, got {args.refine}")
+    from .model.refine import RefineSettings
+
+    res = eval_recon(model, ds, idx, RefineSettings(steps=args.refine), cfg.loss)
     if args.json:
         json.dump(res, sys.stdout)
         sys.stdout.write("\n")
     else:
-        print(f"{res['shapes']} shapes")
+        how = f"codes refined for {res['refine_steps']} steps" if res["refine_steps"] else "encoder means"
+        print(f"{res['shapes']} shapes, {how}")
         for k in ("topology_exact", "box_count_exact", "center_error", "box_chamfer"):
             print(f"{k:<16}" + "  ".join(f"{r} {v:.4f}" for r, v in res[k].items()))
     return 0
@@ -331,6 +336,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--indices", help="shapes A:B")
     p.add_argument("--held-out", action="store_true",
                    help="only the shapes the checkpoint's training run held out (its --val-fraction, by shape)")
+    p.add_argument("--refine", type=int, default=100, metavar="STEPS",
+                   help="gradient steps fitting each root code to its shape, networks fixed (default 100; "
+                        "0: the encoder's latent mean as it is)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_eval_recon)
     from .evaluation.cli import add_eval_commands

@@ -88,9 +88,13 @@ class Studio:
     """A loaded autoencoder and the operations the app needs. Thread-safe: model calls are
     serialised by a lock, so workers and the GUI thread may share one Studio."""
 
-    def __init__(self, model, path: str | Path | None = None):
+    #: gradient steps that fit an imported shape's code to its parts (see core.model.refine)
+    REFINE_STEPS = 100
+
+    def __init__(self, model, path: str | Path | None = None, loss_weights=None):
         self.model = model
         self.path = None if path is None else Path(path)
+        self.loss_weights = loss_weights  # the checkpoint's training loss weights (box-error form)
         self._lock = threading.Lock()
 
     @classmethod
@@ -101,8 +105,8 @@ class Studio:
         from .model.train import load_model
 
         p = Path(path) if path is not None else DEFAULT_MODEL
-        model, _ = load_model(p)
-        return cls(model, p)
+        model, cfg = load_model(p)
+        return cls(model, p, cfg.loss)
 
     @property
     def feature_size(self) -> int:
@@ -118,6 +122,18 @@ class Studio:
         with self._lock:
             mu, _ = self.model.encode(collate([plan_tree(h, subtrees=False) for h in hierarchies]))
         return mu
+
+    def refined_codes(self, hierarchies: list[Hierarchy], steps: int | None = None) -> np.ndarray:
+        """Root codes (B, n) fitted to the hierarchies by a few gradient steps from their latent
+        means (networks fixed; :func:`core.model.refine.refine_codes`): their free decodes come
+        nearer the shapes than the means'. Tens of milliseconds per shape: call from a worker."""
+        from .model.refine import RefineSettings, refine_codes
+
+        if not hierarchies:
+            return np.zeros((0, self.feature_size), np.float32)
+        settings = RefineSettings(steps=self.REFINE_STEPS if steps is None else int(steps))
+        with self._lock:
+            return refine_codes(self.model, hierarchies, settings, self.loss_weights)
 
     def structure_of(self, shape: Shape, index: int | None = None, meshes: bool = True,
                      encode: bool = True) -> Structure:
@@ -174,7 +190,8 @@ class Studio:
     def import_file(self, path: str | Path, progress: Callable[[int, int, str], None] | None = None,
                     check: Callable[[], None] | None = None) -> Structure:
         """A segmented mesh (OBJ / GLB / PLY / STL / OFF) or a JSON box layout → fitted boxes,
-        adjacency and symmetry → inferred hierarchy → root code. Raises GrassFormatError for an
+        adjacency and symmetry → inferred hierarchy → root code (refined, see
+        :meth:`refined_codes`). Raises GrassFormatError for an
         unreadable file, GeometryError / HierarchyError when the parts cannot be structured."""
         from .box import boxes_to_array
         from .model.infer import infer_hierarchy
@@ -184,7 +201,7 @@ class Studio:
         path = Path(path)
         say = progress or (lambda *a: None)
         check = check or (lambda: None)  # raises to cancel between stages
-        say(0, 3, "reading parts")
+        say(0, 4, "reading parts")
         meshes, labels = None, None
         if path.suffix.lower() == ".json":
             a = analyze_boxes(load_boxes_json(path))
@@ -193,13 +210,15 @@ class Studio:
             if not all(n.startswith("component") for n in names):
                 labels = names  # OBJ groups / GLB nodes name the parts
             check()
-            say(1, 3, f"fitting {len(meshes)} parts")
+            say(1, 4, f"fitting {len(meshes)} parts")
             a = analyze_meshes(meshes)
         check()
-        say(2, 3, "inferring the hierarchy")
+        say(2, 4, "inferring the hierarchy")
         with self._lock:
             inferred = infer_hierarchy(self.model, a.boxes, a.adjacency, a.symmetries)
-        code = self.encode([inferred.hierarchy])[0]
-        say(3, 3, "done")
+        check()
+        say(3, 4, "fitting the code")
+        code = self.refined_codes([inferred.hierarchy])[0]
+        say(4, 4, "done")
         return Structure(path.stem, inferred.hierarchy, "imported", code=code, meshes=meshes,
                          parts=boxes_to_array(a.boxes), labels=labels)

@@ -113,12 +113,22 @@ class ShapeCodes:
         return frozenset(labels[p] for p in self.node_parts[r])
 
 
-def infer_shape(model, shape: Shape) -> InferredHierarchy:
-    """The inferred hierarchy of one shape's flat parts (its stored adjacency and symmetries)."""
+#: How the §7 evaluations (and the app's Retrieval tab) infer hierarchies: the paper's greedy
+#: search, one forest kept and each merge scored by the forest's total reconstruction error. It
+#: gives the most consistent hierarchies across shapes; the beam search that is
+#: :func:`infer_hierarchy`'s default picks, per shape, the tree that reconstructs best, at the cost
+#: of consistency (shipped model, default set: consistency 0.56 → 0.62, sub-class accuracy
+#: 95.0% → 97.6% going from beam 8 to greedy; the two-step lookahead lowered consistency to 0.39).
+SEARCH = {"beam": 1}
+
+
+def infer_shape(model, shape: Shape, search: dict | None = None) -> InferredHierarchy:
+    """The inferred hierarchy of one shape's flat parts (its stored adjacency and symmetries),
+    searched with ``search`` (keyword arguments of :func:`infer_hierarchy`; default SEARCH)."""
     if shape.parts is None:
         raise EvaluationError(f"shape {shape.name} has no flat parts to infer a hierarchy from")
     boxes, adj, syms = layout_of(shape)
-    return infer_hierarchy(model, boxes, adj, syms)
+    return infer_hierarchy(model, boxes, adj, syms, **(SEARCH if search is None else search))
 
 
 def _tree_arrays(plan):
@@ -247,9 +257,9 @@ def _code_version() -> str:
     """Digest of the code that produces cached values (inference, encoding, hierarchies and this
     module), so that changed code never serves stale results from a disk cache."""
     from .. import hierarchy
-    from ..model import grassae, infer, params, plan
+    from ..model import grassae, infer, params, plan, train
 
-    return "".join(file_digest(m.__file__) for m in (infer, grassae, plan, params, hierarchy)) + file_digest(__file__)
+    return "".join(file_digest(m.__file__) for m in (infer, grassae, plan, params, train, hierarchy)) + file_digest(__file__)
 
 
 def cache_key(model_path: str | Path, data_path: str | Path, indices: list[int] | None, what: str = "codes") -> str:

@@ -20,6 +20,7 @@ import numpy as np
 from ..box import OrientedBox
 from ..hierarchy import NodeType
 from ..model.infer import InferredHierarchy, infer_hierarchy
+from .descriptors import SEARCH
 from ..structure.symmetry_detect import DetectedSymmetry
 from ..symmetry import Symmetry
 
@@ -303,7 +304,7 @@ def run_rules(model, cases: list[RuleCase] | None = None, diagnostics: bool = Fa
     results = []
     diag = {}
     for c in cases:
-        inf = infer_hierarchy(model, c.boxes, c.adjacency, c.symmetries)
+        inf = infer_hierarchy(model, c.boxes, c.adjacency, c.symmetries, **SEARCH)
         results.append(CaseResult(c.rule, c.variant, bool(c.check(inf)), c.expected, _describe(inf)))
         if diagnostics and not results[-1].passed:
             diag[(c.rule, c.variant)] = diagnose(model, c, inf)

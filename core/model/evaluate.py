@@ -1,4 +1,7 @@
-"""``grass eval recon``: encode, free-decode and compare, with given and with inferred hierarchies."""
+"""``grass eval recon``: encode, free-decode and compare, with given and with inferred hierarchies.
+
+Encoding is the encoder's latent mean, refined (by default) with a few gradient steps on the code
+alone (:mod:`.refine`); ``refine=None`` or zero steps reports the encoder's mean as it is."""
 from __future__ import annotations
 
 import numpy as np
@@ -11,6 +14,7 @@ from .grassae import GrassAE
 from .infer import infer_hierarchy
 from .metrics import box_chamfer, center_error, topology_equal
 from .plan import collate, plan_tree
+from .refine import RefineSettings, refine_codes
 
 
 def layout_of(shape: Shape):
@@ -24,18 +28,23 @@ def layout_of(shape: Shape):
     return boxes, a.adjacency, a.symmetries
 
 
-def reconstruct(model: GrassAE, hierarchies):
+def reconstruct(model: GrassAE, hierarchies, refine: RefineSettings | None = None, weights=None):
+    """Free decodes of the hierarchies' codes: the encoder's means, refined when ``refine`` is
+    given (``weights``: the model's training loss weights, for the box-error form)."""
+    if refine is not None and refine.steps > 0:
+        return model.decode(refine_codes(model, hierarchies, refine, weights))
     mu, _ = model.encode(collate([plan_tree(h, subtrees=False) for h in hierarchies]))
     return model.decode(mu)
 
 
-def eval_recon(model: GrassAE, ds: DataSet, indices: list[int]) -> dict:
+def eval_recon(model: GrassAE, ds: DataSet, indices: list[int], refine: RefineSettings | None = None,
+               weights=None) -> dict:
     shapes = [ds[i] for i in indices if ds[i].hierarchy is not None]
     if not shapes:
         raise ValueError("no shapes with hierarchies in the selection")
     out = {}
     given = [s.hierarchy for s in shapes]
-    dec = reconstruct(model, given)
+    dec = reconstruct(model, given, refine, weights)
     out["given"] = _scores(given, dec, [h.expanded_boxes() for h in given])
     with_parts = [s for s in shapes if s.parts is not None]
     if with_parts:
@@ -43,10 +52,11 @@ def eval_recon(model: GrassAE, ds: DataSet, indices: list[int]) -> dict:
         for s in with_parts:
             boxes, adj, syms = layout_of(s)
             inferred.append(infer_hierarchy(model, boxes, adj, syms).hierarchy)
-        dec = reconstruct(model, inferred)
+        dec = reconstruct(model, inferred, refine, weights)
         out["inferred"] = _scores(inferred, dec, [boxes_from_array(s.parts) for s in with_parts])
     keys = ("topology_exact", "box_count_exact", "center_error", "box_chamfer")
-    return {k: {route: out[route][k] for route in out} for k in keys} | {"shapes": len(shapes)}
+    steps = refine.steps if refine is not None else 0
+    return {k: {route: out[route][k] for route in out} for k in keys} | {"shapes": len(shapes), "refine_steps": steps}
 
 
 def _scores(inputs, decoded, targets) -> dict:

@@ -79,6 +79,10 @@ class GrassAE(nn.Module):
         self.f_mu = _mlp(n, h, n, False)
         self.f_logvar = _mlp(n, h, n, False)
         self.root_dec = nn.Sequential(nn.Linear(n, n), nn.Tanh())
+        # the box-error form hierarchy inference scores with: the training loss's (load_model sets it
+        # from the checkpoint's LossWeights.box_frame), so that a model trained frame-free is not
+        # judged on the axis order and signs it was never asked to reproduce
+        self.score_box_frame = 0.0
 
     @property
     def n(self) -> int:
@@ -170,8 +174,8 @@ class GrassAE(nn.Module):
             e = ((params - torch.from_numpy(b.syms[b.inst_node[so]])) ** 2).sum(1).double()
             err.index_add_(0, tree[so], e)
         bi = b.box_inst
-        e = ((self.box_dec(icodes[bi]) - torch.from_numpy(b.boxes[b.inst_node[bi]])) ** 2).sum(1).double()
-        err.index_add_(0, tree[bi], e)
+        e = box_error(self.box_dec(icodes[bi]), torch.from_numpy(b.boxes[b.inst_node[bi]]), self.score_box_frame)
+        err.index_add_(0, tree[bi], e.double())
         cnt.index_add_(0, tree[bi], torch.ones(len(bi), dtype=torch.float64))
         return (err / cnt.clamp(min=1)).numpy()
 

@@ -52,6 +52,7 @@ class InferredHierarchy:
 
 
 SCORES = ("forest", "subtree")
+PICKS = ("decode", "recon", "total")
 
 
 def _leaf_plan(box) -> TreePlan:
@@ -141,8 +142,8 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     mean error per leaf."""
     if score not in SCORES:
         raise ValueError(f"score must be one of {SCORES}, got {score!r}")
-    if pick not in ("decode", "recon"):
-        raise ValueError(f"pick must be 'decode' or 'recon', got {pick!r}")
+    if pick not in PICKS:
+        raise ValueError(f"pick must be one of {PICKS}, got {pick!r}")
     forest = score == "forest"
     beam = max(1, int(beam)) if forest else 1
     n = len(boxes)
@@ -238,8 +239,8 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
         done += [st for st in nxt if len(st.items) == 1]
         active = [st for st in nxt if len(st.items) > 1]
     # of the finished hierarchies, the lowest mean error per leaf …
-    recon = np.array([total.get(id(st.items[0].node), 0.0) / max(int((plans[id(st.items[0].node)].types == BOX).sum()), 1)
-                      for st in done])
+    recon = np.array([total.get(id(st.items[0].node), 0.0) / (1 if pick == "total" else
+                      max(int((plans[id(st.items[0].node)].types == BOX).sum()), 1)) for st in done])
     order = np.argsort(recon, kind="stable")
     if pick == "decode" and len(done) > 1:  # … or the best free-decoded reconstruction of the input
         mu, _ = model.encode(collate([plans[id(done[i].items[0].node)] for i in order]))

@@ -62,6 +62,7 @@ def load_model(path: str | Path) -> tuple[GrassAE, TrainConfig]:
         model.load_state_dict(state["model"])
     except (ValueError, TypeError, KeyError, RuntimeError) as e:
         raise CheckpointError(f"{path}: checkpoint does not match this model ({e})") from None
+    model.score_box_frame = float(cfg.loss.box_frame)
     model.eval()
     return model, cfg
 

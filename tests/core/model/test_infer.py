@@ -122,4 +122,32 @@ def test_eval_recon_reports_all_figures(checkpoint, grass_chairs):
     for k in ("topology_exact", "box_count_exact", "center_error", "box_chamfer"):
         assert set(res[k]) == {"given", "inferred"}
         assert all(np.isfinite(v) and v >= 0 for v in res[k].values())
-    assert res["shapes"] == 6
+    assert res["shapes"] == 6 and res["refine_steps"] == 0
+
+
+def test_refined_codes_fit_their_shapes_better(checkpoint, grass_chairs):
+    import torch
+
+    from core.model.evaluate import reconstruct
+    from core.model.metrics import box_chamfer
+    from core.model.plan import collate, plan_tree
+    from core.model.refine import RefineSettings, refine_codes
+    from core.model.train import load_model
+
+    model, cfg = load_model(checkpoint)
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    hs = [s.hierarchy for s in load_dataset(grass_chairs).shapes[240:250]]
+    mu, _ = model.encode(collate([plan_tree(h, subtrees=False) for h in hs]))
+    assert np.array_equal(refine_codes(model, hs, RefineSettings(steps=0)), mu)
+    z = refine_codes(model, hs, RefineSettings(steps=60), cfg.loss)
+    assert z.shape == mu.shape and np.isfinite(z).all() and not np.allclose(z, mu)
+    for k, v in model.state_dict().items():  # the networks stay as they were
+        assert torch.equal(v, before[k]), k
+    assert all(p.requires_grad for p in model.parameters())
+    tg = [h.expanded_boxes() for h in hs]
+    plain = [box_chamfer(t, d.expanded_boxes(), seed=i) for i, (t, d) in enumerate(zip(tg, model.decode(mu)))]
+    fitted = [box_chamfer(t, d.expanded_boxes(), seed=i)
+              for i, (t, d) in enumerate(zip(tg, reconstruct(model, hs, RefineSettings(steps=60), cfg.loss)))]
+    assert np.mean(fitted) < 0.9 * np.mean(plain)
+    res = eval_recon(model, load_dataset(grass_chairs), list(range(240, 243)), RefineSettings(steps=5), cfg.loss)
+    assert res["refine_steps"] == 5

@@ -103,6 +103,7 @@ def test_augmented_frame_free_training_learns(grass_chairs, tmp_path):
     assert h[-1]["train_box"] < 0.6 * h[0]["train_box"]
     model, saved = load_model(tmp_path / "aug" / "last.pt")
     assert saved.augment_scale == 0.2 and saved.loss.box_frame == 0.5
+    assert model.score_box_frame == 0.5  # inference scores boxes with the loss the model was trained on
 
     # fine-tuning: --init loads the weights only (a fresh optimizer and history)
     still = _small(1, lr=0.0)
@@ -114,6 +115,22 @@ def test_augmented_frame_free_training_learns(grass_chairs, tmp_path):
     other = TrainConfig(model=ModelConfig(feature_size=16, hidden_size=48), epochs=1)
     with pytest.raises(CheckpointError, match="another model config"):
         train(ds, other, tmp_path / "bad", split=Split([0], []), progress=False, init=tmp_path / "aug" / "last.pt")
+
+
+def test_inference_scores_boxes_with_the_training_box_error():
+    torch.manual_seed(0)
+    model = GrassAE()
+    b = OrientedBox.axis_aligned([0.1, 0.2, -0.3], [0.5, 0.3, 0.05])
+    plan = collate([plan_tree(Hierarchy(BoxNode(b)), subtrees=False)])
+    x = torch.from_numpy(plan.boxes[plan.box_nodes])
+    with torch.no_grad():
+        pred = model.box_dec(model.box_enc(x))
+    got = {}
+    for frame in (0.0, 1.0):
+        model.score_box_frame = frame
+        got[frame] = float(model.recon_errors(plan)[0])
+        assert got[frame] == pytest.approx(float(box_error(pred, x, frame)[0]), rel=1e-5)
+    assert got[0.0] != pytest.approx(got[1.0], rel=1e-3)
 
 
 def _tree_error(model, h):
