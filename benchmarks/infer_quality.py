@@ -1,5 +1,8 @@
 """Hierarchy inference quality: reconstruction error of the inferred hierarchy against the best
-of the shape's synthesised training hierarchies (the issue's bound: within 1.5×).
+of the shape's synthesised training hierarchies (the issue's bound: within 1.5×), measured two ways:
+the teacher-forced error per leaf that inference scores with (the checkpoint's box error), and the
+box Chamfer distance of the free decode of each tree's refined code to the shape's parts (what
+reconstruction delivers; ``--no-chamfer`` skips it).
 
 Run by hand:  python benchmarks/infer_quality.py --model RUN/last.pt [--data assets/default_dataset.npz] [--shapes 100]
               [--beam B] [--score forest|subtree] [--lookahead]
@@ -19,7 +22,10 @@ from core.assets import DEFAULT_DATASET
 from core.formats import load_dataset
 from core.model.evaluate import layout_of
 from core.model.infer import infer_hierarchy
+from core.model.metrics import box_chamfer
 from core.model.plan import collate, plan_tree
+from core.model.refine import refine_codes
+from core.box import boxes_from_array
 from core.model.train import load_model, split_shapes
 
 
@@ -31,6 +37,7 @@ def main() -> None:
     ap.add_argument("--beam", type=int, default=None, help="search width (default: infer_hierarchy's)")
     ap.add_argument("--score", choices=("forest", "subtree"), default="forest")
     ap.add_argument("--lookahead", action="store_true", help="two-step lookahead")
+    ap.add_argument("--no-chamfer", action="store_true", help="skip the free-decode Chamfer ratio")
     args = ap.parse_args()
     torch.set_num_threads(2)
     model, cfg = load_model(args.model)
@@ -39,7 +46,7 @@ def main() -> None:
         list(range(0, len(ds), 10))
     held = held[: args.shapes]
     kw = {"score": args.score, "lookahead": args.lookahead} | ({"beam": args.beam} if args.beam else {})
-    ratios, times = [], []
+    ratios, times, cham = [], [], []
     for i in held:
         s = ds[i]
         boxes, adj, syms = layout_of(s)
@@ -48,9 +55,18 @@ def main() -> None:
         times.append(time.perf_counter() - t)
         errs = model.recon_errors(collate([plan_tree(h, subtrees=False) for h in [inf] + s.hierarchies]))
         ratios.append(errs[0] / max(errs[1:].min(), 1e-12))
+        if not args.no_chamfer:
+            target = boxes_from_array(s.parts)
+            dec = model.decode(refine_codes(model, [inf] + s.hierarchies, None, cfg.loss))
+            ch = np.array([box_chamfer(target, d.expanded_boxes(), seed=0) for d in dec])
+            cham.append(ch[0] / max(ch[1:].min(), 1e-12))
     r = np.array(ratios)
-    print(f"{len(r)} held-out shapes: inferred / best synthesised error — median {np.median(r):.2f}, "
+    print(f"{len(r)} held-out shapes: inferred / best synthesised teacher-forced error — median {np.median(r):.2f}, "
           f"within 1.5x: {(r <= 1.5).mean():.1%}; inference {1e3 * np.median(times):.0f} ms median")
+    if cham:
+        c = np.array(cham)
+        print(f"  free decode of refined codes, box Chamfer — median {np.median(c):.2f}, within 1.5x: "
+              f"{(c <= 1.5).mean():.1%}, worst {c.max():.2f}")
 
 
 if __name__ == "__main__":

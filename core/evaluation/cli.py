@@ -35,6 +35,9 @@ def add_eval_commands(esub, model_path) -> None:
     ``--model`` (the CLI's own helper: default checkpoint, GrassError when missing)."""
     p = esub.add_parser("rules", help="the seven grouping rules of Wang et al. (M1 … A2) on box arrangements")
     _common(p, data=False)
+    p.add_argument("--singletons", choices=("model", "zero"), default="model",
+                   help="what an unmerged part adds to a forest's score during inference (see infer_hierarchy): "
+                        "the model's reconstruction of it alone (default, as the other evaluations) or nothing")
     p.set_defaults(func=lambda a: _cmd_rules(a, model_path))
 
     p = esub.add_parser("consistency", help="consistency C of inferred hierarchies on training and held-out shapes")
@@ -154,7 +157,9 @@ def _cmd_rules(args, model_path) -> int:
 
     _, model, _ = _setup(args, model_path)
     cases = rule_cases()
-    res = run_rules(model, cases, diagnostics=True)
+    from .descriptors import SEARCH
+
+    res = run_rules(model, cases, diagnostics=True, search=SEARCH | {"singletons": args.singletons})
     lines = [f"rules passed: {res['passed']} / {res['total']}"]
     for r, v in res["per_rule"].items():
         lines.append(f"{r:<4}{'pass' if v['passed'] else 'FAIL':<6}{v['variants_passed']}/{v['variants']} variants"

@@ -296,15 +296,18 @@ def _parts_of(n, parts, case: RuleCase) -> frozenset:
     return child
 
 
-def run_rules(model, cases: list[RuleCase] | None = None, diagnostics: bool = False) -> dict:
+def run_rules(model, cases: list[RuleCase] | None = None, diagnostics: bool = False,
+              search: dict | None = None) -> dict:
     """Infer every arrangement with ``model`` and check it. JSON-ready:
     {"passed": rules passed, "total": 7, "per_rule": {rule: {"passed", "variants": [...]}}}.
-    ``diagnostics``: add :func:`diagnose`'s errors to every case that fails."""
+    ``diagnostics``: add :func:`diagnose`'s errors to every case that fails. ``search``: keyword
+    arguments of :func:`infer_hierarchy` (default: the evaluations' SEARCH)."""
     cases = rule_cases() if cases is None else cases
+    search = SEARCH if search is None else search
     results = []
     diag = {}
     for c in cases:
-        inf = infer_hierarchy(model, c.boxes, c.adjacency, c.symmetries, **SEARCH)
+        inf = infer_hierarchy(model, c.boxes, c.adjacency, c.symmetries, **search)
         results.append(CaseResult(c.rule, c.variant, bool(c.check(inf)), c.expected, _describe(inf)))
         if diagnostics and not results[-1].passed:
             diag[(c.rule, c.variant)] = diagnose(model, c, inf)
@@ -317,7 +320,8 @@ def run_rules(model, cases: list[RuleCase] | None = None, diagnostics: bool = Fa
                        "variants_passed": sum(x.passed for x in rs), "variants": len(rs),
                        "cases": [{"variant": x.variant, "passed": x.passed, "expected": x.expected, "tree": x.tree}
                                  | diag.get((x.rule, x.variant), {}) for x in rs]}
-    return {"passed": sum(v["passed"] for v in per_rule.values()), "total": len(per_rule), "per_rule": per_rule}
+    return {"passed": sum(v["passed"] for v in per_rule.values()), "total": len(per_rule), "per_rule": per_rule,
+            "search": dict(search)}
 
 
 def rules_figure(cases: list[RuleCase], result: dict):

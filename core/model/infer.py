@@ -6,7 +6,8 @@ analysis), optionally followed by every second merge that involves its result (t
 lookahead); all these candidate subtrees of all kept forests are encoded and decoded
 (teacher-forced, from their own root codes) in one batch. A candidate scores by the total
 reconstruction error of the forest it leads to — the sum over the forest's trees of their leaf-box
-and symmetry errors — so that candidates covering different parts compare on the same parts. The
+and symmetry errors, boxes compared with the box error the model was trained with
+(``GrassAE.score_box_frame``) — so that candidates covering different parts compare on the same parts. The
 ``beam`` best distinct forests are kept; when they are single trees, the one with the lowest mean
 error per leaf is the inferred hierarchy. Candidate plans are composed from their children's plans
 rather than re-planned. ``beam=1, lookahead=True, score="subtree"`` is the original greedy search.
@@ -52,7 +53,7 @@ class InferredHierarchy:
 
 
 SCORES = ("forest", "subtree")
-PICKS = ("decode", "recon", "total")
+PICKS = ("decode", "recon")
 
 
 def _leaf_plan(box) -> TreePlan:
@@ -124,7 +125,7 @@ class _Forest:
 
 def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
                     symmetries: list[DetectedSymmetry], score: str = "forest", beam: int = 8,
-                    lookahead: bool = False, pick: str = "decode") -> InferredHierarchy:
+                    lookahead: bool = False, pick: str = "decode", singletons: str = "model") -> InferredHierarchy:
     """The inferred hierarchy (leaves carry their part index) and the parts under each node.
 
     ``score``: how a candidate merge (with its best two-step continuation) is judged —
@@ -139,7 +140,14 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     its latent mean and free-decode it, as reconstruction does, and keep the one whose decoded
     boxes are nearest the input boxes (symmetric mean nearest-neighbour distance of center and
     sorted lengths, so that lost or extra parts count); ``"recon"``: the lowest teacher-forced
-    mean error per leaf."""
+    mean error per leaf. ``singletons`` (forest score): what a part not yet merged adds to its
+    forest's error — ``"model"`` (default): the model's reconstruction of the part as a tree of
+    its own, which the training losses never ask for, so it is large and grows with the part's
+    size and the search tends to merge big parts first (consistently across shapes); ``"zero"``:
+    nothing, so that each step takes the merge that reconstructs best (this follows more of the
+    grouping rules but gives less consistent hierarchies on the default data set; see the README)."""
+    if singletons not in ("model", "zero"):
+        raise ValueError(f"singletons must be 'model' or 'zero', got {singletons!r}")
     if score not in SCORES:
         raise ValueError(f"score must be one of {SCORES}, got {score!r}")
     if pick not in PICKS:
@@ -175,8 +183,11 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
 
     total: dict[int, float] = {}  # each tree's summed error
     if n > 1:
-        e = model.recon_errors(collate([plans[id(it.node)] for it in items]))
-        total = {id(it.node): float(v) for it, v in zip(items, e)}
+        if singletons == "zero":
+            total = {id(it.node): 0.0 for it in items}
+        else:
+            e = model.recon_errors(collate([plans[id(it.node)] for it in items]))
+            total = {id(it.node): float(v) for it, v in zip(items, e)}
     maps0 = [(s, s.part_maps()) for s in symmetries]
     active = [_Forest(items, maps0, sum(total.values()))]
     done: list[_Forest] = [active[0]] if n == 1 else []
@@ -239,8 +250,8 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
         done += [st for st in nxt if len(st.items) == 1]
         active = [st for st in nxt if len(st.items) > 1]
     # of the finished hierarchies, the lowest mean error per leaf …
-    recon = np.array([total.get(id(st.items[0].node), 0.0) / (1 if pick == "total" else
-                      max(int((plans[id(st.items[0].node)].types == BOX).sum()), 1)) for st in done])
+    recon = np.array([total.get(id(st.items[0].node), 0.0) / max(int((plans[id(st.items[0].node)].types == BOX).sum()), 1)
+                      for st in done])
     order = np.argsort(recon, kind="stable")
     if pick == "decode" and len(done) > 1:  # … or the best free-decoded reconstruction of the input
         mu, _ = model.encode(collate([plans[id(done[i].items[0].node)] for i in order]))

@@ -24,6 +24,14 @@ def test_codes_of_every_node_and_their_averages(ae_model, small):
         assert c.node_depth[c.root_row(pos)] == 0
         inf = c.inferred(pos)
         assert inf.parts_of(inf.hierarchy.root) == c.node_parts[c.root_row(pos)]
+    # the evaluations infer with the greedy search (SEARCH), not infer_hierarchy's default beam
+    from core.model.evaluate import layout_of
+    from core.model.infer import infer_hierarchy
+
+    assert D.SEARCH == {"beam": 1}
+    for pos in range(len(c)):
+        layout = layout_of(small[int(c.indices[pos])])
+        assert c.hierarchies[pos].equals(infer_hierarchy(ae_model, *layout, beam=1).hierarchy)
     # batched encoding equals encoding one tree at a time
     one = D.encode_hierarchies(ae_model, [c.hierarchies[3]])
     assert np.allclose(one[2][0], c.node_codes[c.rows_of(3).start:c.rows_of(3).stop], atol=1e-5)

@@ -43,8 +43,16 @@ def test_a_forced_arrangement_passes_with_a_real_model(ae_model):
     forced = RuleCase("M1", "forced", boxes, [], [mirror_x([(0, 1)])], "SYM{0, 1}",
                       lambda inf: has_node(inf, {0, 1}, NodeType.SYM, kind="reflection"))
     res = run_rules(ae_model, [forced])
-    assert res == {"passed": 1, "total": 1, "per_rule": res["per_rule"]}
+    assert res == {"passed": 1, "total": 1, "per_rule": res["per_rule"], "search": {"beam": 1}}
     assert res["per_rule"]["M1"]["cases"][0]["tree"] in ("SYM-refl2(0)→[0, 1]", "SYM-refl2(1)→[0, 1]")
+
+
+def test_m1_follows_when_unmerged_parts_score_nothing(ae_model):
+    # the shipped model reconstructs the mirrored posts as one SYM node better than either
+    # post assembled with the bar; the greedy search takes that merge once lone parts add nothing
+    cases = [c for c in rule_cases() if c.rule == "M1"]
+    res = run_rules(ae_model, cases, search={"beam": 1, "singletons": "zero"})
+    assert res["per_rule"]["M1"]["variants_passed"] == 3 and res["search"]["singletons"] == "zero"
 
 
 def test_run_rules_reports_every_rule(ae_model):

@@ -170,7 +170,7 @@ def test_forest_score_and_beam_give_valid_hierarchies(grass_chairs, tmp_path):
     a = analyze_meshes(generate("chair", 8, 0).meshes)
     errs = {}
     for kw in ({"score": "subtree"}, {"beam": 1}, {"beam": 3}, {"beam": 3, "pick": "recon"},
-               {"beam": 2, "lookahead": True}):
+               {"beam": 2, "lookahead": True}, {"beam": 1, "singletons": "zero"}):
         inf = infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, **kw)
         validate_hierarchy(inf.hierarchy, a.boxes, 1e-3)
         for node in inf.hierarchy.post_order():  # every node's parts are recorded, and only these
@@ -182,6 +182,24 @@ def test_forest_score_and_beam_give_valid_hierarchies(grass_chairs, tmp_path):
         infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, score="best")
     with pytest.raises(ValueError, match="pick"):
         infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, pick="best")
+    with pytest.raises(ValueError, match="singletons"):
+        infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, singletons="none")
+    # with unmerged parts scored as nothing, the greedy search's first merge is the candidate tree
+    # that reconstructs best (its summed error): the root's deepest first merge is one of those
+    from core.structure.synthesis import adjacency_sets, merge_options
+    from core.model.infer import _Item
+
+    items = [_Item(BoxNode(b, part=i), frozenset([i])) for i, b in enumerate(a.boxes)]
+    adj_opts, sym_opts = merge_options(items, adjacency_sets(len(a.boxes), a.adjacency),
+                                       [(s, s.part_maps()) for s in a.symmetries])
+    cands = [Hierarchy(AdjNode(items[i].node, items[j].node)) for i, j in adj_opts]
+    cands += [Hierarchy(SymNode(items[k].node, s.symmetry)) for s, k, _ in sym_opts]
+    cand_errs = model.recon_errors(collate([plan_tree(h, subtrees=False) for h in cands]))
+    sums = cand_errs * np.array([sum(n.type.name == "BOX" for n in h.post_order()) for h in cands])
+    best = cands[int(np.argmin(sums))]
+    greedy = infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, beam=1, singletons="zero").hierarchy
+    firsts = [n for n in greedy.post_order() if n.children and all(not c.children for c in n.children)]
+    assert any(Hierarchy(n).equals(best) for n in firsts)
     # picking by teacher-forced error returns the finished tree with the lowest such error
     by_recon = infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, beam=3, pick="recon")
     assert errs[str({"beam": 3, "pick": "recon"})] == pytest.approx(_tree_error(model, by_recon.hierarchy))
