@@ -42,10 +42,11 @@ def test_sampling_is_deterministic_in_the_seed(studio):
     a = studio.sample(6, seed=5, spread=1.0)
     b = studio.sample(6, seed=5, spread=1.0)
     c = studio.sample(6, seed=6, spread=1.0)
-    assert all(x.hierarchy.equals(y.hierarchy) for x, y in zip(a, b))
+    # equal to 1e-5: float32 products of equal rows can differ in the last bits between batch rows
+    assert all(x.hierarchy.equals(y.hierarchy, atol=1e-5) for x, y in zip(a, b))
     assert not np.allclose(np.array([x.code for x in a]), np.array([x.code for x in c]))
     zero = studio.sample(2, seed=1, spread=0.0)
-    assert np.all(zero[0].code == 0) and zero[0].hierarchy.equals(zero[1].hierarchy)
+    assert np.all(zero[0].code == 0) and zero[0].hierarchy.equals(zero[1].hierarchy, atol=1e-5)
     with pytest.raises(GrassError):
         studio.sample(0, seed=1)
     with pytest.raises(GrassError):
@@ -78,7 +79,16 @@ def test_import_json_layout_and_mesh(studio, tmp_path):
     assert s.source == "imported" and s.meshes is None and s.labels is None
     assert sorted(s.view.box_part.tolist()) == list(range(len(g.parts)))
     assert np.abs(np.array([b.center for b in s.view.boxes]) - s.parts[s.view.box_part, :3]).max() < 1e-6
-    assert s.code.shape == (studio.feature_size,) and seen == [0, 2, 3]
+    assert s.code.shape == (studio.feature_size,) and seen == [0, 2, 3, 4]
+    # the imported code is fitted to the parts: its decode is nearer them than the latent mean's
+    from core.box import boxes_from_array
+    from core.model.metrics import box_chamfer
+
+    mean = studio.encode([s.hierarchy])[0]
+    assert not np.allclose(mean, s.code)
+    target = boxes_from_array(s.parts)
+    fitted, plain = (box_chamfer(target, x.hierarchy.expanded_boxes(), seed=0) for x in studio.decode(np.stack([s.code, mean])))
+    assert fitted < plain
     from core.errors import GrassError
 
     class Stop(Exception):
