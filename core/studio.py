@@ -39,7 +39,8 @@ class Structure:
 
     source: "dataset", "imported", "sample" or "decoded"; meshes: part meshes (trimesh) in part
     order, None when there is no part geometry (decoded structures); parts: (P, 12) flat boxes;
-    code: the root code (n,) — the latent mean for encoded shapes, the sampled code otherwise."""
+    code: the root code (n,) — the latent mean for encoded shapes (``code_fitted``: refined to fit
+    the shape, as imports are), the sampled or decoded code otherwise."""
 
     name: str
     hierarchy: Hierarchy
@@ -52,6 +53,7 @@ class Structure:
     subclass: str | None = None
     index: int | None = None  # the data-set index, for data-set shapes
     note: str = ""  # why there are no meshes, when that is not obvious
+    code_fitted: bool = False  # the code was fitted to the structure (Studio.refined_codes), not just encoded
     _view: StructureView | None = field(default=None, repr=False)
 
     @property
@@ -221,4 +223,4 @@ class Studio:
         code = self.refined_codes([inferred.hierarchy])[0]
         say(4, 4, "done")
         return Structure(path.stem, inferred.hierarchy, "imported", code=code, meshes=meshes,
-                         parts=boxes_to_array(a.boxes), labels=labels)
+                         parts=boxes_to_array(a.boxes), labels=labels, code_fitted=True)

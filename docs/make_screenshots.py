@@ -24,8 +24,8 @@ def _wait(app, cond, timeout=120):
 
 
 def _best_pair(studio, ds, sub_a: str, sub_b: str) -> tuple[int, int]:
-    """A chair of each sub-class for the strip: among the ten of each whose own code decodes
-    closest to them (exact box count, least center error), the pair whose codes are nearest —
+    """A chair of each sub-class for the strip: among the ten of each whose own (fitted, as the
+    app's end points are) code decodes closest to them (exact box count, least center error), the pair whose codes are nearest —
     the strip then starts and ends at faithful reconstructions and stays in a well-covered part
     of the code space."""
     import numpy as np
@@ -35,7 +35,7 @@ def _best_pair(studio, ds, sub_a: str, sub_b: str) -> tuple[int, int]:
     picks = []
     for sub in (sub_a, sub_b):
         idx = [i for i, s in enumerate(ds) if s.subclass == sub][:60]
-        codes = studio.encode([ds[i].hierarchy for i in idx])
+        codes = studio.refined_codes([ds[i].hierarchy for i in idx])
         decoded = studio.decode(codes)
         scored = sorted((center_error(ds[i].hierarchy.expanded_boxes(), d.view.boxes), i, z)
                         for i, d, z in zip(idx, decoded, codes) if len(d.view) == ds[i].hierarchy.expanded_count())
@@ -85,6 +85,7 @@ def main() -> None:
         win.session.set_b()
         win.browser.select_index(a)
         win.session.set_a()
+        _wait(app, lambda: win.session.a.code_fitted and win.session.b.code_fitted and not win.runner.busy())
         win.browser.select_index(shown)  # the window shows a swivel chair: it has a rotation group
         v = win.session.current.view
         sym = next(k for k, n in v.nodes.items() if n.type is NodeType.SYM and n.kind == "rotation")

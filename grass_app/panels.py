@@ -163,6 +163,7 @@ class InterpolationPanel(QtWidgets.QWidget):
         session.model_changed.connect(self._on_ab)
         session.t_changed.connect(self._on_t)
         self.error = None  # set by the window: a callable that shows a message
+        self._fitting: set[tuple[int, int]] = set()  # (id(end point), id(studio)) fits in flight
 
     def _guard(self, fn) -> None:
         try:
@@ -188,6 +189,43 @@ class InterpolationPanel(QtWidgets.QWidget):
             w.setEnabled(ok)
         if not ok:
             self.play(False)
+        self._fit_ends()
+
+    def _fit_ends(self) -> None:
+        """Data-set end points start with the encoder's latent mean; fit their codes to their
+        shapes (Studio.refined_codes, a few hundred ms) in a worker, so that t = 0 and t = 1 decode
+        close to A and B. When a fit lands while the slider is in use, the strip is decoded again
+        at the same t."""
+        s = self.session
+        studio = s.studio
+        if studio is None:
+            return
+        for st in (s.a, s.b):
+            key = (id(st), id(studio))
+            if st is None or st.source != "dataset" or st.code_fitted or key in self._fitting:
+                continue
+            self._fitting.add(key)
+
+            def work(ctx, st=st, studio=studio):
+                return studio.refined_codes([st.hierarchy])[0]
+
+            def done(z, st=st, studio=studio, key=key):
+                self._fitting.discard(key)
+                if self.session.studio is not studio:
+                    return  # another model was loaded meanwhile: its codes are other codes
+                st.code, st.code_fitted = z, True
+                cur = self.session.current
+                if (st is self.session.a or st is self.session.b) and cur is not None and cur.source == "decoded" \
+                        and self.session.can_interpolate():
+                    self.session.set_t(self.session.t)
+
+            def failed(msg, key=key):
+                self._fitting.discard(key)
+                if self.error:
+                    self.error(msg)
+
+            self.runner.start(work, f"Fitting the code of {st.name}", on_done=done, on_error=failed,
+                              on_cancel=lambda key=key: self._fitting.discard(key))
 
     def _on_t(self, t: float) -> None:
         self.t_label.setText(f"t = {t:.2f}")

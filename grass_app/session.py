@@ -54,7 +54,7 @@ class Session(QtCore.QObject):
         self._cache.clear()
         for s in [self.a, self.b, self.current, *self.imported]:
             if s is not None and s.source in ("dataset", "imported"):
-                s.code = None  # codes belong to the model that made them
+                s.code, s.code_fitted = None, False  # codes belong to the model that made them
         if self.a is not None and self.a.source in ("sample", "decoded"):
             self.a = None
         if self.b is not None and self.b.source in ("sample", "decoded"):

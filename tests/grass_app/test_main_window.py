@@ -115,6 +115,19 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
     assert not np.allclose(z0, w.session.current.code)
     first, last = seen[1], seen[-1]
     assert len(first) != len(last) or not np.allclose(first, last, atol=1e-3)  # A and B decode differently
+    # A's and B's codes are fitted to their shapes in a worker; once fitted, t = 0 decodes nearer A
+    # than A's latent mean does, and the slider's view was decoded again from the fitted codes
+    from core.box import boxes_from_array
+    from core.model.metrics import box_chamfer
+
+    qtbot.waitUntil(lambda: w.session.a.code_fitted and w.session.b.code_fitted and not w.runner.busy(),
+                    timeout=60_000)
+    np.testing.assert_allclose(w.session.current.code, w.session.b.code, atol=1e-6)  # t = 1, re-decoded
+    assert not np.allclose(w.session.a.code, z0)
+    target = boxes_from_array(ds[a].parts)
+    fitted, mean = (box_chamfer(target, x.hierarchy.expanded_boxes(), seed=0)
+                    for x in w.session.studio.decode(np.stack([w.session.a.code, z0])))
+    assert fitted < mean
     # play with loop: t moves on its own
     w.interp.slider.setValue(0)
     w.interp.play(True)
