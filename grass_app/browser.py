@@ -145,25 +145,14 @@ class Browser(QtWidgets.QWidget):
         cats = sorted({s.category or "" for s in self.session.dataset or []} - {""})
         if self.session.imported:
             cats.append("imported")
-        keep = self.category.currentText()
-        self.category.blockSignals(True)
-        self.category.clear()
-        self.category.addItems([ALL] + cats)
-        if keep in cats:
-            self.category.setCurrentText(keep)
-        self.category.blockSignals(False)
+        _refill(self.category, cats, self.category.currentText())
         self._on_category(self.category.currentText(), apply=False)
 
     def _on_category(self, cat: str, apply: bool = True) -> None:
         subs = sorted({s.subclass or "" for s in self.session.dataset or []
                        if cat == ALL or (s.category or "") == cat} - {""}) if cat != "imported" else []
         keep = self.subclass.currentText() if not apply else ALL  # a new category starts at All
-        self.subclass.blockSignals(True)
-        self.subclass.clear()
-        self.subclass.addItems([ALL] + subs)
-        if keep in subs:
-            self.subclass.setCurrentText(keep)
-        self.subclass.blockSignals(False)
+        _refill(self.subclass, subs, keep)
         self.subclass.setEnabled(bool(subs))
         if apply:
             self.apply_filter()
@@ -227,3 +216,14 @@ class Browser(QtWidgets.QWidget):
                 self.grid.setCurrentRow(r)
                 return
         raise IndexError(index)
+
+
+def _refill(combo: QtWidgets.QComboBox, items: list[str], keep: str) -> None:
+    """Replace the combo's entries with All + ``items`` without signalling; ``keep`` stays
+    selected when it is still there."""
+    combo.blockSignals(True)
+    combo.clear()
+    combo.addItems([ALL] + items)
+    if keep in items:
+        combo.setCurrentText(keep)
+    combo.blockSignals(False)
