@@ -30,14 +30,40 @@ def _common(p: argparse.ArgumentParser, data: bool = True) -> None:
                                                       "(keyed by model and data set content)")
 
 
+def _search_args(p: argparse.ArgumentParser) -> None:
+    """How hierarchies are inferred (keyword arguments of ``infer_hierarchy``; the defaults are
+    the evaluations' SEARCH: the greedy search, one forest, unmerged parts scored by the model)."""
+    g = p.add_argument_group("hierarchy search (default: the greedy search the evaluations use)")
+    g.add_argument("--beam", type=int, help="forests kept per step (default 1: greedy)")
+    g.add_argument("--singletons", choices=("model", "zero"),
+                   help="what an unmerged part adds to a forest's score: the model's reconstruction of it "
+                        "alone (default) or nothing")
+    g.add_argument("--lookahead", action="store_true", help="score each merge by its best second merge")
+    g.add_argument("--score", choices=("forest", "subtree"),
+                   help="a merge's score: the whole forest's error (default) or the merged subtree's mean")
+    g.add_argument("--pick", choices=("decode", "recon"),
+                   help="with --beam > 1: keep the finished tree that free-decodes nearest the input "
+                        "(default) or the lowest teacher-forced error")
+
+
+def _search(args) -> dict:
+    """The search settings of the command line, over SEARCH (GrassError when invalid)."""
+    from .descriptors import search_settings
+
+    over = {k: getattr(args, k) for k in ("beam", "singletons", "score", "pick") if getattr(args, k, None) is not None}
+    if getattr(args, "lookahead", False):
+        over["lookahead"] = True
+    if "beam" in over and over["beam"] < 1:
+        raise GrassError("--beam must be at least 1")
+    return search_settings(over)
+
+
 def add_eval_commands(esub, model_path) -> None:
     """Add the five sub-commands to ``grass eval``'s sub-parsers; ``model_path(arg)`` resolves
     ``--model`` (the CLI's own helper: default checkpoint, GrassError when missing)."""
     p = esub.add_parser("rules", help="the seven grouping rules of Wang et al. (M1 … A2) on box arrangements")
     _common(p, data=False)
-    p.add_argument("--singletons", choices=("model", "zero"), default="model",
-                   help="what an unmerged part adds to a forest's score during inference (see infer_hierarchy): "
-                        "the model's reconstruction of it alone (default, as the other evaluations) or nothing")
+    _search_args(p)
     p.set_defaults(func=lambda a: _cmd_rules(a, model_path))
 
     p = esub.add_parser("consistency", help="consistency C of inferred hierarchies on training and held-out shapes")
@@ -47,15 +73,18 @@ def add_eval_commands(esub, model_path) -> None:
     p.add_argument("--test-per-category", type=int, default=40,
                    help="fresh held-out shapes per category (default 40)")
     p.add_argument("--test-seed", type=int, help="seed of the fresh held-out shapes (default: data seed + 1000)")
+    _search_args(p)
     p.set_defaults(func=lambda a: _cmd_consistency(a, model_path))
 
     p = esub.add_parser("retrieval", help="fine-grained classification and retrieval, with two baselines")
     _common(p)
+    _search_args(p)
     p.set_defaults(func=lambda a: _cmd_retrieval(a, model_path))
 
     p = esub.add_parser("partial", help="partial structure matching: precision@1/5/10 of subtree retrieval")
     _common(p)
     p.add_argument("--include-leaves", action="store_true", help="single parts are queries and candidates too")
+    _search_args(p)
     p.set_defaults(func=lambda a: _cmd_partial(a, model_path))
 
     p = esub.add_parser("generation", help="samples of the prior vs the training shapes: coverage, MMD, 1-NNA, "
@@ -122,7 +151,8 @@ def _codes(args, mpath, model, dpath, ds, indices):
     from .descriptors import shape_codes
 
     full = indices == list(range(len(ds)))
-    return shape_codes(mpath, dpath, None if full else indices, cache_dir=args.cache, model=model, ds=ds)
+    return shape_codes(mpath, dpath, None if full else indices, cache_dir=args.cache, model=model, ds=ds,
+                       search=_search(args))
 
 
 def _need_labels(ds, sel, what: str) -> None:
@@ -157,9 +187,7 @@ def _cmd_rules(args, model_path) -> int:
 
     _, model, _ = _setup(args, model_path)
     cases = rule_cases()
-    from .descriptors import SEARCH
-
-    res = run_rules(model, cases, diagnostics=True, search=SEARCH | {"singletons": args.singletons})
+    res = run_rules(model, cases, diagnostics=True, search=_search(args))
     lines = [f"rules passed: {res['passed']} / {res['total']}"]
     for r, v in res["per_rule"].items():
         lines.append(f"{r:<4}{'pass' if v['passed'] else 'FAIL':<6}{v['variants_passed']}/{v['variants']} variants"
@@ -257,19 +285,22 @@ def _cmd_consistency(args, model_path) -> int:
         held = [i for i in sel if i in set(test)]
         test_codes = _codes(args, mpath, model, dpath, ds, held) if held else None
     else:
-        test_codes = compute_codes(model, test)
+        test_codes = compute_codes(model, test, search=_search(args))
     if test_codes is None:
         raise EvaluationError("no held-out shapes in the selection")
     tst = summary(consistency_by_category(test_codes, cats))
     per = {c: {"train": train["per_category"].get(c), "test": tst["per_category"].get(c)}
            for c in sorted(set(train["per_category"]) | set(tst["per_category"]))}
     res_random = _random_baseline(ds, train_sel, cats)
+    res_rule = _rule_reference(ds, train_sel, held if isinstance(test, list) else test, cats)
     paper = [c for c in ("chair", "candelabra") if c in train["per_category"] and c in tst["per_category"]]
-    res = {"train": train["c"], "test": tst["c"], "per_category": per, "split": note,
+    res = {"train": train["c"], "test": tst["c"], "per_category": per, "split": note, "search": _search(args),
            "definition": "1 − mean binary entropy of the order of ℓ1, ℓ2 below ℓ over label triplets; "
                          "per category, averaged over categories (core/evaluation/consistency.py)"}
     if res_random is not None:
         res["random_hierarchies"] = res_random
+    if res_rule is not None:
+        res["rule_hierarchies"] = res_rule
     if paper:
         res["paper_categories"] = {
             "categories": paper,
@@ -277,6 +308,8 @@ def _cmd_consistency(args, model_path) -> int:
             "test": float(np.mean([tst["per_category"][c]["c"] for c in paper]))}
     lines = [f"consistency C: train {res['train']:.3f}  held-out {res['test']:.3f}"
              + (f"  (random hierarchies of the same shapes: {res_random['c']:.3f})" if res_random else ""),
+             *[f"rule without a model, {k.replace('_', ' ')}: train {v['train']:.3f}  held-out {v['test']:.3f}"
+               for k, v in (res_rule or {}).items()],
              f"split: {note}",
              f"{'category':<12}{'train':>8}{'test':>8}{'ties':>8}"]
     for c, v in per.items():
@@ -307,22 +340,38 @@ def _cmd_consistency(args, model_path) -> int:
 def _random_baseline(ds, indices, cats):
     """C of the data set's own first hierarchy per shape (for the procedural data set: merged at
     random), on the same shapes — what C is without a model; None when there are none."""
-    from .consistency import consistency, given_trees
-    from .descriptors import EvaluationError
+    from .consistency import consistency_of, given_trees
 
-    by = given_trees(ds, indices)
-    per = {}
-    for c, trees in sorted(by.items()):
-        if cats and c not in cats:
-            continue
-        try:
-            per[c] = consistency(trees).c
-        except EvaluationError:
-            continue
-    if not per:
+    res = consistency_of(given_trees(ds, indices), cats)
+    if res is None:
         return None
-    return {"c": float(sum(per.values()) / len(per)), "per_category": per,
-            "what": "the data set's first stored hierarchy of each training shape (synthesised by random merging)"}
+    return res | {"what": "the data set's first stored hierarchy of each training shape (synthesised by random merging)"}
+
+
+RULE_REFERENCES = {
+    "smallest_first": (False, "symmetry merges first, then adjacency; the smallest parts (least summed box "
+                              "diagonal) first: a perceptual bottom-up grouping"),
+    "grow_largest": (True, "symmetry merges first, then adjacency; the merge covering the most parts first, "
+                           "so one group grows a part at a time: a degenerate hierarchy that C rewards"),
+}
+
+
+def _rule_reference(ds, train_idx, test, cats):
+    """C of :func:`~core.structure.synthesis.rule_hierarchy` (no model) on the training and the
+    held-out shapes, for each rule of RULE_REFERENCES; None when it cannot be measured."""
+    from .consistency import consistency_of, rule_trees
+
+    out = {}
+    for name, (grow, what) in RULE_REFERENCES.items():
+        tr = consistency_of(rule_trees(ds, train_idx, grow), cats)
+        te = consistency_of(rule_trees(*((ds, test) if isinstance(test, list) else (test, None)), grow), cats)
+        if tr is None or te is None:
+            return None
+        out[name] = {"train": tr["c"], "test": te["c"],
+                     "per_category": {c: {"train": tr["per_category"].get(c), "test": te["per_category"].get(c)}
+                                      for c in sorted(set(tr["per_category"]) | set(te["per_category"]))},
+                     "what": what + " (core.structure.synthesis.rule_hierarchy)"}
+    return out
 
 
 def _cmd_retrieval(args, model_path) -> int:
@@ -338,7 +387,7 @@ def _cmd_retrieval(args, model_path) -> int:
                               "no selected shape has one (the default data set has them)")
     codes = _codes(args, mpath, model, dpath, ds, sel)
     results = run_retrieval(codes, d2_descriptors(ds, list(codes.indices)))
-    res = retrieval_json(results, len(codes))
+    res = retrieval_json(results, len(codes)) | {"search": _search(args)}
     lines = [f"{len(codes)} shapes; leave-one-out within each category, L2, nearest-neighbour sub-class",
              f"{'descriptor':<12}{'accuracy':>10}{'mAP':>8}  per category accuracy"]
     for name, r in results.items():
@@ -357,7 +406,7 @@ def _cmd_partial(args, model_path) -> int:
     _need_labels(ds, sel, "partial matching")
     codes = _codes(args, mpath, model, dpath, ds, sel)
     r = evaluate_partial(codes, include_leaves=args.include_leaves)
-    res = r.to_json()
+    res = r.to_json() | {"search": _search(args)}
     lines = [f"{r.queries} query subtrees; hit = same set of part labels; mean over categories",
              "  ".join(f"P@{k} {r.precision[k]:.3f}" for k in r.ks)]
     for c, v in r.per_category.items():

@@ -164,27 +164,69 @@ def heldout_dataset(ds: DataSet, per_category: int, seed: int) -> DataSet:
 def given_trees(ds: DataSet, indices, which: int = 0) -> dict[str, list[LabelledTree]]:
     """Labelled trees per category from the data set's own hierarchies (``which``: the index among
     each shape's hierarchies — for the procedural data set, randomly synthesised training
-    hierarchies: the reference point of what C is for merges made at random). The parts under a
-    node are found by matching its subtree's expanded boxes to the nearest part centres."""
-    from scipy.spatial import cKDTree
-
+    hierarchies: the reference point of what C is for merges made at random)."""
     out: dict[str, list[LabelledTree]] = {}
     for i in indices:
         s = ds[int(i)]
         if s.labels is None or s.parts is None or len(s.hierarchies) <= which:
             continue
-        h = s.hierarchies[which]
-        tree = cKDTree(s.parts[:, :3])
-        depth = {id(h.root): 0}
-        for n in reversed(h.post_order()):
-            for c in n.children:
-                depth[id(c)] = depth[id(n)] + 1
-        parts, depths = [], []
-        for n in h.post_order():
-            from ..hierarchy import Hierarchy
-
-            centers = np.array([e.box.center for e in Hierarchy(n).expand()])
-            parts.append(frozenset(int(j) for j in tree.query(centers)[1]))
-            depths.append(depth[id(n)])
-        out.setdefault(s.category or "", []).append(LabelledTree(list(s.labels), parts, depths))
+        out.setdefault(s.category or "", []).append(labelled_tree(s, s.hierarchies[which]))
     return out
+
+
+def rule_trees(ds: DataSet, indices=None, grow: bool = False) -> dict[str, list[LabelledTree]]:
+    """Labelled trees per category from :func:`~core.structure.synthesis.rule_hierarchy` (symmetry
+    first, then smallest first or, with ``grow``, the largest group grown; no model) of the shapes'
+    flat parts: what a simple label-free rule scores. Shapes without labels or whose parts are not
+    one component are skipped."""
+    from ..errors import HierarchyError
+    from ..model.evaluate import layout_of
+    from ..structure.synthesis import rule_hierarchy
+
+    out: dict[str, list[LabelledTree]] = {}
+    for i in range(len(ds)) if indices is None else indices:
+        s = ds[int(i)]
+        if s.labels is None or s.parts is None:
+            continue
+        try:
+            h = rule_hierarchy(*layout_of(s), grow=grow)
+        except HierarchyError:
+            continue
+        out.setdefault(s.category or "", []).append(labelled_tree(s, h))
+    return out
+
+
+def labelled_tree(shape, h) -> LabelledTree:
+    """``shape``'s labels on hierarchy ``h``: the parts under a node are found by matching its
+    subtree's expanded boxes to the nearest part centres."""
+    from scipy.spatial import cKDTree
+
+    from ..hierarchy import Hierarchy
+
+    tree = cKDTree(shape.parts[:, :3])
+    depth = {id(h.root): 0}
+    for n in reversed(h.post_order()):
+        for c in n.children:
+            depth[id(c)] = depth[id(n)] + 1
+    parts, depths = [], []
+    for n in h.post_order():
+        centers = np.array([e.box.center for e in Hierarchy(n).expand()])
+        parts.append(frozenset(int(j) for j in tree.query(centers)[1]))
+        depths.append(depth[id(n)])
+    return LabelledTree(list(shape.labels), parts, depths)
+
+
+def consistency_of(by: dict[str, list[LabelledTree]], categories: list[str] | None = None) -> dict | None:
+    """{"c": mean over categories, "per_category": {category: C}} of labelled trees, or None
+    when no category has three labels."""
+    per = {}
+    for c, trees in sorted(by.items()):
+        if categories and c not in categories:
+            continue
+        try:
+            per[c] = consistency(trees).c
+        except EvaluationError:
+            continue
+    if not per:
+        return None
+    return {"c": float(np.mean(list(per.values()))), "per_category": per}

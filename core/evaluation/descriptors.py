@@ -124,11 +124,11 @@ SEARCH = {"beam": 1}
 
 def infer_shape(model, shape: Shape, search: dict | None = None) -> InferredHierarchy:
     """The inferred hierarchy of one shape's flat parts (its stored adjacency and symmetries),
-    searched with ``search`` (keyword arguments of :func:`infer_hierarchy`; default SEARCH)."""
+    searched with ``search`` (keyword arguments of :func:`infer_hierarchy` over SEARCH's)."""
     if shape.parts is None:
         raise EvaluationError(f"shape {shape.name} has no flat parts to infer a hierarchy from")
     boxes, adj, syms = layout_of(shape)
-    return infer_hierarchy(model, boxes, adj, syms, **(SEARCH if search is None else search))
+    return infer_hierarchy(model, boxes, adj, syms, **search_settings(search))
 
 
 def _tree_arrays(plan):
@@ -177,15 +177,16 @@ def encode_hierarchies(model, hierarchies: list[Hierarchy], batch_size: int = EN
 
 
 def compute_codes(model, ds: DataSet, indices: list[int] | None = None,
-                  progress: Callable[[int, int], None] | None = None) -> ShapeCodes:
-    """Infer and encode the shapes ``indices`` of ``ds`` (default: all). Shapes whose inference
-    fails (no parts, disconnected parts) are listed in ``failed`` and left out."""
+                  progress: Callable[[int, int], None] | None = None, search: dict | None = None) -> ShapeCodes:
+    """Infer and encode the shapes ``indices`` of ``ds`` (default: all), searching with
+    ``search`` (default SEARCH). Shapes whose inference fails (no parts, disconnected parts) are
+    listed in ``failed`` and left out."""
     idx = list(range(len(ds))) if indices is None else [int(i) for i in indices]
     kept, hs, parts_rows, failed = [], [], [], []
     for k, i in enumerate(idx):
         s = ds[i]
         try:
-            inf = infer_shape(model, s)
+            inf = infer_shape(model, s, search)
         except GrassError as e:
             failed.append((i, str(e)))
             continue
@@ -262,9 +263,22 @@ def _code_version() -> str:
     return "".join(file_digest(m.__file__) for m in (infer, grassae, plan, params, train, hierarchy)) + file_digest(__file__)
 
 
-def cache_key(model_path: str | Path, data_path: str | Path, indices: list[int] | None, what: str = "codes") -> str:
+def search_settings(search: dict | None = None) -> dict:
+    """``search`` (keyword arguments of :func:`infer_hierarchy`) completed with SEARCH; raises
+    EvaluationError for an unknown keyword."""
+    known = {"score", "beam", "lookahead", "pick", "singletons"}
+    out = dict(SEARCH) | dict(search or {})
+    bad = sorted(set(out) - known)
+    if bad:
+        raise EvaluationError(f"unknown search settings {bad}; known: {sorted(known)}")
+    return out
+
+
+def cache_key(model_path: str | Path, data_path: str | Path, indices: list[int] | None, what: str = "codes",
+              search: dict | None = None) -> str:
     h = hashlib.sha1()
     h.update(f"{what}/{CACHE_VERSION}/{_code_version()}/".encode())
+    h.update(repr(sorted(search_settings(search).items())).encode())
     h.update(file_digest(model_path).encode())
     p = Path(data_path)
     h.update((file_digest(p) if p.is_file() else str(p.resolve())).encode())
@@ -314,10 +328,12 @@ def clear_memory_cache() -> None:
 
 def shape_codes(model_path: str | Path, data_path: str | Path, indices: list[int] | None = None,
                 cache_dir: str | Path | None = None, model=None, ds: DataSet | None = None,
-                progress: Callable[[int, int], None] | None = None) -> ShapeCodes:
-    """:func:`compute_codes` for a checkpoint and a data-set file, cached per their contents and
-    the selection. ``model`` / ``ds``: already loaded objects for those paths (saves loading)."""
-    key = cache_key(model_path, data_path, indices)
+                progress: Callable[[int, int], None] | None = None, search: dict | None = None) -> ShapeCodes:
+    """:func:`compute_codes` for a checkpoint and a data-set file, cached per their contents, the
+    selection and the search settings. ``model`` / ``ds``: already loaded objects for those paths
+    (saves loading)."""
+    search = search_settings(search)
+    key = cache_key(model_path, data_path, indices, search=search)
 
     def compute():
         m = model
@@ -330,6 +346,6 @@ def shape_codes(model_path: str | Path, data_path: str | Path, indices: list[int
             from ..formats import load_dataset
 
             d = load_dataset(data_path)
-        return compute_codes(m, d, indices, progress)
+        return compute_codes(m, d, indices, progress, search)
 
     return cached(key, compute, cache_dir)

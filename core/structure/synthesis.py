@@ -113,18 +113,59 @@ def synthesize_one(boxes: list[OrientedBox], adjacency, symmetries: list[Detecte
         if not adj_opts and not sym_opts:
             return None
         if sym_opts and (not adj_opts or rng.random() < SYMMETRY_BIAS):
-            s, idx, images = sym_opts[int(rng.integers(len(sym_opts)))]
-            it = items[idx]
-            covered = it.parts.union(*[items[o].parts for o in images])
-            new = _Item(SymNode(it.node, s.symmetry), covered)
-            drop = {idx, *images}
+            items = _apply_sym(items, sym_opts[int(rng.integers(len(sym_opts)))])
         else:
             a, b = adj_opts[int(rng.integers(len(adj_opts)))]
-            if rng.random() < 0.5:
-                a, b = b, a
-            new = _Item(AdjNode(items[a].node, items[b].node), items[a].parts | items[b].parts)
-            drop = {a, b}
-        items = [it for k, it in enumerate(items) if k not in drop] + [new]
+            items = _apply_adj(items, (b, a) if rng.random() < 0.5 else (a, b))
+    return Hierarchy(items[0].node)
+
+
+def _apply_sym(items: list, opt) -> list:
+    s, idx, images = opt
+    it = items[idx]
+    new = _Item(SymNode(it.node, s.symmetry), it.parts.union(*[items[o].parts for o in images]))
+    drop = {idx, *images}
+    return [x for k, x in enumerate(items) if k not in drop] + [new]
+
+
+def _apply_adj(items: list, pair) -> list:
+    a, b = pair
+    new = _Item(AdjNode(items[a].node, items[b].node), items[a].parts | items[b].parts)
+    return [x for k, x in enumerate(items) if k not in (a, b)] + [new]
+
+
+def rule_hierarchy(boxes: list[OrientedBox], adjacency, symmetries: list[DetectedSymmetry],
+                   grow: bool = False) -> Hierarchy:
+    """One deterministic hierarchy by a simple geometric rule, with no model: while a symmetry
+    merge is available take one, else an adjacency merge. Among the available merges of that kind:
+    the one whose parts are smallest (least summed box diagonal), or with ``grow`` the one that
+    covers the most parts, so that one group grows by a part or group at a time. References for
+    what label-free grouping scores on the evaluations (``grass eval consistency``), not training
+    hierarchies. DisconnectedShapeError as :func:`synthesize_hierarchies`."""
+    n = len(boxes)
+    if n == 0:
+        raise HierarchyError("a shape needs at least one part")
+    if len(components(n, adjacency, symmetries)) > 1:
+        raise DisconnectedShapeError("parts are not one component under adjacency ∪ symmetry")
+    adj = adjacency_sets(n, adjacency)
+    maps = [(s, s.part_maps()) for s in symmetries]
+    diag = np.array([float(np.linalg.norm(b.lengths)) for b in boxes])
+
+    def cost(parts: frozenset) -> float:
+        return -len(parts) if grow else float(diag[list(parts)].sum())
+
+    items = [_Item(BoxNode(boxes[i], part=i), frozenset([i])) for i in range(n)]
+    while len(items) > 1:
+        adj_opts, sym_opts = merge_options(items, adj, maps)
+        if not adj_opts and not sym_opts:  # a stranded symmetry: finish by adjacency
+            maps = []
+            adj_opts, sym_opts = merge_options(items, adj, maps)
+        if sym_opts:
+            c = [cost(items[i].parts.union(*[items[o].parts for o in im])) for _, i, im in sym_opts]
+            items = _apply_sym(items, sym_opts[int(np.argmin(c))])
+        else:
+            c = [cost(items[a].parts | items[b].parts) for a, b in adj_opts]
+            items = _apply_adj(items, adj_opts[int(np.argmin(c))])
     return Hierarchy(items[0].node)
 
 

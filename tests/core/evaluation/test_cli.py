@@ -91,3 +91,28 @@ def test_consistency_with_held_out_data(capsys, small_data):
     r = run_json(capsys, "consistency", "--data", small_data, "--test-data", small_data, "--categories", "candelabra")
     assert r["train"] == pytest.approx(r["test"])  # the same shapes on both sides
     assert r["split"].startswith("held-out shapes from")
+
+
+def test_search_options_reach_every_inferring_command(capsys, small_data):
+    r = run_json(capsys, "rules", "--singletons", "zero")
+    assert r["search"] == {"beam": 1, "singletons": "zero"} and r["per_rule"]["M1"]["passed"]
+    r = run_json(capsys, "partial", "--data", small_data, "--per-category", 2, "--beam", 2, "--pick", "recon")
+    assert r["search"] == {"beam": 2, "pick": "recon"}
+    r = run_json(capsys, "retrieval", "--data", small_data, "--lookahead")
+    assert r["search"] == {"beam": 1, "lookahead": True}
+    assert main(["eval", "rules", "--beam", "0"]) == 2
+    assert "--beam" in capsys.readouterr().err
+
+
+def test_consistency_reports_the_rule_reference(capsys, small_data):
+    from core.evaluation.consistency import consistency_of, rule_trees
+
+    r = run_json(capsys, "consistency", "--data", small_data, "--test-data", small_data,
+                 "--categories", "chair,candelabra", "--singletons", "zero")
+    assert r["search"]["singletons"] == "zero" and set(r["rule_hierarchies"]) == {"smallest_first", "grow_largest"}
+    ds = load_dataset(small_data)
+    for name, grow in (("smallest_first", False), ("grow_largest", True)):
+        ref = r["rule_hierarchies"][name]
+        assert set(ref["per_category"]) == {"chair", "candelabra"} and ref["train"] == pytest.approx(ref["test"])
+        want = consistency_of(rule_trees(ds, grow=grow), ["chair", "candelabra"])
+        assert ref["train"] == pytest.approx(want["c"]) and ref["train"] != pytest.approx(r["random_hierarchies"]["c"])

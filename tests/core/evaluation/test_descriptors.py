@@ -55,3 +55,24 @@ def test_selection_errors(small):
     with pytest.raises(D.EvaluationError, match="categories"):
         D.select_indices(small, categories=["teapot"])
     assert D.select_indices(small, categories=["bike"], per_category=1) == [6]
+
+
+def test_search_settings_key_the_cache_and_reach_the_search(ae_model, small, small_data, tmp_path):
+    from core.assets import DEFAULT_MODEL
+    from core.model.evaluate import layout_of
+    from core.model.infer import infer_hierarchy
+
+    assert D.search_settings({"singletons": "zero"}) == {"beam": 1, "singletons": "zero"}
+    with pytest.raises(D.EvaluationError, match="unknown search settings"):
+        D.search_settings({"width": 3})
+    idx = list(range(6))  # the chairs
+    zero = {"singletons": "zero"}
+    assert D.cache_key(DEFAULT_MODEL, small_data, idx, search=zero) != D.cache_key(DEFAULT_MODEL, small_data, idx)
+    a = D.shape_codes(DEFAULT_MODEL, small_data, idx, cache_dir=tmp_path, model=ae_model, ds=small)
+    b = D.shape_codes(DEFAULT_MODEL, small_data, idx, cache_dir=tmp_path, model=ae_model, ds=small, search=zero)
+    assert b is not a and len(list(tmp_path.glob("*.pkl"))) == 2
+    for pos in range(len(b)):
+        want = infer_hierarchy(ae_model, *layout_of(small[int(b.indices[pos])]), beam=1, singletons="zero").hierarchy
+        assert b.hierarchies[pos].equals(want)
+    # the two searches really differ on some chair, so the test above could fail
+    assert any(not x.equals(y) for x, y in zip(a.hierarchies, b.hierarchies))

@@ -13,7 +13,8 @@ from core.procedural import primitives as P
 from core.procedural.base import ShapeBuilder
 from core.structure.analyze import analyze_boxes, analyze_meshes
 from core.structure.symmetry_detect import Tolerance
-from core.structure.synthesis import (DisconnectedShapeError, synthesize_hierarchies, validate_hierarchy)
+from core.structure.synthesis import (DisconnectedShapeError, rule_hierarchy, synthesize_hierarchies,
+                                     validate_hierarchy)
 from core.symmetry import SymmetryKind
 
 
@@ -77,6 +78,43 @@ def test_synthesis_is_valid_seeded_and_varied():
     assert all(x == y for x, y in zip(hs, again))
     assert len({h.describe() for h in hs}) > 5
     assert any(h.count(NodeType.SYM) for h in hs)
+
+
+def test_rule_hierarchy_takes_symmetry_first_then_the_smallest_merge():
+    from core.structure.symmetry_detect import DetectedSymmetry
+    from core.symmetry import Symmetry
+
+    boxes = [OrientedBox.axis_aligned([0, 0, 0], [1.2, 0.12, 0.1]),  # a bar
+             OrientedBox.axis_aligned([-0.4, 0.2, 0], [0.1, 0.3, 0.1]),  # two mirrored posts on it
+             OrientedBox.axis_aligned([0.4, 0.2, 0], [0.1, 0.3, 0.1]),
+             OrientedBox.axis_aligned([0, -0.56, 0], [1.0, 1.0, 0.1])]  # a big block under it
+    mirror = DetectedSymmetry(Symmetry.reflection([1, 0, 0], [0, 0, 0]), [(1, 2)])
+    h = rule_hierarchy(boxes, [(0, 1), (0, 2), (0, 3)], [mirror])
+    validate_hierarchy(h, boxes, 1e-6)
+    root = h.root
+    assert root.type is NodeType.ADJ  # the big block comes last …
+    inner = next(c for c in root.children if c.type is not NodeType.BOX)
+    assert {c.part for c in root.children if c.type is NodeType.BOX} == {3}
+    sym = next(c for c in inner.children if c.type is NodeType.SYM)  # … after the bar met the mirrored pair,
+    assert sym.child.type is NodeType.BOX  # which was one SYM over a single post
+    # a chain of four equal boxes: smallest first pairs them up, ((0, 1), (2, 3)); grow makes a
+    # caterpillar, each merge adding one box to the group
+    chain = [OrientedBox.axis_aligned([0.2 * i, 0, 0], [0.2, 0.2, 0.1]) for i in range(4)]
+    links = [(0, 1), (1, 2), (2, 3)]
+    small = rule_hierarchy(chain, links, []).root
+    assert all(c.type is NodeType.ADJ for c in small.children)
+    assert {frozenset(x.part for x in c.children) for c in small.children} == {frozenset({0, 1}), frozenset({2, 3})}
+    grown = rule_hierarchy(chain, links, [], grow=True)
+    adj = [n for n in grown.post_order() if n.type is NodeType.ADJ]
+    assert len(adj) == 3 and all(any(c.type is NodeType.BOX for c in n.children) for n in adj)
+    # deterministic, and valid on a real shape
+    g = generate("chair", 8, seed=0)
+    a = analyze_meshes(g.meshes)
+    r = rule_hierarchy(a.boxes, a.adjacency, a.symmetries)
+    validate_hierarchy(r, a.boxes, 1e-3)
+    assert r == rule_hierarchy(a.boxes, a.adjacency, a.symmetries)
+    with pytest.raises(DisconnectedShapeError):
+        rule_hierarchy(boxes, [(0, 1), (0, 2)], [])
 
 
 def test_validation_catches_a_wrong_hierarchy():
