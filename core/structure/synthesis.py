@@ -160,6 +160,8 @@ def rule_hierarchy(boxes: list[OrientedBox], adjacency, symmetries: list[Detecte
         if not adj_opts and not sym_opts:  # a stranded symmetry: finish by adjacency
             maps = []
             adj_opts, sym_opts = merge_options(items, adj, maps)
+            if not adj_opts:
+                raise HierarchyError("the rule got stuck: parts joined only by a symmetry that no merge can use")
         if sym_opts:
             c = [cost(items[i].parts.union(*[items[o].parts for o in im])) for _, i, im in sym_opts]
             items = _apply_sym(items, sym_opts[int(np.argmin(c))])
