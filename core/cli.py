@@ -131,7 +131,8 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
                       epochs=args.epochs, batch_size=args.batch_size, seed=args.seed, lr=args.lr,
                       weight_decay=args.weight_decay,
                       validation_fraction=args.val_fraction, hierarchies_per_shape=args.hierarchies_per_shape,
-                      augment_scale=args.augment_scale, augment_shift=args.augment_shift)
+                      augment_scale=args.augment_scale, augment_shift=args.augment_shift,
+                      augment_turns=args.augment_turns)
     split = None
     if args.val_group > 1 and not args.indices:
         from .model.train import split_shapes
@@ -311,6 +312,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="per tree and axis, scale each training tree by 1 ± this (default 0: off)")
     p.add_argument("--augment-shift", type=float, default=0.0,
                    help="per tree and axis, shift each training tree by ± this (default 0: off)")
+    p.add_argument("--augment-turns", action="store_true",
+                   help="turn each training tree by a random multiple of 90° about the up (y) axis")
     p.add_argument("--box-frame", type=float, default=0.0,
                    help="0…1: weight of the axis-order/sign-free box error (default 0: plain 12-D error)")
     p.add_argument("--init", help="start from this checkpoint's model weights (fine-tuning; not a resume)")

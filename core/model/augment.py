@@ -12,6 +12,10 @@ of the tree, and the results are put back into the canonical forms of :mod:`.par
   origin; a tree with a rotation group gets an isotropic scale so that the group stays exact;
 * translation: step and whole offset both scale by S.
 
+With ``turns``, each tree is then also turned about the up (y) axis by a random multiple of 90°
+(:func:`turn_batch`), so that symmetry groups along one horizontal axis are also seen along the
+other (the procedural shapes' rows of slats, candles and cushions all run along z).
+
 Only the batch's arrays change; the index plan (the topology) is shared.
 """
 from __future__ import annotations
@@ -81,8 +85,51 @@ def node_trees(b: Batch) -> np.ndarray:
     return np.searchsorted(b.roots, np.arange(len(b.types)))
 
 
-def augment_batch(b: Batch, rng: np.random.Generator, scale: float, shift: float) -> Batch:
-    """A copy of the batch with every tree moved by its own random x ↦ S·x + t."""
+def quarter_turns(k: np.ndarray) -> np.ndarray:
+    """Rotation matrices (K, 3, 3) about +y by k·90°."""
+    c = np.round(np.cos(k * np.pi / 2))
+    sn = np.round(np.sin(k * np.pi / 2))
+    r = np.zeros((len(k), 3, 3))
+    r[:, 0, 0], r[:, 0, 2], r[:, 1, 1], r[:, 2, 0], r[:, 2, 2] = c, sn, 1.0, -sn, c
+    return r
+
+
+def turn_boxes(p: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Canonical box rows p (K, 12) rotated by r (K, 3, 3); lengths and their order stay."""
+    rot = (lambda v: np.einsum("kij,kj->ki", r, v))
+    return np.concatenate([rot(p[:, 0:3]), p[:, 3:6], _canon(rot(p[:, 6:9])), _canon(rot(p[:, 9:12]))],
+                          axis=1).astype(p.dtype)
+
+
+def turn_syms(p: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Symmetry rows p (K, 8) rotated by r (K, 3, 3): directions and points rotate (a plane's or
+    axis' point nearest the origin stays nearest); unit directions of reflections and rotations
+    are sign-canonicalised again, translation steps keep their sign."""
+    out = p.copy()
+    d = np.einsum("kij,kj->ki", r, p[:, 1:4])
+    out[:, 4:7] = np.einsum("kij,kj->ki", r, p[:, 4:7])
+    tr = np.abs(p[:, 0]) <= 0.5
+    out[:, 1:4] = np.where(tr[:, None], d, _canon(d))
+    return out.astype(p.dtype)
+
+
+def turn_batch(b: Batch, rng: np.random.Generator) -> Batch:
+    """A copy of the batch with every tree turned about the up axis by its own random multiple of 90°."""
+    r = quarter_turns(rng.integers(0, 4, size=b.n_trees))
+    tree = node_trees(b)
+    boxes, syms = b.boxes.copy(), b.syms.copy()
+    leaf, is_sym = b.types == BOX, b.types == SYM
+    boxes[leaf] = turn_boxes(b.boxes[leaf].astype(np.float64), r[tree[leaf]])
+    syms[is_sym] = turn_syms(b.syms[is_sym].astype(np.float64), r[tree[is_sym]])
+    return replace(b, boxes=boxes.astype(np.float32), syms=syms.astype(np.float32))
+
+
+def augment_batch(b: Batch, rng: np.random.Generator, scale: float, shift: float, turns: bool = False) -> Batch:
+    """A copy of the batch with every tree moved by its own random x ↦ S·x + t and, with
+    ``turns``, then turned by a random multiple of 90° about the up axis."""
+    if turns:
+        b = augment_batch(b, rng, scale, shift)
+        return turn_batch(b, rng)
     if scale <= 0 and shift <= 0:
         return b
     s = rng.uniform(1.0 - scale, 1.0 + scale, size=(b.n_trees, 3))

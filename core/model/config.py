@@ -55,6 +55,7 @@ class TrainConfig:
     hierarchies_per_shape: int = 0  # 0: all of each shape's hierarchies every epoch; else sample this many
     augment_scale: float = 0.0  # per tree and axis, scale by 1 ± this (see augment.py)
     augment_shift: float = 0.0  # per tree and axis, shift by ± this
+    augment_turns: bool = False  # per tree, turn by a random multiple of 90° about the up (y) axis
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2)

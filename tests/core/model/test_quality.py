@@ -6,7 +6,7 @@ from scipy.optimize import linear_sum_assignment
 
 from core.formats import read_grass_folder
 from core.hierarchy import AdjNode, BoxNode, Hierarchy, SymNode
-from core.model.augment import augment_batch, node_trees
+from core.model.augment import augment_batch, node_trees, quarter_turns
 from core.model.config import LossWeights, ModelConfig, TrainConfig
 from core.model.grassae import GrassAE, box_error
 from core.model.params import box_to_param, param_to_box, param_to_symmetry
@@ -68,6 +68,42 @@ def test_augmentation_moves_each_whole_tree_by_its_own_map(trees):
     leaf = np.nonzero(a.types == BOX)[0]
     again = np.array([box_to_param(param_to_box(a.boxes[i])) for i in leaf])
     assert np.allclose(again, a.boxes[leaf], atol=1e-4)
+
+
+def test_quarter_turns_turn_each_whole_tree_symmetry_groups_included():
+    from core.assets import DEFAULT_DATASET
+    from core.formats import load_dataset
+
+    ds = load_dataset(DEFAULT_DATASET, max_hierarchies=1)
+    hs = [ds[i].hierarchies[0] for i in range(0, len(ds), 25)]  # every category, all three symmetry kinds
+    b = collate([plan_tree(h, subtrees=False) for h in hs])
+    kinds = {int(round(k)) for k in b.syms[b.types == SYM, 0]}
+    assert kinds == {1, -1, 0}
+    a = augment_batch(b, np.random.default_rng(4), 0.0, 0.0, turns=True)
+    k = np.random.default_rng(4).integers(0, 4, size=b.n_trees)  # the draws turn_batch makes
+    assert len(set(k)) == 4
+    r = quarter_turns(k)
+    for j, (h0, h1) in enumerate(zip(_rebuild(b), _rebuild(a))):
+        e0, e1 = h0.expanded_boxes(), h1.expanded_boxes()
+        assert len(e0) == len(e1)
+        want = np.array([r[j] @ x.center for x in e0])
+        got = np.array([x.center for x in e1])
+        d = np.linalg.norm(want[:, None] - got[None], axis=2)
+        ri, ci = linear_sum_assignment(d)
+        assert d[ri, ci].max() < 1e-4, (j, k[j])
+        for p0, p1 in zip(ri, ci):  # the same solid, turned: corners match as sets
+            c0 = e0[p0].corners() @ r[j].T
+            c1 = e1[p1].corners()
+            assert np.abs(np.sort(c0, axis=0) - np.sort(c1, axis=0)).max() < 1e-4
+    # the turned boxes are canonical, up to the sign of an axis whose two largest components are
+    # equal in magnitude (a 45° axis), which no canonical form can fix
+    leaf = np.nonzero(a.types == BOX)[0]
+    again = np.array([box_to_param(param_to_box(a.boxes[i])) for i in leaf])
+    off = np.abs(again - a.boxes[leaf]).max(axis=1) > 1e-5
+    for row in a.boxes[leaf][off]:
+        m = np.sort(np.abs(np.concatenate([row[6:9], row[9:12]]).reshape(2, 3)), axis=1)
+        assert np.any(m[:, 2] - m[:, 1] < 1e-5)
+    assert off.mean() < 0.02
 
 
 def test_frame_free_box_error_ignores_axis_order_and_sign():
