@@ -63,6 +63,9 @@ def add_eval_commands(esub, model_path) -> None:
     ``--model`` (the CLI's own helper: default checkpoint, GrassError when missing)."""
     p = esub.add_parser("rules", help="the seven grouping rules of Wang et al. (M1 … A2) on box arrangements")
     _common(p, data=False)
+    p.add_argument("--plane", choices=("front", "side", "top"), default="front",
+                   help="lay the arrangements in the x–y plane (front, default), the z–y plane (side) "
+                        "or the x–z plane (top, a floor plan)")
     _search_args(p)
     p.set_defaults(func=lambda a: _cmd_rules(a, model_path))
 
@@ -186,9 +189,10 @@ def _cmd_rules(args, model_path) -> int:
     from .rules import rule_cases, rules_figure, run_rules
 
     _, model, _ = _setup(args, model_path)
-    cases = rule_cases()
+    cases = rule_cases(plane=args.plane)
     res = run_rules(model, cases, diagnostics=True, search=_search(args))
-    lines = [f"rules passed: {res['passed']} / {res['total']}"]
+    res["plane"] = args.plane
+    lines = [f"rules passed: {res['passed']} / {res['total']} (arrangements in the {args.plane} plane)"]
     for r, v in res["per_rule"].items():
         lines.append(f"{r:<4}{'pass' if v['passed'] else 'FAIL':<6}{v['variants_passed']}/{v['variants']} variants"
                      f"  — {v['rule']}")
@@ -200,7 +204,7 @@ def _cmd_rules(args, model_path) -> int:
                        f"{c['best_expected_error']:.4f}: the {who}'s miss]")
             lines.append(f"      {'ok ' if c['passed'] else 'no '} {c['variant']:<22} {c['tree']}{why}")
     _emit(args, res, "\n".join(lines))
-    _plot(args, "rules.png", lambda: rules_figure(cases, res))
+    _plot(args, "rules.png", lambda: rules_figure(rule_cases(), res))  # drawn as laid out, in x–y
     return 0
 
 

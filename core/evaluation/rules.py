@@ -226,11 +226,42 @@ def normalised(case: RuleCase, extent: float = SHAPE_EXTENT) -> RuleCase:
     return RuleCase(case.rule, case.variant, boxes, case.adjacency, syms, case.expected, case.check)
 
 
-def rule_cases(normalise: bool = True) -> list[RuleCase]:
+#: The planes an arrangement can be laid in: each maps the drawing's x (across) and y (up) onto
+#: the shapes' axes. The data set's shapes stand upright (y up) and face +x or +z, so "front" and
+#: "side" keep y up; "top" lays the drawing flat, as a floor plan (its y becomes +z).
+PLANES = {
+    "front": np.eye(3),  # x–y: x across, y up
+    "side": np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]),  # z–y: x → +z
+    "top": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]]),  # x–z: y → +z
+}
+
+
+def turned(case: RuleCase, plane: str) -> RuleCase:
+    """The arrangement laid in ``plane`` (a key of PLANES): boxes and symmetries turned about the
+    origin, adjacency and expectations unchanged."""
+    if plane not in PLANES:
+        raise ValueError(f"plane must be one of {sorted(PLANES)}, got {plane!r}")
+    r = PLANES[plane]
+    boxes = [b.transformed(r, np.zeros(3)) for b in case.boxes]
+    syms = []
+    for d in case.symmetries:
+        s = d.symmetry
+        if s.kind.value == "translation":
+            t = Symmetry.translation(r @ s.direction, s.fold)
+        elif s.kind.value == "reflection":
+            t = Symmetry.reflection(r @ s.direction, r @ s.point)
+        else:
+            t = Symmetry.rotation(r @ s.direction, r @ s.point, s.fold)
+        syms.append(DetectedSymmetry(t, list(d.orbits)))
+    return RuleCase(case.rule, case.variant, boxes, case.adjacency, syms, case.expected, case.check)
+
+
+def rule_cases(normalise: bool = True, plane: str = "front") -> list[RuleCase]:
     """Every variant of every rule, in RULES order (``normalise``: as the data set's shapes, see
-    :func:`normalised`)."""
+    :func:`normalised`), laid in ``plane`` (see PLANES; default the x–y plane)."""
     cases = _raw_cases()
-    return [normalised(c) for c in cases] if normalise else cases
+    cases = [normalised(c) for c in cases] if normalise else cases
+    return cases if plane == "front" else [turned(c, plane) for c in cases]
 
 
 def _raw_cases() -> list[RuleCase]:

@@ -53,6 +53,17 @@ def box_error(pred: torch.Tensor, target: torch.Tensor, frame_weight: float = 0.
     return (1 - frame_weight) * plain + frame_weight * free
 
 
+def symmetry_score_error(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Per SYM node (S,): the squared error of the 8-D parameters that decoding uses. A
+    translation's q = (k − 1)·step is redundant — :func:`~core.model.params.param_to_symmetry`
+    builds the group from the step and k — so it is left out for translations (type code 0);
+    otherwise a model would be judged on a value that changes nothing it reconstructs."""
+    d2 = (pred - target) ** 2
+    translation = target[:, 0] == 0.0
+    d2[translation, 4:7] = 0.0
+    return d2.sum(1)
+
+
 class CodeError(GrassError, ValueError):
     """A code cannot be decoded (non-finite values or wrong size)."""
 
@@ -161,7 +172,9 @@ class GrassAE(nn.Module):
     @torch.no_grad()
     def recon_errors(self, b: Batch) -> np.ndarray:
         """Per tree (B,): mean squared error per leaf of the teacher-forced decode that starts from
-        the tree's own root code (no sampling) — the score of hierarchy inference."""
+        the tree's own root code (no sampling) — the score of hierarchy inference: leaf boxes in
+        the training loss's form (``score_box_frame``), symmetry parameters as
+        :func:`symmetry_score_error`."""
         codes = self.encode_nodes(b)
         icodes = torch.zeros(len(b.inst_node), self.n)
         icodes[b.starts_root] = codes[b.inst_node[b.starts_root]]
@@ -171,7 +184,7 @@ class GrassAE(nn.Module):
         params = self._decode_levels(b, icodes)
         if len(b.sym_inst_order):
             so = b.sym_inst_order
-            e = ((params - torch.from_numpy(b.syms[b.inst_node[so]])) ** 2).sum(1).double()
+            e = symmetry_score_error(params, torch.from_numpy(b.syms[b.inst_node[so]])).double()
             err.index_add_(0, tree[so], e)
         bi = b.box_inst
         e = box_error(self.box_dec(icodes[bi]), torch.from_numpy(b.boxes[b.inst_node[bi]]), self.score_box_frame)

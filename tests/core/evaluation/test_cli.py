@@ -93,6 +93,18 @@ def test_consistency_with_held_out_data(capsys, small_data):
     assert r["split"].startswith("held-out shapes from")
 
 
+def test_rules_in_another_plane(capsys):
+    front = run_json(capsys, "rules")
+    side = run_json(capsys, "rules", "--plane", "side")
+    assert (front["plane"], side["plane"]) == ("front", "side")
+    assert side["total"] == 7
+    trees = lambda r: [c["tree"] for v in r["per_rule"].values() for c in v["cases"]]
+    assert len(trees(side)) == len(trees(front)) and trees(side) != trees(front)  # the turn reaches inference
+    with pytest.raises(SystemExit) as e:  # argparse: unknown choice
+        main(["eval", "rules", "--plane", "diagonal"])
+    assert e.value.code == 2 and "--plane" in capsys.readouterr().err
+
+
 def test_search_options_reach_every_inferring_command(capsys, small_data):
     r = run_json(capsys, "rules", "--singletons", "zero")
     assert r["search"] == {"beam": 1, "singletons": "zero"} and r["per_rule"]["M1"]["passed"]

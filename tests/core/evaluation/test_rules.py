@@ -1,6 +1,8 @@
 import numpy as np
 
-from core.evaluation.rules import RULES, RuleCase, box, has_node, mirror_x, rule_cases, run_rules
+import pytest
+
+from core.evaluation.rules import PLANES, RULES, RuleCase, box, has_node, mirror_x, rule_cases, run_rules
 from core.hierarchy import AdjNode, BoxNode, Hierarchy, NodeType, SymNode
 from core.model.infer import InferredHierarchy
 from core.structure.adjacency import box_adjacency
@@ -11,8 +13,9 @@ def inferred(root, parts):
     return InferredHierarchy(Hierarchy(root), {id(n): frozenset(p) for n, p in parts.items()})
 
 
-def test_every_rule_has_several_variants_and_consistent_geometry():
-    cases = rule_cases()
+@pytest.mark.parametrize("plane", sorted(PLANES))
+def test_every_rule_has_several_variants_and_consistent_geometry(plane):
+    cases = rule_cases(plane=plane)
     for r in RULES:
         assert sum(c.rule == r for c in cases) >= 3, r
     for c in cases:
@@ -23,6 +26,28 @@ def test_every_rule_has_several_variants_and_consistent_geometry():
                 for j in range(1, s.symmetry.fold):
                     img = c.boxes[o[0]].transformed(*tr[j])
                     assert img.same_geometry(c.boxes[o[j % len(o)]], 1e-6), (c.rule, c.variant)
+
+
+def test_planes_lay_the_drawing_where_they_say():
+    """front: thin along z; side: thin along x, the drawing's x along +z; top: thin along y, the
+    drawing's y along +z. G1's translation follows the drawing's x."""
+    front = rule_cases()
+    thin = {"front": 2, "side": 0, "top": 1}
+    for plane, axis in thin.items():
+        cases = rule_cases(plane=plane)
+        for f, c in zip(front, cases):
+            assert (f.rule, f.variant) == (c.rule, c.variant)
+            for bf, bc in zip(f.boxes, c.boxes):
+                lo = bc.corners().min(0)
+                hi = bc.corners().max(0)
+                assert hi[axis] - lo[axis] == pytest.approx(0.08, abs=1e-9)  # THICKNESS
+                assert np.allclose(bc.center, PLANES[plane] @ bf.center)
+        g1 = next(c for c in cases if c.rule == "G1")
+        step = next(s.symmetry for s in g1.symmetries if s.symmetry.kind.value == "translation").direction
+        want = {"front": [1, 0, 0], "side": [0, 0, 1], "top": [1, 0, 0]}[plane]
+        assert np.allclose(step / np.linalg.norm(step), want)
+    with pytest.raises(ValueError, match="plane"):
+        rule_cases(plane="diagonal")
 
 
 def test_m1_check_tells_the_expected_order_from_the_other():

@@ -4,7 +4,7 @@ import torch
 
 from core.formats import read_grass_folder
 from core.model.config import LossWeights, ModelConfig
-from core.model.grassae import CodeError, GrassAE
+from core.model.grassae import CodeError, GrassAE, symmetry_score_error
 from core.model.params import param_to_box, param_to_symmetry, symmetry_to_param
 from core.model.plan import collate, plan_tree
 from core.model.reference import reference_loss
@@ -64,6 +64,25 @@ def test_parameter_encodings_round_trip():
     for v in rng.normal(size=(200, 8)) * 3:
         s = param_to_symmetry(v)
         assert 2 <= s.fold <= 12
+
+
+def test_symmetry_score_leaves_out_what_decoding_ignores():
+    """A translation's q = (k − 1)·step does not enter the decoded group, so the inference score
+    does not count it; every other entry, and q of reflections and rotations, counts."""
+    t = symmetry_to_param(Symmetry.translation([0.5, 0.0, 0.0], 3))
+    r = symmetry_to_param(Symmetry.reflection([1, 0, 0], [0.2, 0, 0]))
+    target = torch.tensor(np.stack([t, r]), dtype=torch.float32)
+    off_q = target.clone()
+    off_q[:, 4:7] += 0.7  # q wrong by 0.7 in each coordinate
+    err = symmetry_score_error(off_q, target)
+    assert float(err[0]) == 0.0
+    assert float(err[1]) == pytest.approx(3 * 0.49, rel=1e-5)
+    # … and indeed the translation decodes to the same group with or without the error in q
+    images = lambda sym: sorted(tuple(np.round(m @ np.ones(3) + v, 6)) for m, v in sym.transforms())
+    assert images(param_to_symmetry(off_q[0].numpy())) == images(param_to_symmetry(t))
+    off_step = target.clone()
+    off_step[0, 1] += 0.1
+    assert float(symmetry_score_error(off_step, target)[0]) == pytest.approx(0.01, rel=1e-4)
 
 
 def test_training_reduces_the_loss(trees):
