@@ -213,22 +213,29 @@ def normalised(case: RuleCase, extent: float = SHAPE_EXTENT) -> RuleCase:
     k = extent / float(max(hi[0] - lo[0], hi[1] - lo[1]))
     boxes = [OrientedBox.axis_aligned((b.center - centre) * k, [b.lengths[0] * k, b.lengths[1] * k, THICKNESS])
              for b in case.boxes]
-    syms = []
-    for d in case.symmetries:
-        s = d.symmetry
-        if s.kind.value == "translation":
-            t = Symmetry.translation(s.direction * k, s.fold)
-        elif s.kind.value == "reflection":
-            t = Symmetry.reflection(s.direction, (s.point - centre) * k)
-        else:
-            t = Symmetry.rotation(s.direction, (s.point - centre) * k, s.fold)
-        syms.append(DetectedSymmetry(t, list(d.orbits)))
+    syms = _mapped(case.symmetries, lambda v: v * k, lambda d: d, lambda p: (p - centre) * k)
     return RuleCase(case.rule, case.variant, boxes, case.adjacency, syms, case.expected, case.check)
 
 
-#: The planes an arrangement can be laid in: each maps the drawing's x (across) and y (up) onto
-#: the shapes' axes. The data set's shapes stand upright (y up) and face +x or +z, so "front" and
-#: "side" keep y up; "top" lays the drawing flat, as a floor plan (its y becomes +z).
+def _mapped(symmetries: list[DetectedSymmetry], step, direction, point) -> list[DetectedSymmetry]:
+    """The groups carried along with their boxes: a translation's ``step`` vector, reflection
+    normals and rotation axes (``direction``) and their points (``point``) mapped; orbits kept."""
+    out = []
+    for d in symmetries:
+        s = d.symmetry
+        if s.kind.value == "translation":
+            t = Symmetry.translation(step(s.direction), s.fold)
+        elif s.kind.value == "reflection":
+            t = Symmetry.reflection(direction(s.direction), point(s.point))
+        else:
+            t = Symmetry.rotation(direction(s.direction), point(s.point), s.fold)
+        out.append(DetectedSymmetry(t, list(d.orbits)))
+    return out
+
+
+#: The planes an arrangement can be laid in: each turns the drawing's x (across) and y (up) onto
+#: the shapes' axes. The data set's shapes stand upright (y up): "front" and "side" keep y up,
+#: "top" lays the drawing flat, as a floor plan (its y becomes +z).
 PLANES = {
     "front": np.eye(3),  # x–y: x across, y up
     "side": np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]),  # z–y: x → +z
@@ -243,16 +250,7 @@ def turned(case: RuleCase, plane: str) -> RuleCase:
         raise ValueError(f"plane must be one of {sorted(PLANES)}, got {plane!r}")
     r = PLANES[plane]
     boxes = [b.transformed(r, np.zeros(3)) for b in case.boxes]
-    syms = []
-    for d in case.symmetries:
-        s = d.symmetry
-        if s.kind.value == "translation":
-            t = Symmetry.translation(r @ s.direction, s.fold)
-        elif s.kind.value == "reflection":
-            t = Symmetry.reflection(r @ s.direction, r @ s.point)
-        else:
-            t = Symmetry.rotation(r @ s.direction, r @ s.point, s.fold)
-        syms.append(DetectedSymmetry(t, list(d.orbits)))
+    syms = _mapped(case.symmetries, r.__matmul__, r.__matmul__, r.__matmul__)
     return RuleCase(case.rule, case.variant, boxes, case.adjacency, syms, case.expected, case.check)
 
 
