@@ -44,6 +44,29 @@ def _search_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--pick", choices=("decode", "recon"),
                    help="with --beam > 1: keep the finished tree that free-decodes nearest the input "
                         "(default) or the lowest teacher-forced error")
+    g.add_argument("--scorer", metavar="CKPT",
+                   help="score the search with this checkpoint's reconstruction error instead of --model's "
+                        "(codes still come from --model)")
+
+
+def _scorer(args):
+    """(path, model) of ``--scorer``, loaded once per command; (None, None) without it."""
+    if not getattr(args, "scorer", None):
+        return None, None
+    if getattr(args, "_scorer_loaded", None) is None:
+        from ..model.train import load_model
+
+        p = Path(args.scorer)
+        if not p.is_file():
+            raise GrassError(f"scorer checkpoint {p} not found")
+        args._scorer_loaded = (p, load_model(p)[0])
+    return args._scorer_loaded
+
+
+def _search_json(args) -> dict:
+    """The JSON keys that say how hierarchies were inferred."""
+    path, _ = _scorer(args)
+    return {"search": _search(args), "scorer": None if path is None else str(path)}
 
 
 def _search(args) -> dict:
@@ -154,8 +177,9 @@ def _codes(args, mpath, model, dpath, ds, indices):
     from .descriptors import shape_codes
 
     full = indices == list(range(len(ds)))
+    spath, scorer = _scorer(args)
     return shape_codes(mpath, dpath, None if full else indices, cache_dir=args.cache, model=model, ds=ds,
-                       search=_search(args))
+                       search=_search(args), scorer_path=spath, scorer=scorer)
 
 
 def _need_labels(ds, sel, what: str) -> None:
@@ -190,8 +214,8 @@ def _cmd_rules(args, model_path) -> int:
 
     _, model, _ = _setup(args, model_path)
     cases = rule_cases(plane=args.plane)
-    res = run_rules(model, cases, diagnostics=True, search=_search(args))
-    res["plane"] = args.plane
+    res = run_rules(_scorer(args)[1] or model, cases, diagnostics=True, search=_search(args))
+    res |= {"plane": args.plane, "scorer": _search_json(args)["scorer"]}
     lines = [f"rules passed: {res['passed']} / {res['total']} (arrangements in the {args.plane} plane)"]
     for r, v in res["per_rule"].items():
         lines.append(f"{r:<4}{'pass' if v['passed'] else 'FAIL':<6}{v['variants_passed']}/{v['variants']} variants"
@@ -289,7 +313,7 @@ def _cmd_consistency(args, model_path) -> int:
         held = [i for i in sel if i in set(test)]
         test_codes = _codes(args, mpath, model, dpath, ds, held) if held else None
     else:
-        test_codes = compute_codes(model, test, search=_search(args))
+        test_codes = compute_codes(model, test, search=_search(args), scorer=_scorer(args)[1])
     if test_codes is None:
         raise EvaluationError("no held-out shapes in the selection")
     tst = summary(consistency_by_category(test_codes, cats))
@@ -298,7 +322,7 @@ def _cmd_consistency(args, model_path) -> int:
     res_random = _random_baseline(ds, train_sel, cats)
     res_rule = _rule_reference(ds, train_sel, held if isinstance(test, list) else test, cats)
     paper = [c for c in ("chair", "candelabra") if c in train["per_category"] and c in tst["per_category"]]
-    res = {"train": train["c"], "test": tst["c"], "per_category": per, "split": note, "search": _search(args),
+    res = {"train": train["c"], "test": tst["c"], "per_category": per, "split": note, **_search_json(args),
            "definition": "1 − mean binary entropy of the order of ℓ1, ℓ2 below ℓ over label triplets; "
                          "per category, averaged over categories (core/evaluation/consistency.py)"}
     if res_random is not None:
@@ -391,7 +415,7 @@ def _cmd_retrieval(args, model_path) -> int:
                               "no selected shape has one (the default data set has them)")
     codes = _codes(args, mpath, model, dpath, ds, sel)
     results = run_retrieval(codes, d2_descriptors(ds, list(codes.indices)))
-    res = retrieval_json(results, len(codes)) | {"search": _search(args)}
+    res = retrieval_json(results, len(codes)) | _search_json(args)
     lines = [f"{len(codes)} shapes; leave-one-out within each category, L2, nearest-neighbour sub-class",
              f"{'descriptor':<12}{'accuracy':>10}{'mAP':>8}  per category accuracy"]
     for name, r in results.items():
@@ -410,7 +434,7 @@ def _cmd_partial(args, model_path) -> int:
     _need_labels(ds, sel, "partial matching")
     codes = _codes(args, mpath, model, dpath, ds, sel)
     r = evaluate_partial(codes, include_leaves=args.include_leaves)
-    res = r.to_json() | {"search": _search(args)}
+    res = r.to_json() | _search_json(args)
     lines = [f"{r.queries} query subtrees; hit = same set of part labels; mean over categories",
              "  ".join(f"P@{k} {r.precision[k]:.3f}" for k in r.ks)]
     for c, v in r.per_category.items():

@@ -177,16 +177,18 @@ def encode_hierarchies(model, hierarchies: list[Hierarchy], batch_size: int = EN
 
 
 def compute_codes(model, ds: DataSet, indices: list[int] | None = None,
-                  progress: Callable[[int, int], None] | None = None, search: dict | None = None) -> ShapeCodes:
+                  progress: Callable[[int, int], None] | None = None, search: dict | None = None,
+                  scorer=None) -> ShapeCodes:
     """Infer and encode the shapes ``indices`` of ``ds`` (default: all), searching with
-    ``search`` (default SEARCH). Shapes whose inference fails (no parts, disconnected parts) are
+    ``search`` (default SEARCH) scored by ``scorer``'s reconstruction error (default: ``model``'s),
+    encoding with ``model``. Shapes whose inference fails (no parts, disconnected parts) are
     listed in ``failed`` and left out."""
     idx = list(range(len(ds))) if indices is None else [int(i) for i in indices]
     kept, hs, parts_rows, failed = [], [], [], []
     for k, i in enumerate(idx):
         s = ds[i]
         try:
-            inf = infer_shape(model, s, search)
+            inf = infer_shape(model if scorer is None else scorer, s, search)
         except GrassError as e:
             failed.append((i, str(e)))
             continue
@@ -275,10 +277,12 @@ def search_settings(search: dict | None = None) -> dict:
 
 
 def cache_key(model_path: str | Path, data_path: str | Path, indices: list[int] | None, what: str = "codes",
-              search: dict | None = None) -> str:
+              search: dict | None = None, scorer_path: str | Path | None = None) -> str:
     h = hashlib.sha1()
     h.update(f"{what}/{CACHE_VERSION}/{_code_version()}/".encode())
     h.update(repr(sorted(search_settings(search).items())).encode())
+    if scorer_path is not None:
+        h.update(f"scorer/{file_digest(scorer_path)}/".encode())
     h.update(file_digest(model_path).encode())
     p = Path(data_path)
     h.update((file_digest(p) if p.is_file() else str(p.resolve())).encode())
@@ -328,12 +332,14 @@ def clear_memory_cache() -> None:
 
 def shape_codes(model_path: str | Path, data_path: str | Path, indices: list[int] | None = None,
                 cache_dir: str | Path | None = None, model=None, ds: DataSet | None = None,
-                progress: Callable[[int, int], None] | None = None, search: dict | None = None) -> ShapeCodes:
+                progress: Callable[[int, int], None] | None = None, search: dict | None = None,
+                scorer_path: str | Path | None = None, scorer=None) -> ShapeCodes:
     """:func:`compute_codes` for a checkpoint and a data-set file, cached per their contents, the
-    selection and the search settings. ``model`` / ``ds``: already loaded objects for those paths
-    (saves loading)."""
+    selection, the search settings and the scorer checkpoint (``scorer_path``; default: the model
+    scores its own search). ``model`` / ``ds`` / ``scorer``: already loaded objects for those
+    paths (saves loading)."""
     search = search_settings(search)
-    key = cache_key(model_path, data_path, indices, search=search)
+    key = cache_key(model_path, data_path, indices, search=search, scorer_path=scorer_path)
 
     def compute():
         m = model
@@ -346,6 +352,11 @@ def shape_codes(model_path: str | Path, data_path: str | Path, indices: list[int
             from ..formats import load_dataset
 
             d = load_dataset(data_path)
-        return compute_codes(m, d, indices, progress, search)
+        sc = scorer
+        if sc is None and scorer_path is not None:
+            from ..model.train import load_model
+
+            sc, _ = load_model(scorer_path)
+        return compute_codes(m, d, indices, progress, search, sc)
 
     return cached(key, compute, cache_dir)

@@ -35,3 +35,18 @@ def small_data(tmp_path_factory):
     path = tmp_path_factory.mktemp("evaldata") / "small.npz"
     save_dataset(ds, path)
     return path
+
+
+@pytest.fixture(scope="session")
+def small_scorer(small_data, tmp_path_factory):
+    """A second real checkpoint (16-D codes, a few epochs on the small data set) to score the
+    hierarchy search with."""
+    from core.formats import load_dataset
+    from core.model.config import ModelConfig, TrainConfig
+    from core.model.train import Split, train
+
+    ds = load_dataset(small_data)
+    out = tmp_path_factory.mktemp("scorer")
+    cfg = TrainConfig(model=ModelConfig(feature_size=16), epochs=4, batch_size=16, seed=1)
+    train(ds, cfg, out, split=Split(list(range(len(ds))), []), progress=False)
+    return out / "last.pt"

@@ -105,6 +105,18 @@ def test_rules_in_another_plane(capsys):
     assert e.value.code == 2 and "--plane" in capsys.readouterr().err
 
 
+def test_scorer_option(capsys, small_data, small_scorer):
+    plain = run_json(capsys, "rules")
+    scored = run_json(capsys, "rules", "--scorer", small_scorer)
+    assert plain["scorer"] is None and scored["scorer"] == str(small_scorer)
+    trees = lambda r: [c["tree"] for v in r["per_rule"].values() for c in v["cases"]]
+    assert trees(scored) != trees(plain)  # the scorer's search, not the model's
+    r = run_json(capsys, "partial", "--data", small_data, "--per-category", 2, "--scorer", small_scorer)
+    assert r["scorer"] == str(small_scorer)
+    assert main(["eval", "rules", "--scorer", str(small_scorer) + ".missing"]) == 2
+    assert "scorer checkpoint" in capsys.readouterr().err
+
+
 def test_search_options_reach_every_inferring_command(capsys, small_data):
     r = run_json(capsys, "rules", "--singletons", "zero")
     assert r["search"] == {"beam": 1, "singletons": "zero"} and r["per_rule"]["M1"]["passed"]

@@ -76,3 +76,25 @@ def test_search_settings_key_the_cache_and_reach_the_search(ae_model, small, sma
         assert b.hierarchies[pos].equals(want)
     # the two searches really differ on some chair, so the test above could fail
     assert any(not x.equals(y) for x, y in zip(a.hierarchies, b.hierarchies))
+
+
+def test_a_scorer_infers_and_the_model_encodes(ae_model, small, small_data, small_scorer, tmp_path):
+    """With a scorer, the hierarchies are the scorer's own inferences and the codes are the model's
+    encoding of them; the scorer keys the cache."""
+    from core.assets import DEFAULT_MODEL
+    from core.model.train import load_model
+
+    scorer, _ = load_model(small_scorer)
+    idx = list(range(6))
+    own = D.compute_codes(ae_model, small, idx)
+    by_scorer = D.compute_codes(scorer, small, idx)
+    mixed = D.shape_codes(DEFAULT_MODEL, small_data, idx, cache_dir=tmp_path, model=ae_model, ds=small,
+                          scorer_path=small_scorer)
+    assert all(a.equals(b) for a, b in zip(mixed.hierarchies, by_scorer.hierarchies))
+    assert any(not a.equals(b) for a, b in zip(mixed.hierarchies, own.hierarchies))  # so the above could fail
+    assert mixed.node_codes.shape[1] == ae_model.n == 80  # encoded by the model, not the 16-D scorer
+    _, _, codes, *_ = D.encode_hierarchies(ae_model, mixed.hierarchies)
+    assert np.allclose(mixed.node_codes, np.concatenate(codes), atol=1e-6)
+    assert D.cache_key(DEFAULT_MODEL, small_data, idx, scorer_path=small_scorer) != D.cache_key(
+        DEFAULT_MODEL, small_data, idx)
+    assert len(list(tmp_path.glob("*.pkl"))) == 1
