@@ -221,9 +221,12 @@ def _cmd_rules(args, model_path) -> int:
 
     _, model, _ = _setup(args, model_path)
     cases = rule_cases(plane=args.plane)
-    res = run_rules(_scorer(args)[1] or model, cases, diagnostics=True, search=_search(args))
-    res |= {"plane": args.plane, "scorer": _search_json(args)["scorer"]}
-    lines = [f"rules passed: {res['passed']} / {res['total']} (arrangements in the {args.plane} plane)"]
+    spath, scorer = _scorer(args)
+    res = run_rules(model if scorer is None else scorer, cases, diagnostics=True, search=_search(args))
+    res |= {"plane": args.plane, "scorer": None if spath is None else str(spath)}
+    by = "the model" if spath is None else spath.name
+    lines = [f"rules passed: {res['passed']} / {res['total']} (arrangements in the {args.plane} plane; "
+             f"search scored by {by})"]
     for r, v in res["per_rule"].items():
         lines.append(f"{r:<4}{'pass' if v['passed'] else 'FAIL':<6}{v['variants_passed']}/{v['variants']} variants"
                      f"  — {v['rule']}")
