@@ -3,10 +3,8 @@
 * ``default_dataset.npz`` — the procedural default data set, made by
   ``grass dataset make --out assets/default_dataset.npz`` (defaults: 1,000 shapes, 20
   hierarchies each, seed 0); the command reproduces it exactly;
-* ``ae.pt`` — the pretrained autoencoder (see the README for the command that trains it);
-* ``scorer.pt`` — a 16-D autoencoder trained the same way, whose reconstruction error scores the
-  hierarchy search of the §7 evaluations when they run with ``ae.pt`` (README, "Which search
-  infers hierarchies").
+* ``ae.pt`` — the pretrained autoencoder, provisional (see the README for the command that
+  trains it).
 """
 from __future__ import annotations
 
@@ -18,7 +16,6 @@ from .errors import GrassFormatError
 ASSETS = Path(os.environ.get("GRASS_STUDIO_ASSETS", Path(__file__).resolve().parent.parent / "assets"))
 DEFAULT_DATASET = ASSETS / "default_dataset.npz"
 DEFAULT_MODEL = ASSETS / "ae.pt"
-DEFAULT_SCORER = ASSETS / "scorer.pt"
 
 
 def default_dataset_path() -> Path:

@@ -45,28 +45,21 @@ def _search_args(p: argparse.ArgumentParser) -> None:
                    help="with --beam > 1: keep the finished tree that free-decodes nearest the input "
                         "(default) or the lowest teacher-forced error")
     g.add_argument("--scorer", metavar="CKPT",
-                   help="score the search with this checkpoint's reconstruction error; codes still come from "
-                        "--model ('self': --model scores its own search; default: assets/scorer.pt with the "
-                        "pretrained model, else self)")
+                   help="score the search with this checkpoint's reconstruction error instead of --model's "
+                        "(codes still come from --model)")
 
 
 def _scorer(args):
-    """(path, model) of the checkpoint that scores the search, loaded once per command; (None,
-    None) when --model scores its own (see descriptors.resolve_scorer)."""
-    from .descriptors import resolve_scorer
-
+    """(path, model) of ``--scorer``, loaded once per command; (None, None) without it."""
+    if not getattr(args, "scorer", None):
+        return None, None
     if getattr(args, "_scorer_loaded", None) is None:
-        from ..assets import DEFAULT_MODEL
+        from ..model.train import load_model
 
-        p = resolve_scorer(args.model or DEFAULT_MODEL, getattr(args, "scorer", None))
-        if p is None:
-            args._scorer_loaded = (None, None)
-        else:
-            from ..model.train import load_model
-
-            if not p.is_file():
-                raise GrassError(f"scorer checkpoint {p} not found")
-            args._scorer_loaded = (p, load_model(p)[0])
+        p = Path(args.scorer)
+        if not p.is_file():
+            raise GrassError(f"scorer checkpoint {p} not found")
+        args._scorer_loaded = (p, load_model(p)[0])
     return args._scorer_loaded
 
 
@@ -186,7 +179,7 @@ def _codes(args, mpath, model, dpath, ds, indices):
     full = indices == list(range(len(ds)))
     spath, scorer = _scorer(args)
     return shape_codes(mpath, dpath, None if full else indices, cache_dir=args.cache, model=model, ds=ds,
-                       search=_search(args), scorer_path=spath or "self", scorer=scorer)
+                       search=_search(args), scorer_path=spath, scorer=scorer)
 
 
 def _need_labels(ds, sel, what: str) -> None:

@@ -330,35 +330,15 @@ def clear_memory_cache() -> None:
         _memory.clear()
 
 
-def default_scorer(model_path: str | Path) -> Path | None:
-    """The checkpoint that scores the hierarchy search for ``model_path`` by default: the shipped
-    scorer (assets/scorer.pt) for the shipped model, else None (the model scores its own search)."""
-    from ..assets import DEFAULT_MODEL, DEFAULT_SCORER
-
-    same = Path(model_path).resolve() == DEFAULT_MODEL.resolve()
-    return DEFAULT_SCORER if same and DEFAULT_SCORER.is_file() else None
-
-
-def resolve_scorer(model_path: str | Path, scorer_path: str | Path | None) -> Path | None:
-    """``scorer_path`` as given; None → :func:`default_scorer`; ``"self"`` → None (the model)."""
-    if scorer_path is None:
-        return default_scorer(model_path)
-    return None if str(scorer_path) == "self" else Path(scorer_path)
-
-
 def shape_codes(model_path: str | Path, data_path: str | Path, indices: list[int] | None = None,
                 cache_dir: str | Path | None = None, model=None, ds: DataSet | None = None,
                 progress: Callable[[int, int], None] | None = None, search: dict | None = None,
                 scorer_path: str | Path | None = None, scorer=None) -> ShapeCodes:
     """:func:`compute_codes` for a checkpoint and a data-set file, cached per their contents, the
-    selection, the search settings and the scorer checkpoint (``scorer_path``, see
-    :func:`resolve_scorer`: by default the shipped scorer for the shipped model, else the model
-    itself; ``"self"``: the model). ``model`` / ``ds`` / ``scorer``: already loaded objects for
-    those paths (saves loading)."""
+    selection, the search settings and the scorer checkpoint (``scorer_path``; default: the model
+    scores its own search). ``model`` / ``ds`` / ``scorer``: already loaded objects for those
+    paths (saves loading)."""
     search = search_settings(search)
-    scorer_path = resolve_scorer(model_path, scorer_path)
-    if scorer_path is None:
-        scorer = None
     key = cache_key(model_path, data_path, indices, search=search, scorer_path=scorer_path)
 
     def compute():

@@ -204,7 +204,7 @@ def retrieval_results(model_path, data_path, indices: list[int] | None = None, c
                       ds=None, progress=None) -> tuple["ShapeCodes", dict[str, RetrievalResult]]:
     """For the app's worker thread: the shapes' codes and the leave-one-out results of the three
     descriptors ("mean", "root", "d2"), cached per model and data-set content and selection."""
-    from .descriptors import cache_key, cached, resolve_scorer, shape_codes
+    from .descriptors import cache_key, cached, shape_codes
 
     if ds is None:
         from ..formats import load_dataset
@@ -217,5 +217,4 @@ def retrieval_results(model_path, data_path, indices: list[int] | None = None, c
 
         return run_retrieval(codes, d2_descriptors(ds, list(codes.indices)))
 
-    key = cache_key(model_path, data_path, indices, "retrieval", scorer_path=resolve_scorer(model_path, None))
-    return codes, cached(key, compute, cache_dir)
+    return codes, cached(cache_key(model_path, data_path, indices, "retrieval"), compute, cache_dir)

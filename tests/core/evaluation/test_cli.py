@@ -106,16 +106,11 @@ def test_rules_in_another_plane(capsys):
 
 
 def test_scorer_option(capsys, small_data, small_scorer):
-    from core.assets import DEFAULT_SCORER
-
-    own = run_json(capsys, "rules", "--scorer", "self")
-    shipped = run_json(capsys, "rules")  # the pretrained model's search is scored by the shipped scorer
+    plain = run_json(capsys, "rules")
     scored = run_json(capsys, "rules", "--scorer", small_scorer)
-    assert own["scorer"] is None and shipped["scorer"] == str(DEFAULT_SCORER)
-    assert scored["scorer"] == str(small_scorer)
+    assert plain["scorer"] is None and scored["scorer"] == str(small_scorer)
     trees = lambda r: [c["tree"] for v in r["per_rule"].values() for c in v["cases"]]
-    assert trees(scored) != trees(own) and trees(shipped) != trees(own)  # the scorer's search, not the model's
-    assert shipped["passed"] > own["passed"]  # the 16-D scorer follows more rules (README)
+    assert trees(scored) != trees(plain)  # the scorer's search, not the model's
     r = run_json(capsys, "partial", "--data", small_data, "--per-category", 2, "--scorer", small_scorer)
     assert r["scorer"] == str(small_scorer)
     assert main(["eval", "rules", "--scorer", str(small_scorer) + ".missing"]) == 2
@@ -123,7 +118,7 @@ def test_scorer_option(capsys, small_data, small_scorer):
 
 
 def test_search_options_reach_every_inferring_command(capsys, small_data):
-    r = run_json(capsys, "rules", "--singletons", "zero", "--scorer", "self")
+    r = run_json(capsys, "rules", "--singletons", "zero")
     assert r["search"] == {"beam": 1, "singletons": "zero"} and r["per_rule"]["M1"]["passed"]
     r = run_json(capsys, "partial", "--data", small_data, "--per-category", 2, "--beam", 2, "--pick", "recon")
     assert r["search"] == {"beam": 2, "pick": "recon"}

@@ -68,9 +68,8 @@ def test_search_settings_key_the_cache_and_reach_the_search(ae_model, small, sma
     idx = list(range(6))  # the chairs
     zero = {"singletons": "zero"}
     assert D.cache_key(DEFAULT_MODEL, small_data, idx, search=zero) != D.cache_key(DEFAULT_MODEL, small_data, idx)
-    a = D.shape_codes(DEFAULT_MODEL, small_data, idx, cache_dir=tmp_path, model=ae_model, ds=small, scorer_path="self")
-    b = D.shape_codes(DEFAULT_MODEL, small_data, idx, cache_dir=tmp_path, model=ae_model, ds=small, search=zero,
-                      scorer_path="self")
+    a = D.shape_codes(DEFAULT_MODEL, small_data, idx, cache_dir=tmp_path, model=ae_model, ds=small)
+    b = D.shape_codes(DEFAULT_MODEL, small_data, idx, cache_dir=tmp_path, model=ae_model, ds=small, search=zero)
     assert b is not a and len(list(tmp_path.glob("*.pkl"))) == 2
     for pos in range(len(b)):
         want = infer_hierarchy(ae_model, *layout_of(small[int(b.indices[pos])]), beam=1, singletons="zero").hierarchy
@@ -99,19 +98,3 @@ def test_a_scorer_infers_and_the_model_encodes(ae_model, small, small_data, smal
     assert D.cache_key(DEFAULT_MODEL, small_data, idx, scorer_path=small_scorer) != D.cache_key(
         DEFAULT_MODEL, small_data, idx)
     assert len(list(tmp_path.glob("*.pkl"))) == 1
-
-
-def test_the_shipped_scorer_goes_with_the_shipped_model(small_scorer):
-    from core.assets import DEFAULT_MODEL, DEFAULT_SCORER
-    from core.model.train import load_checkpoint
-
-    assert D.default_scorer(DEFAULT_MODEL) == DEFAULT_SCORER
-    assert D.default_scorer(small_scorer) is None  # any other model scores its own search
-    assert D.resolve_scorer(DEFAULT_MODEL, "self") is None
-    assert D.resolve_scorer(DEFAULT_MODEL, small_scorer) == small_scorer
-    # the scorer never saw the shapes the evaluations hold out for the model
-    model, scorer = load_checkpoint(DEFAULT_MODEL), load_checkpoint(DEFAULT_SCORER)
-    assert scorer["split"]["validation"] == model["split"]["validation"] and model["split"]["validation"]
-    import json
-
-    assert json.loads(scorer["config"])["model"]["feature_size"] == 16
