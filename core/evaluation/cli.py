@@ -216,7 +216,7 @@ def _cmd_rules(args, model_path) -> int:
     cases = rule_cases(plane=args.plane)
     spath, scorer = _scorer(args)
     res = run_rules(model if scorer is None else scorer, cases, diagnostics=True, search=_search(args))
-    res |= {"plane": args.plane, "scorer": None if spath is None else str(spath)}
+    res |= {"plane": args.plane, **_search_json(args)}
     by = "the model" if spath is None else spath.name
     lines = [f"rules passed: {res['passed']} / {res['total']} (arrangements in the {args.plane} plane; "
              f"search scored by {by})"]

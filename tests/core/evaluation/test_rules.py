@@ -1,5 +1,4 @@
 import numpy as np
-
 import pytest
 
 from core.evaluation.rules import PLANES, RULES, RuleCase, box, has_node, mirror_x, rule_cases, run_rules
