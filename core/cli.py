@@ -50,7 +50,7 @@ def _cmd_dataset_make(args: argparse.Namespace) -> int:
         bar.refresh()
 
     ds = make_dataset(cats, _parse_counts(args.per_category), args.hierarchies, args.seed,
-                      workers=args.workers, progress=progress)
+                      workers=args.workers, progress=progress, split_images=args.split_images)
     bar.close()
     path = save_dataset(ds, args.out)
     dt = time.perf_counter() - t0
@@ -273,6 +273,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--hierarchies", type=int, default=20, help="training hierarchies per shape (default 20)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=None, help="processes (default: CPU count, at most 4)")
+    p.add_argument("--split-images", action="store_true",
+                   help="let a symmetry group an assembly while its image is still apart when synthesising "
+                        "training hierarchies (symmetry groups over assemblies become several times as common)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_dataset_make)
     p = dsub.add_parser("render", help="draw a shape's part meshes beside its boxes (PNG, off-screen)")

@@ -261,8 +261,10 @@ def _code_version() -> str:
     module), so that changed code never serves stale results from a disk cache."""
     from .. import hierarchy
     from ..model import grassae, infer, params, plan, train
+    from ..structure import synthesis  # the merge options inference searches
 
-    return "".join(file_digest(m.__file__) for m in (infer, grassae, plan, params, train, hierarchy)) + file_digest(__file__)
+    mods = (infer, grassae, plan, params, train, hierarchy, synthesis)
+    return "".join(file_digest(m.__file__) for m in mods) + file_digest(__file__)
 
 
 def search_settings(search: dict | None = None) -> dict:

@@ -2,7 +2,7 @@
 
 Beam search over forests. The search starts from the forest of single parts; a step considers,
 for each kept forest, every mergeable subset (adjacent pair or symmetry group, from the structure
-analysis), optionally followed by every second merge that involves its result (two-step
+analysis; a symmetry may group an assembly whose image is still apart), optionally followed by every second merge that involves its result (two-step
 lookahead); all these candidate subtrees of all kept forests are encoded and decoded
 (teacher-forced, from their own root codes) in one batch. A candidate scores by the total
 reconstruction error of the forest it leads to — the sum over the forest's trees of their leaf-box
@@ -194,12 +194,12 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     while active:
         cand_trees, owner, second, minus, firsts_made = [], [], [], [], []
         for st in active:
-            adj_opts, sym_opts = merge_options(st.items, adj, st.maps)
+            adj_opts, sym_opts = merge_options(st.items, adj, st.maps, split_images=True)
             firsts = [("adj", o) for o in adj_opts] + [("sym", o) for o in sym_opts]
             maps = st.maps
             if not firsts:
                 maps = []  # a stranded symmetry: finish by adjacency (components() says it is connected)
-                adj_opts, _ = merge_options(st.items, adj, maps)
+                adj_opts, _ = merge_options(st.items, adj, maps, split_images=True)
                 firsts = [("adj", o) for o in adj_opts]
                 if not firsts:
                     raise HierarchyError("hierarchy inference got stuck: no mergeable parts left")
@@ -215,7 +215,7 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
                 minus.append(gone)
                 if not lookahead:
                     continue
-                a2, s2 = merge_options(rest, adj, maps)
+                a2, s2 = merge_options(rest, adj, maps, split_images=True)
                 last = len(rest) - 1
                 for kind2, opts in (("adj", [o for o in a2 if last in o]), ("sym", [o for o in s2 if o[1] == last])):
                     for o in opts:

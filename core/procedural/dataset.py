@@ -36,14 +36,16 @@ def shape_name(category: str, index: int) -> str:
     return f"{category}_{index:04d}"
 
 
-def build_shape(category: str, index: int, seed: int, hierarchies: int) -> Shape:
-    """Generate, analyse and synthesise one shape; raises DatasetBuildError naming it."""
+def build_shape(category: str, index: int, seed: int, hierarchies: int, split_images: bool = False) -> Shape:
+    """Generate, analyse and synthesise one shape (``split_images``: see
+    :func:`core.structure.synthesis.merge_options`); raises DatasetBuildError naming it."""
     name = shape_name(category, index)
     g = generate(category, index, seed)
     try:
         a = analyze_meshes(g.meshes)
         hs = synthesize_hierarchies(a.boxes, a.adjacency, a.symmetries, hierarchies,
-                                    seed=np.random.default_rng([seed, 7, CATEGORIES.index(category), index]))
+                                    seed=np.random.default_rng([seed, 7, CATEGORIES.index(category), index]),
+                                    split_images=split_images)
         for h in hs:
             validate_hierarchy(h, a.boxes, EXPANSION_TOLERANCE * 1.4)
     except GrassError as e:
@@ -59,14 +61,16 @@ def build_shape(category: str, index: int, seed: int, hierarchies: int) -> Shape
 
 
 def _build_chunk(args) -> list[Shape]:
-    jobs, seed, hierarchies = args
-    return [build_shape(c, i, seed, hierarchies) for c, i in jobs]
+    jobs, seed, hierarchies, split_images = args
+    return [build_shape(c, i, seed, hierarchies, split_images) for c, i in jobs]
 
 
 def make_dataset(categories: Iterable[str] | None = None, per_category: int | dict | None = None,
                  hierarchies: int = DEFAULT_HIERARCHIES, seed: int = DEFAULT_SEED, workers: int | None = None,
-                 progress: Callable[[int, int], None] | None = None) -> DataSet:
-    """Build a data set. ``per_category``: one count for all, a dict, or None for the paper's sizes."""
+                 progress: Callable[[int, int], None] | None = None, split_images: bool = False) -> DataSet:
+    """Build a data set. ``per_category``: one count for all, a dict, or None for the paper's sizes;
+    ``split_images``: how training hierarchies are synthesised (see
+    :func:`core.structure.synthesis.merge_options`; off for the shipped data set)."""
     cats = list(categories or CATEGORIES)
     for c in cats:
         if c not in SUBCLASSES:
@@ -82,7 +86,7 @@ def make_dataset(categories: Iterable[str] | None = None, per_category: int | di
     jobs = [(c, i) for c in cats for i in range(counts[c])]
     workers = workers if workers is not None else min(os.cpu_count() or 1, 4)
     chunk = 25
-    chunks = [(jobs[k:k + chunk], seed, hierarchies) for k in range(0, len(jobs), chunk)]
+    chunks = [(jobs[k:k + chunk], seed, hierarchies, bool(split_images)) for k in range(0, len(jobs), chunk)]
     shapes: list[Shape] = []
     if workers > 1 and len(chunks) > 1:
         with ProcessPoolExecutor(max_workers=workers) as ex:
@@ -96,7 +100,7 @@ def make_dataset(categories: Iterable[str] | None = None, per_category: int | di
             if progress:
                 progress(len(shapes), len(jobs))
     meta = {"generator_version": GENERATOR_VERSION, "seed": int(seed), "hierarchies_per_shape": int(hierarchies),
-            "counts": counts, "kind": "procedural"}
+            "counts": counts, "kind": "procedural", "split_images": bool(split_images)}
     return DataSet(shapes=shapes, name="grass-studio-default" if counts == DEFAULT_COUNTS else "procedural",
                    metadata=meta)
 

@@ -98,3 +98,25 @@ def test_shipped_default_data_set_is_reproduced_by_the_make_command():
         assert np.array_equal(again.parts, shipped.parts) and again.labels == shipped.labels
         assert len(again.hierarchies) == len(shipped.hierarchies) == DEFAULT_HIERARCHIES
         assert all(x == y for x, y in zip(again.hierarchies, shipped.hierarchies))
+
+
+def test_make_with_split_images_mirrors_more_assemblies(tmp_path):
+    """``grass dataset make --split-images``: the same shapes and parts, valid hierarchies with
+    more symmetry groups over assemblies, recorded in the metadata."""
+    out = tmp_path / "split.npz"
+    r = subprocess.run([sys.executable, "-m", "core", "dataset", "make", "--out", str(out), "--categories", "chair",
+                        "--per-category", "10", "--hierarchies", "6", "--workers", "1", "--quiet", "--split-images"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    split = load_dataset(out)
+    plain = make_dataset(["chair"], 10, hierarchies=6, workers=1)
+    assert split.metadata["split_images"] is True and plain.metadata["split_images"] is False
+
+    def over_assemblies(ds):
+        return sum(n.type.name == "SYM" and n.child.type.name == "ADJ"
+                   for s in ds for h in s.hierarchies for n in h.post_order())
+
+    for a, b in zip(split, plain):
+        assert np.array_equal(a.parts, b.parts) and a.labels == b.labels
+        assert all(h.expanded_count() == len(a.parts) for h in a.hierarchies)
+    assert over_assemblies(split) > over_assemblies(plain)

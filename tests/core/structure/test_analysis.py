@@ -66,6 +66,46 @@ def test_nested_mirrored_rotational_groups():
     assert nested > 0  # some hierarchies mirror a whole rotational group
 
 
+def test_an_assembly_is_mirrored_whole_before_its_image_is_assembled():
+    """Legs with feet, mirrored: with ``split_images``, once one leg and its foot are assembled
+    the reflection can group that assembly at once, absorbing the other leg and foot while they
+    are still apart; without it the other side has to be assembled the same way first."""
+    from core.structure.symmetry_detect import DetectedSymmetry
+    from core.structure.synthesis import adjacency_sets, merge_options
+    from core.symmetry import Symmetry
+
+    boxes = [OrientedBox.axis_aligned([0, 0, 0], [1.0, 0.1, 0.1]),  # a top
+             OrientedBox.axis_aligned([-0.45, -0.35, 0], [0.1, 0.6, 0.1]),  # legs 1, 2
+             OrientedBox.axis_aligned([0.45, -0.35, 0], [0.1, 0.6, 0.1]),
+             OrientedBox.axis_aligned([-0.55, -0.69, 0], [0.3, 0.08, 0.1]),  # feet 3, 4
+             OrientedBox.axis_aligned([0.55, -0.69, 0], [0.3, 0.08, 0.1])]
+    links = [(0, 1), (0, 2), (1, 3), (2, 4)]
+    mirror = DetectedSymmetry(Symmetry.reflection([1, 0, 0], [0, 0, 0]), [(1, 2), (3, 4)])
+    adj, maps = adjacency_sets(5, links), [(mirror, mirror.part_maps())]
+
+    class It:
+        def __init__(self, *parts):
+            self.parts = frozenset(parts)
+
+    items = [It(0), It(2), It(4), It(1, 3)]  # leg 1 and foot 3 assembled; 2 and 4 still apart
+    _, sym = merge_options(items, adj, maps, split_images=True)
+    assert [(i, sorted(im)) for _, i, im in sym] == [(3, [1, 2])]  # the assembly, absorbing 2 and 4
+    assert merge_options(items, adj, maps)[1] == []
+    items = [It(0), It(2, 4), It(1, 3)]  # both sides assembled: the old option, either way
+    for split in (False, True):
+        assert sorted((i, tuple(im)) for _, i, im in merge_options(items, adj, maps, split)[1]) == [(1, (2,)), (2, (1,))]
+    items = [It(0, 2), It(4), It(1, 3)]  # a node that holds parts outside the image blocks it
+    assert merge_options(items, adj, maps, split_images=True)[1] == []
+
+    def whole(split):
+        hs = synthesize_hierarchies(boxes, links, [mirror], 60, seed=0, split_images=split)
+        for h in hs:
+            validate_hierarchy(h, boxes, 1e-6)
+        return sum(any(n.type is NodeType.SYM and n.child.type is NodeType.ADJ for n in h.post_order()) for h in hs)
+
+    assert whole(True) >= 2 * max(whole(False), 1)  # mirrored leg + foot assemblies: far more common
+
+
 def test_synthesis_is_valid_seeded_and_varied():
     g = generate("chair", 8, seed=0)
     a = analyze_meshes(g.meshes)
