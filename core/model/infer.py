@@ -2,9 +2,10 @@
 
 Beam search over forests. The search starts from the forest of single parts; a step considers,
 for each kept forest, every mergeable subset (adjacent pair or symmetry group, from the structure
-analysis; a symmetry may group an assembly whose image is still apart), optionally followed by every second merge that involves its result (two-step
-lookahead); all these candidate subtrees of all kept forests are encoded and decoded
-(teacher-forced, from their own root codes) in one batch. A candidate scores by the total
+analysis; a symmetry may group an assembly whose image is still apart), optionally followed by
+every second merge that involves its result (two-step lookahead); all these candidate subtrees
+of all kept forests are encoded and decoded (teacher-forced, from their own root codes) in one
+batch. A candidate scores by the total
 reconstruction error of the forest it leads to — the sum over the forest's trees of their leaf-box
 and symmetry errors, boxes compared with the box error the model was trained with
 (``GrassAE.score_box_frame``) — so that candidates covering different parts compare on the same parts. The

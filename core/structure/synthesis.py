@@ -61,7 +61,8 @@ def components(n: int, adjacency, symmetries: list[DetectedSymmetry]) -> list[li
     return sorted(groups.values())
 
 
-def merge_options(items: list, adj: list[set], maps, split_images: bool = False) -> tuple[list[tuple[int, int]], list[tuple]]:
+def merge_options(items: list, adj: list[set], maps,
+                  split_images: bool = False) -> tuple[list[tuple[int, int]], list[tuple]]:
     """The mergeable subsets among current items (objects with ``.parts``): adjacent pairs
     ``(a, b)`` and symmetry merges ``(symmetry, generator item, [image items])``. An image of the
     generator's parts must be held by one item — or, with ``split_images``, by one or more items
@@ -182,9 +183,9 @@ def synthesize_hierarchies(boxes: list[OrientedBox], adjacency, symmetries: list
                            count: int = 20, seed: int | np.random.Generator = 0,
                            split_images: bool = False) -> list[Hierarchy]:
     """``count`` random hierarchies over the parts (``split_images``: as :func:`merge_options`;
-    it makes symmetry groups over assemblies several times as common). Raises DisconnectedShapeError when the parts
-    are not one component under adjacency ∪ symmetry, HierarchyError when merging keeps getting
-    stuck."""
+    it makes symmetry groups over assemblies several times as common). Raises
+    DisconnectedShapeError when the parts are not one component under adjacency ∪ symmetry,
+    HierarchyError when merging keeps getting stuck."""
     n = len(boxes)
     if n == 0:
         raise HierarchyError("a shape needs at least one part")
