@@ -122,6 +122,8 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
     from .model.config import TrainConfig
     from .model.train import Split, train
 
+    if not 0.0 <= args.augment_tilts <= 1.0:
+        raise GrassError(f"--augment-tilts is a probability in [0, 1], got {args.augment_tilts}")
     torch.set_num_threads(max(1, args.threads or torch.get_num_threads()))
     ds = load_dataset(args.data)
     from .model.config import LossWeights, ModelConfig
@@ -132,7 +134,7 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
                       weight_decay=args.weight_decay,
                       validation_fraction=args.val_fraction, hierarchies_per_shape=args.hierarchies_per_shape,
                       augment_scale=args.augment_scale, augment_shift=args.augment_shift,
-                      augment_turns=args.augment_turns)
+                      augment_turns=args.augment_turns, augment_tilts=args.augment_tilts)
     split = None
     if args.val_group > 1 and not args.indices:
         from .model.train import split_shapes
@@ -317,6 +319,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="per tree and axis, shift each training tree by ± this (default 0: off)")
     p.add_argument("--augment-turns", action="store_true",
                    help="turn each training tree by a random multiple of 90° about the up (y) axis")
+    p.add_argument("--augment-tilts", type=float, default=0.0, metavar="P",
+                   help="tilt each training tree with probability P by 90°, 180° or 270° about the front (x) "
+                        "axis, so that mirror planes and rows of parts also lie across the up axis (default 0)")
     p.add_argument("--box-frame", type=float, default=0.0,
                    help="0…1: weight of the axis-order/sign-free box error (default 0: plain 12-D error)")
     p.add_argument("--init", help="start from this checkpoint's model weights (fine-tuning; not a resume)")

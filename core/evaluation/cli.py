@@ -89,6 +89,9 @@ def add_eval_commands(esub, model_path) -> None:
     p.add_argument("--plane", choices=("front", "side", "top"), default="front",
                    help="lay the arrangements in the x–y plane (front, default), the z–y plane (side) "
                         "or the x–z plane (top, a floor plan)")
+    p.add_argument("--compare", nargs="+", metavar="CKPT",
+                   help="also infer every arrangement with these checkpoints (other seeds or sizes of the "
+                        "model) and report which rules all of them follow, which none, which only some")
     _search_args(p)
     p.set_defaults(func=lambda a: _cmd_rules(a, model_path))
 
@@ -212,11 +215,21 @@ def _plot(args, name: str, make_fig) -> None:
 def _cmd_rules(args, model_path) -> int:
     from .rules import rule_cases, rules_figure, run_rules
 
-    _, model, _ = _setup(args, model_path)
+    if args.compare and getattr(args, "scorer", None):
+        raise GrassError("--compare and --scorer do not combine: each compared checkpoint scores its own search")
+    mpath, model, _ = _setup(args, model_path)
     cases = rule_cases(plane=args.plane)
     spath, scorer = _scorer(args)
+    others = []
+    for c in args.compare or []:  # load them all before the first inference: a bad path fails fast
+        others.append((c, _setup(argparse.Namespace(model=c, threads=args.threads), model_path)[1]))
     res = run_rules(model if scorer is None else scorer, cases, diagnostics=True, search=_search(args))
     res |= {"plane": args.plane, **_search_json(args)}
+    if others:
+        from .rules import agreement
+
+        runs = [res] + [run_rules(m, cases, search=_search(args)) for _, m in others]
+        res["agreement"] = agreement(runs, [str(mpath)] + [c for c, _ in others])
     by = "the model" if spath is None else spath.name
     lines = [f"rules passed: {res['passed']} / {res['total']} (arrangements in the {args.plane} plane; "
              f"search scored by {by})"]
@@ -230,6 +243,16 @@ def _cmd_rules(args, model_path) -> int:
                 why = (f"   [error inferred {c['inferred_error']:.4f}, best expected "
                        f"{c['best_expected_error']:.4f}: the {who}'s miss]")
             lines.append(f"      {'ok ' if c['passed'] else 'no '} {c['variant']:<22} {c['tree']}{why}")
+    if "agreement" in res:
+        ag = res["agreement"]
+        lines.append(f"across {len(ag['models'])} checkpoints (variants passed per checkpoint):")
+        for r, v in ag["per_rule"].items():
+            lines.append(f"{r:<4}{v['models_passed']}/{len(ag['models'])} checkpoints follow it   "
+                         + " ".join(f"{n}/{v['variants']}" for n in v["variants_passed"]))
+        for m in ag["models"]:
+            lines.append(f"      {m['passed']} / {len(ag['per_rule'])}  {m['model']}")
+        lines.append(f"followed by all: {', '.join(ag['followed_by_all']) or 'none'};  "
+                     f"by none: {', '.join(ag['followed_by_none']) or 'none'}")
     _emit(args, res, "\n".join(lines))
     _plot(args, "rules.png", lambda: rules_figure(rule_cases(), res))  # drawn as laid out, in x–y
     return 0

@@ -353,6 +353,27 @@ def run_rules(model, cases: list[RuleCase] | None = None, diagnostics: bool = Fa
             "search": dict(search)}
 
 
+def agreement(results: list[dict], names: list[str]) -> dict:
+    """Which rules several models follow: ``results`` are :func:`run_rules` results (one per
+    model, the same cases), ``names`` their labels. JSON-ready: {"models": [{"model", "passed",
+    "variants_passed": {rule: n}}], "per_rule": {rule: {"models_passed": n, "variants_passed":
+    [n per model], "variants": n}}, "followed_by_all": [rules every model passes], "followed_by_none":
+    [rules no model passes]}. A rule that only some models follow is decided by training luck
+    (the seed, the code size), not learned from the data."""
+    if len(results) != len(names) or not results:
+        raise ValueError("agreement needs one name per result, and at least one result")
+    rules = [r for r in RULES if all(r in res["per_rule"] for res in results)]
+    per = {r: {"models_passed": sum(res["per_rule"][r]["passed"] for res in results),
+               "variants_passed": [res["per_rule"][r]["variants_passed"] for res in results],
+               "variants": results[0]["per_rule"][r]["variants"]} for r in rules}
+    return {"models": [{"model": n, "passed": res["passed"],
+                        "variants_passed": {r: res["per_rule"][r]["variants_passed"] for r in rules}}
+                       for n, res in zip(names, results)],
+            "per_rule": per,
+            "followed_by_all": [r for r in rules if per[r]["models_passed"] == len(results)],
+            "followed_by_none": [r for r in rules if per[r]["models_passed"] == 0]}
+
+
 def rules_figure(cases: list[RuleCase], result: dict):
     """A matplotlib Figure: every arrangement (x–y outline, parts numbered), green when passed."""
     from matplotlib.figure import Figure

@@ -14,7 +14,10 @@ of the tree, and the results are put back into the canonical forms of :mod:`.par
 
 With ``turns``, each tree is then also turned about the up (y) axis by a random multiple of 90°
 (:func:`turn_batch`), so that symmetry groups along one horizontal axis are also seen along the
-other (the procedural shapes' rows of slats, candles and cushions all run along z).
+other (the procedural shapes' rows of slats, candles and cushions all run along z). With ``tilt``
+(a probability) a tree is first tilted by 90°, 180° or 270° about the front (x) axis, so that
+mirror planes and rows also lie across the up axis (the procedural shapes have no horizontal
+mirror plane and no vertical row).
 
 Only the batch's arrays change; the index plan (the topology) is shared.
 """
@@ -94,6 +97,16 @@ def quarter_turns(k: np.ndarray) -> np.ndarray:
     return r
 
 
+def tilts(k: np.ndarray) -> np.ndarray:
+    """Rotation matrices (K, 3, 3) about the front (+x) axis by k·90°: a quarter tilt maps up (y)
+    onto the lateral axis (z) and back."""
+    c = np.round(np.cos(k * np.pi / 2))
+    sn = np.round(np.sin(k * np.pi / 2))
+    r = np.zeros((len(k), 3, 3))
+    r[:, 0, 0], r[:, 1, 1], r[:, 1, 2], r[:, 2, 1], r[:, 2, 2] = 1.0, c, -sn, sn, c
+    return r
+
+
 def turn_boxes(p: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Canonical box rows p (K, 12) rotated by r (K, 3, 3); lengths and their order stay."""
     rot = (lambda v: np.einsum("kij,kj->ki", r, v))
@@ -113,9 +126,14 @@ def turn_syms(p: np.ndarray, r: np.ndarray) -> np.ndarray:
     return out.astype(p.dtype)
 
 
-def turn_batch(b: Batch, rng: np.random.Generator) -> Batch:
-    """A copy of the batch with every tree turned about the up axis by its own random multiple of 90°."""
-    r = quarter_turns(rng.integers(0, 4, size=b.n_trees))
+def turn_batch(b: Batch, rng: np.random.Generator, turns: bool = True, tilt: float = 0.0) -> Batch:
+    """A copy of the batch with every tree turned about the up axis by its own random multiple of
+    90° (``turns``) and, with probability ``tilt`` per tree, first tilted by 90°, 180° or 270°
+    about the front axis (:func:`tilts`)."""
+    r = quarter_turns(rng.integers(0, 4, size=b.n_trees) if turns else np.zeros(b.n_trees))
+    if tilt > 0:
+        k = rng.integers(1, 4, size=b.n_trees) * (rng.random(b.n_trees) < tilt)
+        r = r @ tilts(k)
     tree = node_trees(b)
     boxes, syms = b.boxes.copy(), b.syms.copy()
     leaf, is_sym = b.types == BOX, b.types == SYM
@@ -124,12 +142,14 @@ def turn_batch(b: Batch, rng: np.random.Generator) -> Batch:
     return replace(b, boxes=boxes.astype(np.float32), syms=syms.astype(np.float32))
 
 
-def augment_batch(b: Batch, rng: np.random.Generator, scale: float, shift: float, turns: bool = False) -> Batch:
+def augment_batch(b: Batch, rng: np.random.Generator, scale: float, shift: float, turns: bool = False,
+                  tilt: float = 0.0) -> Batch:
     """A copy of the batch with every tree moved by its own random x ↦ S·x + t and, with
-    ``turns``, then turned by a random multiple of 90° about the up axis."""
-    if turns:
+    ``turns``, then turned by a random multiple of 90° about the up axis; ``tilt``: the
+    probability that a tree is also tilted about the front axis (see :func:`turn_batch`)."""
+    if turns or tilt > 0:
         b = augment_batch(b, rng, scale, shift)
-        return turn_batch(b, rng)
+        return turn_batch(b, rng, turns, tilt)
     if scale <= 0 and shift <= 0:
         return b
     s = rng.uniform(1.0 - scale, 1.0 + scale, size=(b.n_trees, 3))

@@ -56,6 +56,7 @@ class TrainConfig:
     augment_scale: float = 0.0  # per tree and axis, scale by 1 ± this (see augment.py)
     augment_shift: float = 0.0  # per tree and axis, shift by ± this
     augment_turns: bool = False  # per tree, turn by a random multiple of 90° about the up (y) axis
+    augment_tilts: float = 0.0  # per tree, the probability of a tilt by 90°, 180° or 270° about the front (x) axis
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2)

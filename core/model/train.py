@@ -178,7 +178,8 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
         bar = _bar(len(batches), f"epoch {epoch + 1}/{cfg.epochs}", progress and rank == 0)
         for idx in batches:
             b = collate([train_plans[i][1] for i in idx])
-            b = augment_batch(b, aug_rng, cfg.augment_scale, cfg.augment_shift, cfg.augment_turns)
+            b = augment_batch(b, aug_rng, cfg.augment_scale, cfg.augment_shift, cfg.augment_turns,
+                              cfg.augment_tilts)
             losses = net(b, cfg.loss)
             opt.zero_grad(set_to_none=True)
             losses["total"].backward()

@@ -140,3 +140,27 @@ def test_consistency_reports_the_rule_reference(capsys, small_data):
         assert set(ref["per_category"]) == {"chair", "candelabra"} and ref["train"] == pytest.approx(ref["test"])
         want = consistency_of(rule_trees(ds, grow=grow), ["chair", "candelabra"])
         assert ref["train"] == pytest.approx(want["c"]) and ref["train"] != pytest.approx(r["random_hierarchies"]["c"])
+
+
+def test_rules_compare_reports_agreement_across_checkpoints(capsys, small_scorer):
+    from core.assets import DEFAULT_MODEL
+
+    alone = run_json(capsys, "rules", "--singletons", "zero")
+    other = run_json(capsys, "rules", "--singletons", "zero", "--model", small_scorer)
+    r = run_json(capsys, "rules", "--singletons", "zero", "--compare", small_scorer)
+    assert r["per_rule"] == alone["per_rule"]  # the top level is still --model's own result
+    ag = r["agreement"]
+    assert [m["model"] for m in ag["models"]] == [str(DEFAULT_MODEL), str(small_scorer)]
+    for rule, v in ag["per_rule"].items():
+        assert v["variants_passed"] == [alone["per_rule"][rule]["variants_passed"],
+                                        other["per_rule"][rule]["variants_passed"]]
+        assert v["models_passed"] == alone["per_rule"][rule]["passed"] + other["per_rule"][rule]["passed"]
+    both = {k for k in alone["per_rule"] if alone["per_rule"][k]["passed"] and other["per_rule"][k]["passed"]}
+    assert set(ag["followed_by_all"]) == both and "M1" in alone["per_rule"] and alone["per_rule"]["M1"]["passed"]
+    assert main(["eval", "rules", "--compare", str(small_scorer) + ".missing"]) == 2
+    assert "not found" in capsys.readouterr().err
+    assert main(["eval", "rules", "--compare", str(small_scorer), "--scorer", str(small_scorer)]) == 2
+    assert "--compare" in capsys.readouterr().err
+    assert main(["eval", "rules", "--compare", str(small_scorer), "--threads", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "across 2 checkpoints" in out and "followed by all:" in out

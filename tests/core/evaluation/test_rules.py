@@ -97,3 +97,26 @@ def test_diagnosis_compares_the_inferred_tree_with_expected_ones(ae_model):
     inf = infer_hierarchy(ae_model, case.boxes, case.adjacency, case.symmetries)
     d = diagnose(ae_model, case, inf, trees=20)
     assert d["expected_trees_found"] > 0 and d["best_expected_error"] >= 0 and d["inferred_error"] >= 0
+
+
+def _result(variants: dict) -> dict:
+    """A run_rules-shaped result from {rule: variants passed (of 3)}."""
+    per = {r: {"passed": n == 3, "variants_passed": n, "variants": 3} for r, n in variants.items()}
+    return {"passed": sum(v["passed"] for v in per.values()), "total": len(per), "per_rule": per}
+
+
+def test_agreement_tells_rules_every_model_follows_from_luck():
+    from core.evaluation.rules import agreement
+
+    a = _result({"M1": 3, "G2": 3, "A2": 0})
+    b = _result({"M1": 3, "G2": 1, "A2": 0})
+    c = _result({"M1": 3, "G2": 3, "A2": 2})
+    ag = agreement([a, b, c], ["a", "b", "c"])
+    assert ag["followed_by_all"] == ["M1"] and ag["followed_by_none"] == ["A2"]
+    assert ag["per_rule"]["G2"] == {"models_passed": 2, "variants_passed": [3, 1, 3], "variants": 3}
+    assert [m["passed"] for m in ag["models"]] == [2, 1, 2] and ag["models"][1]["model"] == "b"
+    assert list(ag["per_rule"]) == ["M1", "G2", "A2"]  # RULES order
+    with pytest.raises(ValueError):
+        agreement([a, b], ["a"])
+    with pytest.raises(ValueError):
+        agreement([], [])

@@ -6,7 +6,7 @@ from scipy.optimize import linear_sum_assignment
 
 from core.formats import read_grass_folder
 from core.hierarchy import AdjNode, BoxNode, Hierarchy, SymNode
-from core.model.augment import augment_batch, node_trees, quarter_turns
+from core.model.augment import augment_batch, node_trees, quarter_turns, tilts
 from core.model.config import LossWeights, ModelConfig, TrainConfig
 from core.model.grassae import GrassAE, box_error
 from core.model.params import box_to_param, param_to_box, param_to_symmetry
@@ -70,7 +70,8 @@ def test_augmentation_moves_each_whole_tree_by_its_own_map(trees):
     assert np.allclose(again, a.boxes[leaf], atol=1e-4)
 
 
-def test_quarter_turns_turn_each_whole_tree_symmetry_groups_included():
+@pytest.mark.parametrize("tilt", [False, True])
+def test_quarter_turns_turn_each_whole_tree_symmetry_groups_included(tilt):
     from core.assets import DEFAULT_DATASET
     from core.formats import load_dataset
 
@@ -79,10 +80,18 @@ def test_quarter_turns_turn_each_whole_tree_symmetry_groups_included():
     b = collate([plan_tree(h, subtrees=False) for h in hs])
     kinds = {int(round(k)) for k in b.syms[b.types == SYM, 0]}
     assert kinds == {1, -1, 0}
-    a = augment_batch(b, np.random.default_rng(4), 0.0, 0.0, turns=True)
-    k = np.random.default_rng(4).integers(0, 4, size=b.n_trees)  # the draws turn_batch makes
+    a = augment_batch(b, np.random.default_rng(4), 0.0, 0.0, turns=True, tilt=0.5 if tilt else 0.0)
+    draws = np.random.default_rng(4)  # the draws turn_batch makes
+    k = draws.integers(0, 4, size=b.n_trees)
     assert len(set(k)) == 4
     r = quarter_turns(k)
+    if tilt:
+        kx = draws.integers(1, 4, size=b.n_trees) * (draws.random(b.n_trees) < 0.5)
+        assert 0 < np.count_nonzero(kx) < b.n_trees  # some trees tilted, some upright
+        r = r @ tilts(kx)
+    refl = (b.types == SYM) & (b.syms[:, 0] > 0.5)
+    up = lambda batch: int(np.sum(np.abs(batch.syms[refl, 2]) > 0.99))  # mirror planes across the up axis
+    assert up(b) == 0 and (up(a) > 0) == tilt
     for j, (h0, h1) in enumerate(zip(_rebuild(b), _rebuild(a))):
         e0, e1 = h0.expanded_boxes(), h1.expanded_boxes()
         assert len(e0) == len(e1)

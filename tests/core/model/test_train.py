@@ -112,3 +112,15 @@ def test_torchrun_two_processes(tmp_path, grass_chairs):
     assert r.returncode == 0, r.stderr[-3000:]
     state = load_checkpoint(tmp_path / "ddp" / "last.pt")
     assert state["epoch"] == 1
+
+
+def test_augment_tilts_on_the_command_line(tmp_path, grass_chairs, capsys):
+    from core.cli import main
+
+    base = ["train", "ae", "--data", str(grass_chairs), "--indices", "0:16", "--epochs", "1", "--quiet",
+            "--threads", "1"]
+    assert main(base + ["--out", str(tmp_path / "bad"), "--augment-tilts", "1.5"]) == 2
+    assert "--augment-tilts" in capsys.readouterr().err and not (tmp_path / "bad" / "last.pt").exists()
+    assert main(base + ["--out", str(tmp_path / "ok"), "--augment-tilts", "0.5"]) == 0
+    cfg = json.loads(load_checkpoint(tmp_path / "ok" / "last.pt")["config"])
+    assert cfg["augment_tilts"] == 0.5 and cfg["augment_turns"] is False
