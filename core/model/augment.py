@@ -88,23 +88,26 @@ def node_trees(b: Batch) -> np.ndarray:
     return np.searchsorted(b.roots, np.arange(len(b.types)))
 
 
-def quarter_turns(k: np.ndarray) -> np.ndarray:
-    """Rotation matrices (K, 3, 3) about +y by k·90°."""
+def _quarter_rotations(k: np.ndarray, axis: int) -> np.ndarray:
+    """Rotation matrices (K, 3, 3) about coordinate ``axis`` by k·90° (right-handed)."""
+    i, j = (axis + 1) % 3, (axis + 2) % 3  # the plane turned: i → j by a quarter turn
     c = np.round(np.cos(k * np.pi / 2))
     sn = np.round(np.sin(k * np.pi / 2))
     r = np.zeros((len(k), 3, 3))
-    r[:, 0, 0], r[:, 0, 2], r[:, 1, 1], r[:, 2, 0], r[:, 2, 2] = c, sn, 1.0, -sn, c
+    r[:, axis, axis] = 1.0
+    r[:, i, i], r[:, i, j], r[:, j, i], r[:, j, j] = c, -sn, sn, c
     return r
+
+
+def quarter_turns(k: np.ndarray) -> np.ndarray:
+    """Rotation matrices (K, 3, 3) about +y by k·90°."""
+    return _quarter_rotations(k, 1)
 
 
 def tilts(k: np.ndarray) -> np.ndarray:
     """Rotation matrices (K, 3, 3) about the front (+x) axis by k·90°: a quarter tilt maps up (y)
     onto the lateral axis (z) and back."""
-    c = np.round(np.cos(k * np.pi / 2))
-    sn = np.round(np.sin(k * np.pi / 2))
-    r = np.zeros((len(k), 3, 3))
-    r[:, 0, 0], r[:, 1, 1], r[:, 1, 2], r[:, 2, 1], r[:, 2, 2] = 1.0, c, -sn, sn, c
-    return r
+    return _quarter_rotations(k, 0)
 
 
 def turn_boxes(p: np.ndarray, r: np.ndarray) -> np.ndarray:
