@@ -169,6 +169,53 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train_prior(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import torch
+
+    from .evaluation.cli import recorded_split
+    from .formats import load_dataset
+    from .model.evaluate import layout_of
+    from .model.prior import build_prior, prior_path, save_prior
+    from .model.train import load_model
+
+    if args.rounds < 1 or args.neighbours < 1 or not args.weight >= 0:
+        raise GrassError("--rounds and --neighbours must be at least 1 and --weight at least 0")
+    torch.set_num_threads(max(1, args.threads))
+    mpath = _model_path(args.model)
+    model, _ = load_model(mpath)
+    if args.data is None:
+        from .assets import DEFAULT_DATASET
+
+        args.data = str(DEFAULT_DATASET)
+    ds = load_dataset(args.data)
+    if args.indices:
+        idx, which = _indices(args.indices, len(ds)), f"shapes {args.indices}"
+    else:
+        rec = recorded_split(mpath, ds)
+        idx, which = (rec[0], "the checkpoint's training shapes") if rec else (list(range(len(ds))), "all shapes")
+    idx = [i for i in idx if ds[i].parts is not None]
+    if not idx:
+        raise GrassError(f"{args.data}: no selected shape has flat parts to infer hierarchies for")
+    out = Path(args.out) if args.out else prior_path(mpath)
+    from tqdm import tqdm
+
+    bar = tqdm(total=args.rounds * len(idx), disable=args.quiet, desc="co-inference", unit="shape")
+
+    def progress(r, k, n):
+        bar.update(1)
+        bar.set_postfix_str(f"round {r}/{args.rounds}")
+
+    prior = build_prior(model, [layout_of(ds[i]) for i in idx], mpath, args.rounds, args.neighbours, args.weight,
+                        info={"data": Path(args.data).name, "selection": which}, progress=progress)
+    bar.close()
+    save_prior(prior, out)
+    print(f"node prior of {len(prior.codes)} substructures from {prior.info['shapes']} shapes "
+          f"({which}, {args.rounds} rounds) → {out}", file=sys.stderr)
+    return 0
+
+
 class _Sized:
     def __init__(self, n: int):
         self.n = n
@@ -331,6 +378,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd_train_ae)
+
+    p = tsub.add_parser("prior", help="the node prior of the §7 evaluations' hierarchy search (co-inference "
+                                      "over the training shapes)")
+    p.add_argument("--model", help="checkpoint (default: the pretrained one in assets/)")
+    p.add_argument("--data", help="data set (default: assets/default_dataset.npz)")
+    p.add_argument("--out", help="prior file (default: beside the checkpoint, X.pt → X.prior.npz)")
+    p.add_argument("--indices", help="build from shapes A:B (default: the checkpoint's training shapes)")
+    p.add_argument("--rounds", type=int, default=2, help="co-inference rounds (default 2)")
+    p.add_argument("--neighbours", type=int, default=10, help="k of the k-nearest-neighbour distance (default 10)")
+    p.add_argument("--weight", type=float, default=1.0,
+                   help="score per unit of code distance, against the summed reconstruction error (default 1)")
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd_train_prior)
 
     p = sub.add_parser("infer", help="infer the hierarchy of a segmented mesh or a JSON box layout")
     p.add_argument("path", help="OBJ / GLB / PLY / STL (parts = groups or scene nodes, else connected components) "

@@ -44,6 +44,10 @@ def _search_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--pick", choices=("decode", "recon"),
                    help="with --beam > 1: keep the finished tree that free-decodes nearest the input "
                         "(default) or the lowest teacher-forced error")
+    g.add_argument("--prior", metavar="PATH|none",
+                   help="node prior of the search (grass train prior): default the one beside the scoring "
+                        "checkpoint (assets/ae.prior.npz for the pretrained model) when there is one; "
+                        "'none': reconstruction error alone (checkpoints of --compare use their own)")
     g.add_argument("--scorer", metavar="CKPT",
                    help="score the search with this checkpoint's reconstruction error instead of --model's "
                         "(codes still come from --model)")
@@ -66,11 +70,37 @@ def _scorer(args):
 def _search_json(args) -> dict:
     """The JSON keys that say how hierarchies were inferred."""
     path, _ = _scorer(args)
-    return {"search": _search(args), "scorer": None if path is None else str(path)}
+    search = _search(args)
+    prior = search.pop("prior", None)
+    return {"search": search, "scorer": None if path is None else str(path),
+            "prior": None if prior is None else prior.describe() | {"path": str(args._prior_path)}}
 
 
-def _search(args) -> dict:
-    """The search settings of the command line, over SEARCH (GrassError when invalid)."""
+def _prior(args, checkpoint, own: bool = True):
+    """The node prior of ``--prior`` for the search scored by ``checkpoint``: the given file, none,
+    or (default) the one beside the checkpoint when it exists. A checkpoint that is not the
+    command's own (``own=False``: one of ``--compare``) always gets its own default unless
+    ``--prior none``. Sets ``args._prior_path``."""
+    from ..model.prior import default_prior, load_prior, prior_path
+
+    want = getattr(args, "prior", None)
+    if want is not None and want.lower() != "none" and not own:
+        want = None
+    if want is not None and want.lower() == "none":
+        args._prior_path = None
+        return None
+    if want is None:
+        prior = default_prior(checkpoint)
+        args._prior_path = prior_path(checkpoint) if prior is not None else None
+        return prior
+    args._prior_path = Path(want)
+    return load_prior(want, checkpoint)
+
+
+def _search(args, checkpoint=None) -> dict:
+    """The search settings of the command line, over SEARCH, with the node prior for the
+    checkpoint that scores the search (default: ``--scorer``, else the model; GrassError when
+    invalid)."""
     from .descriptors import search_settings
 
     over = {k: getattr(args, k) for k in ("beam", "singletons", "score", "pick") if getattr(args, k, None) is not None}
@@ -78,6 +108,14 @@ def _search(args) -> dict:
         over["lookahead"] = True
     if "beam" in over and over["beam"] < 1:
         raise GrassError("--beam must be at least 1")
+    own = checkpoint is None
+    if own:
+        checkpoint = _scorer(args)[0] or args._model_path
+    key = str(checkpoint)
+    cache = args.__dict__.setdefault("_priors", {})
+    if key not in cache:
+        cache[key] = (_prior(args, checkpoint, own), args._prior_path)
+    over["prior"], args._prior_path = cache[key]
     return search_settings(over)
 
 
@@ -141,6 +179,7 @@ def _setup(args, model_path):
     torch.set_num_threads(max(1, args.threads))
     path = model_path(args.model)
     model, cfg = load_model(path)
+    args._model_path = path
     return path, model, cfg
 
 
@@ -228,7 +267,7 @@ def _cmd_rules(args, model_path) -> int:
     if others:
         from .rules import agreement
 
-        runs = [res] + [run_rules(m, cases, search=_search(args)) for _, m in others]
+        runs = [res] + [run_rules(m, cases, search=_search(args, c)) for c, m in others]
         res["agreement"] = agreement(runs, [str(mpath)] + [c for c, _ in others])
     by = "the model" if spath is None else spath.name
     lines = [f"rules passed: {res['passed']} / {res['total']} (arrangements in the {args.plane} plane; "

@@ -260,17 +260,17 @@ def _code_version() -> str:
     """Digest of the code that produces cached values (inference, encoding, hierarchies and this
     module), so that changed code never serves stale results from a disk cache."""
     from .. import hierarchy
-    from ..model import grassae, infer, params, plan, train
+    from ..model import grassae, infer, params, plan, prior, train
     from ..structure import synthesis  # the merge options inference searches
 
-    mods = (infer, grassae, plan, params, train, hierarchy, synthesis)
+    mods = (infer, grassae, plan, params, prior, train, hierarchy, synthesis)
     return "".join(file_digest(m.__file__) for m in mods) + file_digest(__file__)
 
 
 def search_settings(search: dict | None = None) -> dict:
     """``search`` (keyword arguments of :func:`infer_hierarchy`) completed with SEARCH; raises
     EvaluationError for an unknown keyword."""
-    known = {"score", "beam", "lookahead", "pick", "singletons"}
+    known = {"score", "beam", "lookahead", "pick", "singletons", "prior"}
     out = dict(SEARCH) | dict(search or {})
     bad = sorted(set(out) - known)
     if bad:
@@ -339,7 +339,14 @@ def shape_codes(model_path: str | Path, data_path: str | Path, indices: list[int
     """:func:`compute_codes` for a checkpoint and a data-set file, cached per their contents, the
     selection, the search settings and the scorer checkpoint (``scorer_path``; default: the model
     scores its own search). ``model`` / ``ds`` / ``scorer``: already loaded objects for those
-    paths (saves loading)."""
+    paths (saves loading). Unless ``search`` says ``"prior"`` (a NodePrior or None), the search
+    uses the node prior beside the scoring checkpoint when there is one
+    (:func:`~core.model.prior.default_prior`)."""
+    search = dict(search or {})
+    if "prior" not in search:  # the scoring checkpoint's own node prior, when it has one beside it
+        from ..model.prior import default_prior
+
+        search["prior"] = default_prior(scorer_path if scorer_path is not None else model_path)
     search = search_settings(search)
     key = cache_key(model_path, data_path, indices, search=search, scorer_path=scorer_path)
 

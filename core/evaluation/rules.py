@@ -349,8 +349,11 @@ def run_rules(model, cases: list[RuleCase] | None = None, diagnostics: bool = Fa
                        "variants_passed": sum(x.passed for x in rs), "variants": len(rs),
                        "cases": [{"variant": x.variant, "passed": x.passed, "expected": x.expected, "tree": x.tree}
                                  | diag.get((x.rule, x.variant), {}) for x in rs]}
-    return {"passed": sum(v["passed"] for v in per_rule.values()), "total": len(per_rule), "per_rule": per_rule,
-            "search": dict(search)}
+    out = {"passed": sum(v["passed"] for v in per_rule.values()), "total": len(per_rule), "per_rule": per_rule,
+           "search": {k: v for k, v in search.items() if k != "prior"}}
+    if search.get("prior") is not None:
+        out["prior"] = search["prior"].describe()
+    return out
 
 
 def agreement(results: list[dict], names: list[str]) -> dict:

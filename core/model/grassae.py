@@ -170,11 +170,11 @@ class GrassAE(nn.Module):
 
     # --- inference -------------------------------------------------------------------------------
     @torch.no_grad()
-    def recon_errors(self, b: Batch) -> np.ndarray:
+    def recon_errors(self, b: Batch, with_codes: bool = False):
         """Per tree (B,): mean squared error per leaf of the teacher-forced decode that starts from
         the tree's own root code (no sampling) — the score of hierarchy inference: leaf boxes in
         the training loss's form (``score_box_frame``), symmetry parameters as
-        :func:`symmetry_score_error`."""
+        :func:`symmetry_score_error`. ``with_codes``: also return the root nodes' codes (B, n)."""
         codes = self.encode_nodes(b)
         icodes = torch.zeros(len(b.inst_node), self.n)
         icodes[b.starts_root] = codes[b.inst_node[b.starts_root]]
@@ -190,7 +190,8 @@ class GrassAE(nn.Module):
         e = box_error(self.box_dec(icodes[bi]), torch.from_numpy(b.boxes[b.inst_node[bi]]), self.score_box_frame)
         err.index_add_(0, tree[bi], e.double())
         cnt.index_add_(0, tree[bi], torch.ones(len(bi), dtype=torch.float64))
-        return (err / cnt.clamp(min=1)).numpy()
+        out = (err / cnt.clamp(min=1)).numpy()
+        return (out, codes[b.roots].numpy()) if with_codes else out
 
     @torch.no_grad()
     def encode(self, b: Batch) -> tuple[np.ndarray, np.ndarray]:

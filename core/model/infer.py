@@ -12,6 +12,8 @@ and symmetry errors, boxes compared with the box error the model was trained wit
 ``beam`` best distinct forests are kept; when they are single trees, the one with the lowest mean
 error per leaf is the inferred hierarchy. Candidate plans are composed from their children's plans
 rather than re-planned. ``beam=1, lookahead=True, score="subtree"`` is the original greedy search.
+With a node prior (:mod:`core.model.prior`), each node a candidate forms also pays for how far its
+code lies from the codes of the training shapes' substructures.
 """
 from __future__ import annotations
 
@@ -27,6 +29,7 @@ from ..structure.synthesis import DisconnectedShapeError, adjacency_sets, compon
 from .grassae import GrassAE
 from .params import symmetry_to_param
 from .plan import ADJ, BOX, SYM, TreePlan, collate, plan_tree
+from .prior import NodePrior
 
 
 @dataclass
@@ -126,7 +129,8 @@ class _Forest:
 
 def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
                     symmetries: list[DetectedSymmetry], score: str = "forest", beam: int = 8,
-                    lookahead: bool = False, pick: str = "decode", singletons: str = "model") -> InferredHierarchy:
+                    lookahead: bool = False, pick: str = "decode", singletons: str = "model",
+                    prior: NodePrior | None = None) -> InferredHierarchy:
     """The inferred hierarchy (leaves carry their part index) and the parts under each node.
 
     ``score``: how a candidate merge (with its best two-step continuation) is judged —
@@ -146,7 +150,11 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     its own, which the training losses never ask for, so it is large and grows with the part's
     size and the search tends to merge big parts first (consistently across shapes); ``"zero"``:
     nothing, so that each step takes the merge that reconstructs best (this follows more of the
-    grouping rules but gives less consistent hierarchies on the default data set; see the README)."""
+    grouping rules but gives less consistent hierarchies on the default data set; see the README).
+    ``prior`` (:class:`~core.model.prior.NodePrior`): every internal node a candidate forms adds
+    the prior's penalty for its code (its distance to the nearest internal-node codes of the
+    training shapes' hierarchies) to the score, so that near-ties go to substructures the
+    training shapes share; None (default): reconstruction error alone."""
     if singletons not in ("model", "zero"):
         raise ValueError(f"singletons must be 'model' or 'zero', got {singletons!r}")
     if score not in SCORES:
@@ -168,6 +176,9 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     node_parts = {id(it.node): it.parts for it in items}
     sig = {id(it.node): i for i, it in enumerate(items)}  # structural signature, to merge equal forests
 
+    children_of: dict[int, list] = {}
+    pen: dict[int, float] = {}
+
     def merged(its, opt, kind):
         new, drop = _merge(its, opt, kind)
         keep.append(new)
@@ -180,6 +191,7 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
             plans[id(new.node)] = _join_plan([plans[id(its[idx].node)]], symmetry_to_param(sym.symmetry))
             sig[id(new.node)] = ("S", sig[id(its[idx].node)], id(sym))
         node_parts[id(new.node)] = new.parts
+        children_of[id(new.node)] = [its[k].node for k in drop]
         return new, drop
 
     total: dict[int, float] = {}  # each tree's summed error
@@ -225,9 +237,20 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
                         owner.append(f)
                         second.append(True)
                         minus.append(gone + sum(total[id(rest[k].node)] for k in drop2 if k != last))
-        errs = model.recon_errors(collate([plans[id(t)] for t in cand_trees]))
+        batch = collate([plans[id(t)] for t in cand_trees])
+        if prior is None:
+            errs = model.recon_errors(batch)
+        else:
+            errs, root_codes = model.recon_errors(batch, with_codes=True)
         leaves = np.array([int((plans[id(t)].types == BOX).sum()) for t in cand_trees])
         sums = errs * leaves
+        if prior is not None:
+            own = prior.penalty(root_codes)
+            for k, t in enumerate(cand_trees):
+                pen[id(t)] = float(own[k]) + sum(pen.get(id(c), 0.0) for c in children_of[id(t)])
+            extra = np.array([pen[id(t)] for t in cand_trees])
+            sums = sums + extra
+            errs = errs + extra / np.maximum(leaves, 1)
         for t, v in zip(cand_trees, sums):
             total[id(t)] = float(v)
         owner, second = np.array(owner), np.array(second)

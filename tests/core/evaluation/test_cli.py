@@ -118,8 +118,8 @@ def test_scorer_option(capsys, small_data, small_scorer):
 
 
 def test_search_options_reach_every_inferring_command(capsys, small_data):
-    r = run_json(capsys, "rules", "--singletons", "zero")
-    assert r["search"] == {"beam": 1, "singletons": "zero"} and r["per_rule"]["M1"]["passed"]
+    r = run_json(capsys, "rules", "--singletons", "zero", "--prior", "none")
+    assert r["search"] == {"beam": 1, "singletons": "zero"} and r["prior"] is None and r["per_rule"]["M1"]["passed"]
     r = run_json(capsys, "partial", "--data", small_data, "--per-category", 2, "--beam", 2, "--pick", "recon")
     assert r["search"] == {"beam": 2, "pick": "recon"}
     r = run_json(capsys, "retrieval", "--data", small_data, "--lookahead")
@@ -145,9 +145,9 @@ def test_consistency_reports_the_rule_reference(capsys, small_data):
 def test_rules_compare_reports_agreement_across_checkpoints(capsys, small_scorer):
     from core.assets import DEFAULT_MODEL
 
-    alone = run_json(capsys, "rules", "--singletons", "zero")
-    other = run_json(capsys, "rules", "--singletons", "zero", "--model", small_scorer)
-    r = run_json(capsys, "rules", "--singletons", "zero", "--compare", small_scorer)
+    alone = run_json(capsys, "rules", "--singletons", "zero", "--prior", "none")
+    other = run_json(capsys, "rules", "--singletons", "zero", "--prior", "none", "--model", small_scorer)
+    r = run_json(capsys, "rules", "--singletons", "zero", "--prior", "none", "--compare", small_scorer)
     assert r["per_rule"] == alone["per_rule"]  # the top level is still --model's own result
     ag = r["agreement"]
     assert [m["model"] for m in ag["models"]] == [str(DEFAULT_MODEL), str(small_scorer)]

@@ -61,6 +61,7 @@ def test_search_settings_key_the_cache_and_reach_the_search(ae_model, small, sma
     from core.assets import DEFAULT_MODEL
     from core.model.evaluate import layout_of
     from core.model.infer import infer_hierarchy
+    from core.model.prior import default_prior
 
     assert D.search_settings({"singletons": "zero"}) == {"beam": 1, "singletons": "zero"}
     with pytest.raises(D.EvaluationError, match="unknown search settings"):
@@ -71,8 +72,11 @@ def test_search_settings_key_the_cache_and_reach_the_search(ae_model, small, sma
     a = D.shape_codes(DEFAULT_MODEL, small_data, idx, cache_dir=tmp_path, model=ae_model, ds=small)
     b = D.shape_codes(DEFAULT_MODEL, small_data, idx, cache_dir=tmp_path, model=ae_model, ds=small, search=zero)
     assert b is not a and len(list(tmp_path.glob("*.pkl"))) == 2
+    shipped = default_prior(DEFAULT_MODEL)  # shape_codes searches with the node prior beside the checkpoint
+    assert shipped is not None
     for pos in range(len(b)):
-        want = infer_hierarchy(ae_model, *layout_of(small[int(b.indices[pos])]), beam=1, singletons="zero").hierarchy
+        want = infer_hierarchy(ae_model, *layout_of(small[int(b.indices[pos])]), beam=1, singletons="zero",
+                               prior=shipped).hierarchy
         assert b.hierarchies[pos].equals(want)
     # the two searches really differ on some chair, so the test above could fail
     assert any(not x.equals(y) for x, y in zip(a.hierarchies, b.hierarchies))

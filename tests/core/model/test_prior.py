@@ -1,0 +1,145 @@
+import json
+
+import numpy as np
+import pytest
+
+from core.assets import DEFAULT_DATASET, DEFAULT_MODEL
+from core.cli import main
+from core.formats import load_dataset
+from core.model.evaluate import layout_of
+from core.model.infer import infer_hierarchy
+from core.model.plan import BOX, collate, plan_tree
+from core.model.prior import NodePrior, PriorError, build_prior, default_prior, load_prior, prior_path, save_prior
+from core.model.train import load_model
+from core.structure.synthesis import synthesize_one
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    import torch
+
+    torch.set_num_threads(1)
+    return load_model(DEFAULT_MODEL)[0], load_dataset(DEFAULT_DATASET, max_hierarchies=1)
+
+
+def internal_codes(model, hierarchy):
+    plan = plan_tree(hierarchy, subtrees=False)
+    _, codes = model.encode(collate([plan]))
+    return codes[plan.types != BOX]
+
+
+def internal_part_sets(inferred):
+    return {p for n in inferred.hierarchy.post_order() if n.children for p in [inferred.node_parts[id(n)]]}
+
+
+def test_a_prior_of_one_hierarchy_steers_inference_to_it(shipped):
+    """With a bank holding only the internal nodes of one hierarchy H (k = 1, a large weight), every
+    merge that forms a node of H costs nothing extra and every other merge costs its distance, so
+    the greedy search must rebuild H's groups — which it does not without the prior."""
+    model, ds = shipped
+    shape = ds[0]
+    boxes, adj, syms = layout_of(shape)
+    plain = infer_hierarchy(model, boxes, adj, syms, beam=1)
+    for seed in range(20):  # a target hierarchy the plain search does not find
+        target = synthesize_one(boxes, adj, syms, np.random.default_rng(seed))
+        if target is None:
+            continue
+        target_inf = infer_hierarchy(model, boxes, adj, syms, beam=1,
+                                     prior=NodePrior(internal_codes(model, target), 1, 1e3))
+        if internal_part_sets(target_inf) != internal_part_sets(plain):
+            break
+    else:
+        pytest.fail("every random hierarchy of the shape grouped its parts as the plain search does")
+    want = NodePrior(internal_codes(model, target_inf.hierarchy), neighbours=1, weight=1e3)
+    again = infer_hierarchy(model, boxes, adj, syms, beam=1, prior=want)
+    assert internal_part_sets(again) == internal_part_sets(target_inf)
+    assert np.median(want.distance(internal_codes(model, again.hierarchy))) < 1e-3  # its nodes are the bank's
+    # weight 0 is the plain search
+    zero = infer_hierarchy(model, boxes, adj, syms, beam=1, prior=NodePrior(want.codes, 1, 0.0))
+    assert internal_part_sets(zero) == internal_part_sets(plain)
+
+
+def test_build_prior_banks_the_internal_nodes_of_the_co_inferred_trees(shipped, tmp_path):
+    model, ds = shipped
+    layouts = [layout_of(ds[i]) for i in (0, 1, 500, 700)]
+    one = build_prior(model, layouts, DEFAULT_MODEL, rounds=1, neighbours=3, weight=0.5)
+    want = np.concatenate([internal_codes(model, infer_hierarchy(model, *lay, beam=1).hierarchy) for lay in layouts])
+    assert one.codes.shape == want.shape and np.allclose(one.codes, want, atol=1e-5)
+    assert one.info == {"rounds": 1, "shapes": 4} and one.neighbours == 3 and one.weight == 0.5
+    two = build_prior(model, layouts, DEFAULT_MODEL, rounds=2, neighbours=3, weight=0.5)
+    again = np.concatenate([internal_codes(model, infer_hierarchy(model, *lay, beam=1, prior=one).hierarchy)
+                            for lay in layouts])
+    assert np.allclose(two.codes, again, atol=1e-5) and two.info["rounds"] == 2
+    with pytest.raises(PriorError, match="rounds"):
+        build_prior(model, layouts, DEFAULT_MODEL, rounds=0)
+    with pytest.raises(PriorError, match="no shapes"):
+        build_prior(model, [], DEFAULT_MODEL)
+
+
+def test_prior_files_round_trip_and_refuse_what_does_not_fit(tmp_path):
+    codes = np.random.default_rng(0).normal(size=(50, 80)).astype(np.float32)
+    p = NodePrior(codes, 4, 2.0, "abc", {"rounds": 2})
+    f = tmp_path / "p.prior.npz"
+    save_prior(p, f)
+    q = load_prior(f)
+    assert np.array_equal(q.codes, codes) and q.digest == p.digest and q.info == {"rounds": 2}
+    assert repr(q) == repr(p) and repr(NodePrior(codes, 5, 2.0, "abc")) != repr(p)  # search cache keys
+    assert np.allclose(q.distance(codes[:3]), [np.sort(np.linalg.norm(codes - c, axis=1))[:4].mean() for c in codes[:3]],
+                       atol=1e-4)
+    assert np.allclose(q.penalty(codes[:3]), 2.0 * q.distance(codes[:3]))
+    with pytest.raises(PriorError, match="another checkpoint"):
+        load_prior(f, DEFAULT_MODEL)
+    with pytest.raises(PriorError, match="entries"):
+        load_prior(f, code_size=16)
+    with pytest.raises(PriorError, match="do not match"):
+        q.distance(codes[:2, :16])
+    with pytest.raises(PriorError, match="not found"):
+        load_prior(tmp_path / "none.npz")
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(PriorError, match="not a node-prior file"):
+        load_prior(tmp_path / "bad.npz")
+    np.savez(tmp_path / "other.npz", codes=codes, meta=np.array(json.dumps({"format": "x"})))
+    with pytest.raises(PriorError, match="not a node-prior file"):
+        load_prior(tmp_path / "other.npz")
+    bad = codes.copy()
+    bad[3, 5] = np.nan
+    with pytest.raises(PriorError, match="non-finite"):
+        NodePrior(bad)
+    with pytest.raises(PriorError, match="non-empty"):
+        NodePrior(np.zeros((0, 80)))
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["bad.npz", "other.npz", "p.prior.npz"]  # no temp files
+
+
+def test_the_shipped_prior_belongs_to_the_shipped_model():
+    assert prior_path(DEFAULT_MODEL).name == "ae.prior.npz"
+    p = default_prior(DEFAULT_MODEL)
+    assert p is not None and p.code_size == 80
+    assert p.neighbours == 10 and p.weight == 1.0 and p.info["rounds"] == 2 and p.info["shapes"] == 900
+    assert "training shapes" in p.info["selection"]
+
+
+def test_train_prior_and_the_evaluations_prior_option(tmp_path, capsys):
+    out = tmp_path / "p.prior.npz"
+    assert main(["train", "prior", "--indices", "0:8", "--rounds", "1", "--out", str(out), "--quiet",
+                 "--threads", "1"]) == 0
+    p = load_prior(out, DEFAULT_MODEL)
+    assert p.info["shapes"] == 8 and p.info["selection"] == "shapes 0:8"
+    capsys.readouterr()
+
+    def partial(*extra):
+        assert main(["eval", "partial", "--indices", "0:8", "--json", "--threads", "1", *extra]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    assert partial("--prior", str(out))["prior"]["nodes"] == len(p.codes)
+    assert partial("--prior", "none")["prior"] is None
+    shipped = partial()["prior"]
+    assert shipped["path"].endswith("ae.prior.npz") and shipped["shapes"] == 900
+    # a prior made for another checkpoint, a bad setting: exit 2 with a message, nothing written
+    with np.load(out) as z:
+        meta = json.loads(str(z["meta"]))
+        meta["model_digest"] = "0" * 40
+        np.savez(tmp_path / "other.prior.npz", codes=z["codes"], meta=np.array(json.dumps(meta)))
+    assert main(["eval", "partial", "--indices", "0:8", "--prior", str(tmp_path / "other.prior.npz")]) == 2
+    assert "another checkpoint" in capsys.readouterr().err
+    assert main(["train", "prior", "--rounds", "0", "--out", str(tmp_path / "x.npz")]) == 2
+    assert "--rounds" in capsys.readouterr().err and not (tmp_path / "x.npz").exists()
