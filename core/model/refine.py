@@ -3,8 +3,9 @@
 The encoder maps a hierarchy to its latent mean in one pass; for a shape unlike the training set
 that mean is only approximately the code whose decoding reproduces the shape. Refinement keeps the
 trained networks fixed and runs a few gradient steps on the codes alone, minimising the same
-losses training minimises for the whole tree (leaf boxes, symmetry parameters and node types of the
-teacher-forced decode along the encoded hierarchy), starting from the encoder's mean. Every tree of
+losses training minimises for the whole tree (leaf boxes, symmetry parameters — less a translation's
+offset q, which decoding does not use — and node types of the teacher-forced decode along the
+encoded hierarchy), starting from the encoder's mean. Every tree of
 a batch is refined at once, and the node-type term keeps the free decode on the hierarchy's
 topology. A small pull towards the starting code keeps codes from drifting where no loss looks.
 """
@@ -56,6 +57,9 @@ def refine_codes(model: GrassAE, hierarchies: list[Hierarchy], settings: RefineS
         tree = torch.from_numpy(b.inst_tree)
         boxes_t = torch.from_numpy(b.boxes[b.inst_node[b.box_inst]])
         sym_t = torch.from_numpy(b.syms[b.inst_node[b.sym_inst_order]]) if len(b.sym_inst_order) else None
+        if sym_t is not None:
+            q_mask = torch.zeros_like(sym_t, dtype=torch.bool)
+            q_mask[sym_t[:, 0] == 0.0, 4:7] = True
         types_t = torch.from_numpy(b.types[b.inst_node])
         n_leaf = torch.zeros(b.n_trees).index_add_(0, tree[b.box_inst], torch.ones(len(b.box_inst)))
         n_inst = torch.zeros(b.n_trees).index_add_(0, tree, torch.ones(len(tree)))
@@ -70,6 +74,7 @@ def refine_codes(model: GrassAE, hierarchies: list[Hierarchy], settings: RefineS
                     0, tree[b.box_inst], box_error(model.box_dec(icodes[b.box_inst]), boxes_t, frame))
                 if sym_t is not None:
                     d2 = (sym_pred - sym_t) ** 2
+                    d2 = d2.masked_fill(q_mask, 0.0)  # a translation's q: decoding ignores it (symmetry_score_error)
                     d2 = d2.sum(1) + s.fold * d2[:, 7]
                     per = per.index_add(0, tree[b.sym_inst_order], s.symmetry * d2)
                 per = per / n_leaf.clamp(min=1)

@@ -151,3 +151,29 @@ def test_refined_codes_fit_their_shapes_better(checkpoint, grass_chairs):
     assert np.mean(fitted) < 0.9 * np.mean(plain)
     res = eval_recon(model, load_dataset(grass_chairs), list(range(240, 243)), RefineSettings(steps=5), cfg.loss)
     assert res["refine_steps"] == 5
+
+
+def test_refinement_ignores_a_translations_redundant_offset(monkeypatch):
+    """Decoding builds a translation group from its step and k alone, so refinement must not fit
+    q = (k − 1)·step: codes refined against any q are the same."""
+    import core.model.refine as R
+    from core.assets import DEFAULT_DATASET, DEFAULT_MODEL
+    from core.model.train import load_model
+
+    model, cfg = load_model(DEFAULT_MODEL)
+    ds = load_dataset(DEFAULT_DATASET, max_hierarchies=1)
+    hs = [s.hierarchies[0] for s in ds.shapes[:40]]
+    settings = R.RefineSettings(steps=15)
+    want = R.refine_codes(model, hs, settings, cfg.loss)
+    real, encode = R.collate, model.encode_nodes
+
+    def shifted(plans):  # the targets get another q; the encoder still sees the true one
+        b, b0 = real(plans), real(plans)
+        t = b.syms[:, 0] == 0.0
+        assert t.any()  # the trees have translations, so the test can fail
+        b.syms[t, 4:7] += 0.7
+        monkeypatch.setattr(model, "encode_nodes", lambda _: encode(b0))
+        return b
+
+    monkeypatch.setattr(R, "collate", shifted)
+    assert np.allclose(R.refine_codes(model, hs, settings, cfg.loss), want, atol=1e-6)
