@@ -278,6 +278,17 @@ def search_settings(search: dict | None = None) -> dict:
     return out
 
 
+def resolved_search(search: dict | None, checkpoint: str | Path) -> dict:
+    """:func:`search_settings`, with the node prior beside ``checkpoint`` (the one that scores the
+    search; :func:`~core.model.prior.default_prior`) unless ``search`` says ``"prior"``."""
+    search = dict(search or {})
+    if "prior" not in search:
+        from ..model.prior import default_prior
+
+        search["prior"] = default_prior(checkpoint)
+    return search_settings(search)
+
+
 def cache_key(model_path: str | Path, data_path: str | Path, indices: list[int] | None, what: str = "codes",
               search: dict | None = None, scorer_path: str | Path | None = None) -> str:
     h = hashlib.sha1()
@@ -342,12 +353,7 @@ def shape_codes(model_path: str | Path, data_path: str | Path, indices: list[int
     paths (saves loading). Unless ``search`` says ``"prior"`` (a NodePrior or None), the search
     uses the node prior beside the scoring checkpoint when there is one
     (:func:`~core.model.prior.default_prior`)."""
-    search = dict(search or {})
-    if "prior" not in search:  # the scoring checkpoint's own node prior, when it has one beside it
-        from ..model.prior import default_prior
-
-        search["prior"] = default_prior(scorer_path if scorer_path is not None else model_path)
-    search = search_settings(search)
+    search = resolved_search(search, scorer_path if scorer_path is not None else model_path)
     key = cache_key(model_path, data_path, indices, search=search, scorer_path=scorer_path)
 
     def compute():

@@ -204,17 +204,19 @@ def retrieval_results(model_path, data_path, indices: list[int] | None = None, c
                       ds=None, progress=None) -> tuple["ShapeCodes", dict[str, RetrievalResult]]:
     """For the app's worker thread: the shapes' codes and the leave-one-out results of the three
     descriptors ("mean", "root", "d2"), cached per model and data-set content and selection."""
-    from .descriptors import cache_key, cached, shape_codes
+    from .descriptors import cache_key, cached, resolved_search, shape_codes
 
     if ds is None:
         from ..formats import load_dataset
 
         ds = load_dataset(data_path)
-    codes = shape_codes(model_path, data_path, indices, cache_dir=cache_dir, model=model, ds=ds, progress=progress)
+    search = resolved_search(None, model_path)
+    codes = shape_codes(model_path, data_path, indices, cache_dir=cache_dir, model=model, ds=ds, progress=progress,
+                        search=search)
 
     def compute():
         from .d2 import d2_descriptors
 
         return run_retrieval(codes, d2_descriptors(ds, list(codes.indices)))
 
-    return codes, cached(cache_key(model_path, data_path, indices, "retrieval"), compute, cache_dir)
+    return codes, cached(cache_key(model_path, data_path, indices, "retrieval", search=search), compute, cache_dir)

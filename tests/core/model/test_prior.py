@@ -143,3 +143,23 @@ def test_train_prior_and_the_evaluations_prior_option(tmp_path, capsys):
     assert "another checkpoint" in capsys.readouterr().err
     assert main(["train", "prior", "--rounds", "0", "--out", str(tmp_path / "x.npz")]) == 2
     assert "--rounds" in capsys.readouterr().err and not (tmp_path / "x.npz").exists()
+
+
+def test_a_prior_beside_any_checkpoint_is_found_and_keys_the_caches(tmp_path):
+    import shutil
+
+    from core.evaluation.descriptors import cache_key, resolved_search
+
+    ckpt = tmp_path / "mine.pt"
+    shutil.copy(DEFAULT_MODEL, ckpt)
+    assert resolved_search(None, ckpt)["prior"] is None
+    key = lambda what: cache_key(ckpt, DEFAULT_DATASET, [0, 1], what, search=resolved_search(None, ckpt))
+    before = key("codes"), key("retrieval")
+    assert main(["train", "prior", "--model", str(ckpt), "--indices", "0:6", "--rounds", "1", "--quiet",
+                 "--threads", "1"]) == 0
+    assert (tmp_path / "mine.prior.npz").is_file()
+    found = resolved_search(None, ckpt)["prior"]
+    assert found is not None and found.info["shapes"] == 6
+    after = key("codes"), key("retrieval")
+    assert before[0] != after[0] and before[1] != after[1]  # cached codes and retrieval results go with the prior
+    assert resolved_search({"prior": None}, ckpt)["prior"] is None
