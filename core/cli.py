@@ -166,7 +166,24 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
     state = train(ds, cfg, args.out, resume=args.resume, split=split,
                   log=lambda m: print(m, file=sys.stderr), progress=not args.quiet, init=args.init)
     print(f"trained {state['epoch']} epochs; checkpoint {args.out}/last.pt", file=sys.stderr)
+    _warn_stale_priors(args.out)
     return 0
+
+
+def _warn_stale_priors(run_dir) -> None:
+    """A node prior left beside a checkpoint this run replaced no longer fits it: say so."""
+    from pathlib import Path
+
+    from .model.prior import PriorError, load_prior, prior_path
+
+    for ckpt in (Path(run_dir) / "last.pt", Path(run_dir) / "best.pt"):
+        p = prior_path(ckpt)
+        if ckpt.is_file() and p.is_file():
+            try:
+                load_prior(p, ckpt)
+            except PriorError:
+                print(f"warning: {p} was built for the checkpoint this run replaced; the evaluations refuse it "
+                      f"until it is rebuilt: grass train prior --model {ckpt}", file=sys.stderr)
 
 
 def _cmd_train_prior(args: argparse.Namespace) -> int:
@@ -180,8 +197,10 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
     from .model.prior import build_prior, prior_path, save_prior
     from .model.train import load_model
 
-    if args.rounds < 1 or args.neighbours < 1 or not args.weight >= 0:
-        raise GrassError("--rounds and --neighbours must be at least 1 and --weight at least 0")
+    import math
+
+    if args.rounds < 1 or args.neighbours < 1 or not (math.isfinite(args.weight) and args.weight >= 0):
+        raise GrassError("--rounds and --neighbours must be at least 1 and --weight a finite number ≥ 0")
     torch.set_num_threads(max(1, args.threads))
     mpath = _model_path(args.model)
     model, _ = load_model(mpath)

@@ -112,6 +112,7 @@ def _search(args, checkpoint=None) -> dict:
     if own:
         checkpoint = _scorer(args)[0] or args._model_path
     key = str(checkpoint)
+    key = (key, own)  # a compared checkpoint never takes the command's own --prior PATH
     cache = args.__dict__.setdefault("_priors", {})
     if key not in cache:
         cache[key] = (_prior(args, checkpoint, own), args._prior_path)
@@ -262,12 +263,13 @@ def _cmd_rules(args, model_path) -> int:
     others = []
     for c in args.compare or []:  # load them all before the first inference: a bad path fails fast
         others.append((c, _setup(argparse.Namespace(model=c, threads=args.threads), model_path)[1]))
-    res = run_rules(model if scorer is None else scorer, cases, diagnostics=True, search=_search(args))
+    searches = [_search(args)] + [_search(args, c) for c, _ in others]  # … and so does a bad prior
+    res = run_rules(model if scorer is None else scorer, cases, diagnostics=True, search=searches[0])
     res |= {"plane": args.plane, **_search_json(args)}
     if others:
         from .rules import agreement
 
-        runs = [res] + [run_rules(m, cases, search=_search(args, c)) for c, m in others]
+        runs = [res] + [run_rules(m, cases, search=sr) for (_, m), sr in zip(others, searches[1:])]
         res["agreement"] = agreement(runs, [str(mpath)] + [c for c, _ in others])
     by = "the model" if spath is None else spath.name
     lines = [f"rules passed: {res['passed']} / {res['total']} (arrangements in the {args.plane} plane; "

@@ -359,7 +359,7 @@ def run_rules(model, cases: list[RuleCase] | None = None, diagnostics: bool = Fa
 def agreement(results: list[dict], names: list[str]) -> dict:
     """Which rules several models follow: ``results`` are :func:`run_rules` results (one per
     model, the same cases), ``names`` their labels. JSON-ready: {"models": [{"model", "passed",
-    "variants_passed": {rule: n}}], "per_rule": {rule: {"models_passed": n, "variants_passed":
+    "prior" (the summary of its search's node prior, or None), "variants_passed": {rule: n}}], "per_rule": {rule: {"models_passed": n, "variants_passed":
     [n per model], "variants": n}}, "followed_by_all": [rules every model passes], "followed_by_none":
     [rules no model passes]}. A rule that only some models follow is decided by training luck
     (the seed, the code size), not learned from the data."""
@@ -369,7 +369,7 @@ def agreement(results: list[dict], names: list[str]) -> dict:
     per = {r: {"models_passed": sum(res["per_rule"][r]["passed"] for res in results),
                "variants_passed": [res["per_rule"][r]["variants_passed"] for res in results],
                "variants": results[0]["per_rule"][r]["variants"]} for r in rules}
-    return {"models": [{"model": n, "passed": res["passed"],
+    return {"models": [{"model": n, "passed": res["passed"], "prior": res.get("prior"),
                         "variants_passed": {r: res["per_rule"][r]["variants_passed"] for r in rules}}
                        for n, res in zip(names, results)],
             "per_rule": per,

@@ -51,6 +51,7 @@ def _merge(items, opt, kind):
 class InferredHierarchy:
     hierarchy: Hierarchy
     node_parts: dict[int, frozenset]  # id(node) → the input parts its subtree covers
+    score: float = float("nan")  # the finished tree's score: its summed error (+ its nodes' prior penalties)
 
     def parts_of(self, node) -> frozenset:
         return self.node_parts[id(node)]
@@ -191,7 +192,7 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
             plans[id(new.node)] = _join_plan([plans[id(its[idx].node)]], symmetry_to_param(sym.symmetry))
             sig[id(new.node)] = ("S", sig[id(its[idx].node)], id(sym))
         node_parts[id(new.node)] = new.parts
-        children_of[id(new.node)] = [its[k].node for k in drop]
+        children_of[id(new.node)] = list(new.node.children)  # not a symmetry's images: they leave the tree
         return new, drop
 
     total: dict[int, float] = {}  # each tree's summed error
@@ -282,14 +283,15 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
         want = _descriptors(boxes)
         dist = [_set_distance(want, _descriptors(h.expanded_boxes())) for h in model.decode(mu)]
         order = order[np.argsort(dist, kind="stable")]
-    root = done[int(order[0])].items[0].node
+    best = done[int(order[0])]
+    root = best.items[0].node
     in_tree = set()
     stack = [root]
     while stack:
         x = stack.pop()
         in_tree.add(id(x))
         stack.extend(x.children)
-    return InferredHierarchy(Hierarchy(root), {k: v for k, v in node_parts.items() if k in in_tree})
+    return InferredHierarchy(Hierarchy(root), {k: v for k, v in node_parts.items() if k in in_tree}, float(best.score))
 
 
 def hierarchy_json(inferred: InferredHierarchy) -> dict:

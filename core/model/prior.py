@@ -85,8 +85,8 @@ class NodePrior:
 
     def describe(self) -> dict:
         """JSON-able summary (what the evaluations report as their search's prior)."""
-        return {"nodes": int(len(self.codes)), "neighbours": self.neighbours, "weight": self.weight,
-                "digest": self.digest, **(self.info or {})}
+        return {**(self.info or {}), "nodes": int(len(self.codes)), "neighbours": self.neighbours,
+                "weight": self.weight, "digest": self.digest}
 
     def distance(self, codes: np.ndarray) -> np.ndarray:
         """(M,) mean L2 distance of each code (M, n) to its ``neighbours`` nearest bank codes."""
@@ -119,9 +119,13 @@ def save_prior(prior: NodePrior, path: str | Path) -> None:
     """Write atomically (temp file, then rename)."""
     meta = {"format": PRIOR_FORMAT, "neighbours": prior.neighbours, "weight": prior.weight,
             "model_digest": prior.model_digest, "info": prior.info or {}}
+    try:
+        text = json.dumps(meta)
+    except (TypeError, ValueError) as e:
+        raise PriorError(f"the node prior's info cannot be stored as JSON ({e})") from None
     with atomic_path(path, suffix=".npz") as tmp:
         with open(tmp, "wb") as f:
-            np.savez(f, codes=prior.codes, meta=np.array(json.dumps(meta)))
+            np.savez(f, codes=prior.codes, meta=np.array(text))
 
 
 def load_prior(path: str | Path, model_path: str | Path | None = None, code_size: int | None = None) -> NodePrior:
@@ -143,10 +147,10 @@ def load_prior(path: str | Path, model_path: str | Path | None = None, code_size
     try:
         prior = NodePrior(codes, int(meta["neighbours"]), float(meta["weight"]), str(meta["model_digest"]),
                           dict(meta.get("info") or {}))
-    except (KeyError, TypeError, ValueError) as e:
-        if isinstance(e, PriorError):
-            raise PriorError(f"{path}: {e}") from None
-        raise PriorError(f"{path}: malformed node-prior metadata ({e})") from None
+    except PriorError as e:
+        raise PriorError(f"{path}: {e}") from None
+    except Exception as e:  # missing keys, wrong types, values out of range
+        raise PriorError(f"{path}: malformed node-prior metadata ({type(e).__name__}: {e})") from None
     if model_path is not None and prior.model_digest != _digest(model_path):
         raise PriorError(f"{path}: this node prior was built for another checkpoint than {model_path}; "
                          f"rebuild it with: grass train prior --model {model_path}, or pass --prior none")

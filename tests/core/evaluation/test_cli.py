@@ -161,6 +161,10 @@ def test_rules_compare_reports_agreement_across_checkpoints(capsys, small_scorer
     assert "not found" in capsys.readouterr().err
     assert main(["eval", "rules", "--compare", str(small_scorer), "--scorer", str(small_scorer)]) == 2
     assert "--compare" in capsys.readouterr().err
+    assert all(m["prior"] is None for m in ag["models"])
     assert main(["eval", "rules", "--compare", str(small_scorer), "--threads", "1"]) == 0
     out = capsys.readouterr().out
     assert "across 2 checkpoints" in out and "followed by all:" in out
+    # each checkpoint searches with its own node prior: the shipped one has one beside it, the other none
+    ag = run_json(capsys, "rules", "--compare", small_scorer)["agreement"]
+    assert ag["models"][0]["prior"]["shapes"] == 900 and ag["models"][1]["prior"] is None

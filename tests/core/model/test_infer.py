@@ -158,6 +158,7 @@ def test_refinement_ignores_a_translations_redundant_offset(monkeypatch):
     q = (k − 1)·step: codes refined against any q are the same."""
     import core.model.refine as R
     from core.assets import DEFAULT_DATASET, DEFAULT_MODEL
+    from core.model.plan import SYM
     from core.model.train import load_model
 
     model, cfg = load_model(DEFAULT_MODEL)
@@ -169,7 +170,7 @@ def test_refinement_ignores_a_translations_redundant_offset(monkeypatch):
 
     def shifted(plans):  # the targets get another q; the encoder still sees the true one
         b, b0 = real(plans), real(plans)
-        t = b.syms[:, 0] == 0.0
+        t = (b.types == SYM) & (b.syms[:, 0] == 0.0)
         assert t.any()  # the trees have translations, so the test can fail
         b.syms[t, 4:7] += 0.7
         monkeypatch.setattr(model, "encode_nodes", lambda _: encode(b0))

@@ -32,24 +32,33 @@ def internal_part_sets(inferred):
     return {p for n in inferred.hierarchy.post_order() if n.children for p in [inferred.node_parts[id(n)]]}
 
 
+def _sym_over_leaves_only(h) -> bool:
+    return all(len(n.children) != 1 or not n.children[0].children for n in h.post_order())
+
+
 def test_a_prior_of_one_hierarchy_steers_inference_to_it(shipped):
     """With a bank holding only the internal nodes of one hierarchy H (k = 1, a large weight), every
     merge that forms a node of H costs nothing extra and every other merge costs its distance, so
-    the greedy search must rebuild H's groups — which it does not without the prior."""
+    the greedy search must rebuild H's groups — which it does not without the prior. (H's symmetry
+    nodes are over single parts, so that no image assembly outside the bank is ever needed.)"""
     model, ds = shipped
-    shape = ds[0]
-    boxes, adj, syms = layout_of(shape)
-    plain = infer_hierarchy(model, boxes, adj, syms, beam=1)
-    for seed in range(20):  # a target hierarchy the plain search does not find
-        target = synthesize_one(boxes, adj, syms, np.random.default_rng(seed))
-        if target is None:
+    for i in (0, 1, 2, 3, 500, 501, 600, 601, 700, 701):
+        boxes, adj, syms = layout_of(ds[i])
+        plain = infer_hierarchy(model, boxes, adj, syms, beam=1)
+        for seed in range(10):  # a target hierarchy the plain search does not find
+            target = synthesize_one(boxes, adj, syms, np.random.default_rng(seed))
+            if target is None:
+                continue
+            target_inf = infer_hierarchy(model, boxes, adj, syms, beam=1,
+                                         prior=NodePrior(internal_codes(model, target), 1, 1e3))
+            if (internal_part_sets(target_inf) != internal_part_sets(plain)
+                    and _sym_over_leaves_only(target_inf.hierarchy)):
+                break
+        else:
             continue
-        target_inf = infer_hierarchy(model, boxes, adj, syms, beam=1,
-                                     prior=NodePrior(internal_codes(model, target), 1, 1e3))
-        if internal_part_sets(target_inf) != internal_part_sets(plain):
-            break
+        break
     else:
-        pytest.fail("every random hierarchy of the shape grouped its parts as the plain search does")
+        pytest.fail("no shape had a target hierarchy unlike the plain search's with symmetries over single parts")
     want = NodePrior(internal_codes(model, target_inf.hierarchy), neighbours=1, weight=1e3)
     again = infer_hierarchy(model, boxes, adj, syms, beam=1, prior=want)
     assert internal_part_sets(again) == internal_part_sets(target_inf)
@@ -101,13 +110,19 @@ def test_prior_files_round_trip_and_refuse_what_does_not_fit(tmp_path):
     np.savez(tmp_path / "other.npz", codes=codes, meta=np.array(json.dumps({"format": "x"})))
     with pytest.raises(PriorError, match="not a node-prior file"):
         load_prior(tmp_path / "other.npz")
+    huge = json.dumps({"format": "grass-node-prior/1", "neighbours": 1e400, "weight": 1, "model_digest": ""})
+    np.savez(tmp_path / "huge.npz", codes=codes, meta=np.array(huge))
+    with pytest.raises(PriorError, match="malformed"):
+        load_prior(tmp_path / "huge.npz")
     bad = codes.copy()
     bad[3, 5] = np.nan
     with pytest.raises(PriorError, match="non-finite"):
         NodePrior(bad)
     with pytest.raises(PriorError, match="non-empty"):
         NodePrior(np.zeros((0, 80)))
-    assert sorted(x.name for x in tmp_path.iterdir()) == ["bad.npz", "other.npz", "p.prior.npz"]  # no temp files
+    with pytest.raises(PriorError, match="JSON"):
+        save_prior(NodePrior(codes, info={"when": object()}), tmp_path / "q.prior.npz")
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["bad.npz", "huge.npz", "other.npz", "p.prior.npz"]  # no temp files
 
 
 def test_the_shipped_prior_belongs_to_the_shipped_model():
@@ -143,6 +158,8 @@ def test_train_prior_and_the_evaluations_prior_option(tmp_path, capsys):
     assert "another checkpoint" in capsys.readouterr().err
     assert main(["train", "prior", "--rounds", "0", "--out", str(tmp_path / "x.npz")]) == 2
     assert "--rounds" in capsys.readouterr().err and not (tmp_path / "x.npz").exists()
+    assert main(["train", "prior", "--weight", "inf", "--out", str(tmp_path / "x.npz")]) == 2
+    assert "--weight" in capsys.readouterr().err and not (tmp_path / "x.npz").exists()
 
 
 def test_a_prior_beside_any_checkpoint_is_found_and_keys_the_caches(tmp_path):
@@ -163,3 +180,43 @@ def test_a_prior_beside_any_checkpoint_is_found_and_keys_the_caches(tmp_path):
     after = key("codes"), key("retrieval")
     assert before[0] != after[0] and before[1] != after[1]  # cached codes and retrieval results go with the prior
     assert resolved_search({"prior": None}, ckpt)["prior"] is None
+
+
+class _Constant(NodePrior):
+    """Every node costs the same: a finished tree's score is its error plus c per internal node."""
+
+    def penalty(self, codes):
+        return np.full(len(codes), self.weight)
+
+
+@pytest.mark.parametrize("search", [{"beam": 1}, {"beam": 4, "lookahead": True, "pick": "recon"}])
+def test_a_finished_tree_pays_for_exactly_its_own_nodes(shipped, search):
+    """Whatever path the search took — symmetry merges that absorb assembled images included — the
+    score of the tree it returns is that tree's reconstruction error plus the penalties of the
+    internal nodes it has, no more."""
+    model, ds = shipped
+    c = 0.05
+    prior = _Constant(np.zeros((1, 80), np.float32), 1, c)
+    for i in list(range(0, 500, 25)) + [500 + 17 * k for k in range(12)]:
+        boxes, adj, syms = layout_of(ds[i])
+        inf = infer_hierarchy(model, boxes, adj, syms, prior=prior, **search)
+        plan = plan_tree(inf.hierarchy, subtrees=False)
+        err = float(model.recon_errors(collate([plan]))[0]) * int((plan.types == BOX).sum())
+        internal = [n for n in inf.hierarchy.post_order() if n.children]
+        assert inf.score == pytest.approx(err + c * len(internal), rel=1e-6, abs=1e-9), ds[i].name
+
+
+def test_training_over_a_checkpoint_warns_about_its_stale_prior(tmp_path, capsys):
+    import shutil
+
+    from core.cli import _warn_stale_priors
+
+    shutil.copy(DEFAULT_MODEL, tmp_path / "last.pt")
+    good = NodePrior(np.zeros((2, 80), np.float32), 1, 1.0, load_prior(prior_path(DEFAULT_MODEL)).model_digest)
+    save_prior(good, tmp_path / "last.prior.npz")
+    _warn_stale_priors(tmp_path)
+    assert capsys.readouterr().err == ""  # it fits the checkpoint
+    save_prior(NodePrior(good.codes, 1, 1.0, "0" * 40), tmp_path / "last.prior.npz")
+    _warn_stale_priors(tmp_path)
+    err = capsys.readouterr().err
+    assert "warning" in err and "grass train prior --model" in err and (tmp_path / "last.prior.npz").is_file()
