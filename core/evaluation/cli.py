@@ -280,9 +280,12 @@ def _cmd_rules(args, model_path) -> int:
         for c in v["cases"]:
             why = ""
             if c.get("best_expected_error") is not None:
-                who = "model" if c["best_expected_error"] > c["inferred_error"] else "search"
+                if c["best_expected_error"] > c["inferred_error"]:
+                    who = "the model's miss"
+                else:  # the expected tree reconstructs better: the search (or its prior) chose otherwise
+                    who = "the search's miss" + ("" if res.get("prior") is None else " (or its node prior's)")
                 why = (f"   [error inferred {c['inferred_error']:.4f}, best expected "
-                       f"{c['best_expected_error']:.4f}: the {who}'s miss]")
+                       f"{c['best_expected_error']:.4f}: {who}]")
             lines.append(f"      {'ok ' if c['passed'] else 'no '} {c['variant']:<22} {c['tree']}{why}")
     if "agreement" in res:
         ag = res["agreement"]

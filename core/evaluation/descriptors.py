@@ -180,7 +180,8 @@ def compute_codes(model, ds: DataSet, indices: list[int] | None = None,
                   progress: Callable[[int, int], None] | None = None, search: dict | None = None,
                   scorer=None) -> ShapeCodes:
     """Infer and encode the shapes ``indices`` of ``ds`` (default: all), searching with
-    ``search`` (default SEARCH) scored by ``scorer``'s reconstruction error (default: ``model``'s),
+    ``search`` (default SEARCH: no node prior, since a loaded model has no checkpoint file to find
+    one beside; :func:`shape_codes` adds it) scored by ``scorer``'s reconstruction error (default: ``model``'s),
     encoding with ``model``. Shapes whose inference fails (no parts, disconnected parts) are
     listed in ``failed`` and left out."""
     idx = list(range(len(ds))) if indices is None else [int(i) for i in indices]
