@@ -22,6 +22,7 @@ import numpy as np
 
 from ..atomic import atomic_path
 from ..dataset import DataSet, Shape
+from ..digest import file_digest
 from ..errors import GrassError
 from ..hierarchy import Hierarchy
 from ..model.evaluate import layout_of
@@ -248,15 +249,6 @@ def select_indices(ds: DataSet, per_category: int | None = None, categories: lis
 
 
 # --- cache ------------------------------------------------------------------------------------
-def file_digest(path: str | Path) -> str:
-    """SHA-1 of a file's content (what the cache is keyed by: a replaced checkpoint is a new key)."""
-    h = hashlib.sha1()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _code_version() -> str:
     """Digest of the code that produces cached values (inference, encoding, hierarchies and this
     module), so that changed code never serves stale results from a disk cache."""

@@ -24,6 +24,7 @@ from typing import Callable
 import numpy as np
 
 from ..atomic import atomic_path
+from ..digest import file_digest
 from ..errors import GrassError
 
 PRIOR_FORMAT = "grass-node-prior/1"
@@ -31,14 +32,6 @@ PRIOR_FORMAT = "grass-node-prior/1"
 
 class PriorError(GrassError, ValueError):
     """A node-prior file is missing, malformed, or was built for another checkpoint."""
-
-
-def _digest(path: str | Path) -> str:
-    h = hashlib.sha1()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 @dataclass(repr=False)
@@ -151,7 +144,7 @@ def load_prior(path: str | Path, model_path: str | Path | None = None, code_size
         raise PriorError(f"{path}: {e}") from None
     except Exception as e:  # missing keys, wrong types, values out of range
         raise PriorError(f"{path}: malformed node-prior metadata ({type(e).__name__}: {e})") from None
-    if model_path is not None and prior.model_digest != _digest(model_path):
+    if model_path is not None and prior.model_digest != file_digest(model_path):
         raise PriorError(f"{path}: this node prior was built for another checkpoint than {model_path}; "
                          f"rebuild it with: grass train prior --model {model_path}, or pass --prior none")
     if code_size is not None and prior.code_size != code_size:
@@ -196,7 +189,7 @@ def build_prior(model, layouts: list, model_path: str | Path, rounds: int = 2, n
     if not layouts:
         raise PriorError("no shapes to build a node prior from")
     search = {"beam": 1} | dict(search or {})
-    digest = _digest(model_path)
+    digest = file_digest(model_path)
     prior = None
     for r in range(1, rounds + 1):
         trees = []
