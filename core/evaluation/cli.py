@@ -84,12 +84,10 @@ def _prior(args, checkpoint, own: bool = True):
     from ..model.prior import default_prior, load_prior, prior_path
 
     want = getattr(args, "prior", None)
-    if want is not None and want.lower() != "none" and not own:
-        want = None
     if want is not None and want.lower() == "none":
         args._prior_path = None
         return None
-    if want is None:
+    if want is None or not own:
         prior = default_prior(checkpoint)
         args._prior_path = prior_path(checkpoint) if prior is not None else None
         return prior
@@ -111,8 +109,7 @@ def _search(args, checkpoint=None) -> dict:
     own = checkpoint is None
     if own:
         checkpoint = _scorer(args)[0] or args._model_path
-    key = str(checkpoint)
-    key = (key, own)  # a compared checkpoint never takes the command's own --prior PATH
+    key = (str(checkpoint), own)  # a compared checkpoint never takes the command's own --prior PATH
     cache = args.__dict__.setdefault("_priors", {})
     if key not in cache:
         cache[key] = (_prior(args, checkpoint, own), args._prior_path)
