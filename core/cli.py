@@ -187,6 +187,7 @@ def _warn_stale_priors(run_dir) -> None:
 
 
 def _cmd_train_prior(args: argparse.Namespace) -> int:
+    import math
     from pathlib import Path
 
     import torch
@@ -196,8 +197,6 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
     from .model.evaluate import layout_of
     from .model.prior import build_prior, prior_path, save_prior
     from .model.train import load_model
-
-    import math
 
     if args.rounds < 1 or args.neighbours < 1 or not (math.isfinite(args.weight) and args.weight >= 0):
         raise GrassError("--rounds and --neighbours must be at least 1 and --weight a finite number ≥ 0")
@@ -226,9 +225,11 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
         bar.update(1)
         bar.set_postfix_str(f"round {r}/{args.rounds}")
 
-    prior = build_prior(model, [layout_of(ds[i]) for i in idx], mpath, args.rounds, args.neighbours, args.weight,
-                        info={"data": Path(args.data).name, "selection": which}, progress=progress)
-    bar.close()
+    try:
+        prior = build_prior(model, [layout_of(ds[i]) for i in idx], mpath, args.rounds, args.neighbours,
+                            args.weight, info={"data": Path(args.data).name, "selection": which}, progress=progress)
+    finally:
+        bar.close()
     save_prior(prior, out)
     print(f"node prior of {len(prior.codes)} substructures from {prior.info['shapes']} shapes "
           f"({which}, {args.rounds} rounds) → {out}", file=sys.stderr)

@@ -61,6 +61,9 @@ class NodePrior:
         self.neighbours = int(min(int(self.neighbours), len(c)))
         self.weight = float(self.weight)
         self._index = None
+        h = hashlib.sha1(self.codes.tobytes())  # once: the codes and settings do not change afterwards
+        h.update(f"{self.neighbours}/{self.weight!r}/{self.model_digest}".encode())
+        self._digest = h.hexdigest()[:16]
 
     @property
     def code_size(self) -> int:
@@ -69,9 +72,7 @@ class NodePrior:
     @property
     def digest(self) -> str:
         """Content digest (codes and settings): what caches key a search with this prior by."""
-        h = hashlib.sha1(self.codes.tobytes())
-        h.update(f"{self.neighbours}/{self.weight!r}/{self.model_digest}".encode())
-        return h.hexdigest()[:16]
+        return self._digest
 
     def __repr__(self) -> str:  # stable, short: search settings are keyed by their repr
         return f"NodePrior({self.digest})"
