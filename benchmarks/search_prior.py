@@ -33,7 +33,7 @@ def main() -> None:
     layouts = [layout_of(ds[i]) for i in range(0, len(ds), step)][:args.shapes]
     parts = sum(len(b) for b, _, _ in layouts) / len(layouts)
     prior.distance(prior.codes[:1])  # build the index once, as a long run would
-    for name, p in (("without prior", None), (f"with prior ({len(prior.codes)} codes, k={prior.neighbours})", prior)):
+    for name, p in (("without prior", None), (f"with prior ({len(prior.codes)} codes, bandwidth {prior.bandwidth:.3f})", prior)):
         t = time.perf_counter()
         for b, a, s in layouts:
             infer_hierarchy(model, b, a, s, beam=1, prior=p)

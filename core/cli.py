@@ -198,8 +198,15 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
     from .model.prior import build_prior, prior_path, save_prior
     from .model.train import load_model
 
-    if args.rounds < 1 or args.neighbours < 1 or not (math.isfinite(args.weight) and args.weight >= 0):
-        raise GrassError("--rounds and --neighbours must be at least 1 and --weight a finite number ≥ 0")
+    try:
+        a, _, b = args.bandwidth.partition(":")
+        scales = (float(a), float(b or a))
+    except ValueError:
+        raise GrassError(f"--bandwidth wants START:END or one number, got {args.bandwidth!r}") from None
+    if args.rounds < 1 or not (math.isfinite(args.weight) and args.weight >= 0):
+        raise GrassError("--rounds must be at least 1 and --weight a finite number ≥ 0")
+    if not all(math.isfinite(x) and x > 0 for x in scales):
+        raise GrassError(f"--bandwidth values must be finite numbers > 0, got {args.bandwidth!r}")
     torch.set_num_threads(max(1, args.threads))
     mpath = _model_path(args.model)
     model, _ = load_model(mpath)
@@ -226,8 +233,8 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
         bar.set_postfix_str(f"round {r}/{args.rounds}")
 
     try:
-        prior = build_prior(model, [layout_of(ds[i]) for i in idx], mpath, args.rounds, args.neighbours,
-                            args.weight, info={"data": Path(args.data).name, "selection": which}, progress=progress)
+        prior = build_prior(model, [layout_of(ds[i]) for i in idx], mpath, args.rounds, args.weight, scales,
+                            info={"data": Path(args.data).name, "selection": which}, progress=progress)
     finally:
         bar.close()
     save_prior(prior, out)
@@ -405,10 +412,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", help="data set (default: assets/default_dataset.npz)")
     p.add_argument("--out", help="prior file (default: beside the checkpoint, X.pt → X.prior.npz)")
     p.add_argument("--indices", help="build from shapes A:B (default: the checkpoint's training shapes)")
-    p.add_argument("--rounds", type=int, default=2, help="co-inference rounds (default 2)")
-    p.add_argument("--neighbours", type=int, default=10, help="k of the k-nearest-neighbour distance (default 10)")
-    p.add_argument("--weight", type=float, default=1.0,
-                   help="score per unit of code distance, against the summed reconstruction error (default 1)")
+    p.add_argument("--rounds", type=int, default=10, help="co-inference rounds (default 10)")
+    p.add_argument("--bandwidth", default="4:2",
+                   help="the kernel's bandwidth in units of the median distance of a round-1 node code to its "
+                        "10 nearest, annealed from START to END by 0.5 per round (default 4:2; one number: fixed)")
+    p.add_argument("--weight", type=float, default=0.5,
+                   help="score per nat of negative log density, against the summed reconstruction error "
+                        "(default 0.5)")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd_train_prior)

@@ -153,9 +153,9 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     nothing, so that each step takes the merge that reconstructs best (this follows more of the
     grouping rules but gives less consistent hierarchies on the default data set; see the README).
     ``prior`` (:class:`~core.model.prior.NodePrior`): every internal node a candidate forms adds
-    the prior's penalty for its code (its distance to the nearest internal-node codes of the
-    training shapes' hierarchies) to the score, so that near-ties go to substructures the
-    training shapes share; None (default): reconstruction error alone."""
+    the prior's penalty for its code (its negative log density under the internal-node codes of
+    the training shapes' hierarchies) to the score, so that near-ties go to substructures the
+    training shapes share most often; None (default): reconstruction error alone."""
     if singletons not in ("model", "zero"):
         raise ValueError(f"singletons must be 'model' or 'zero', got {singletons!r}")
     if score not in SCORES:

@@ -3,15 +3,20 @@
 The greedy search scores a merge by how well the model reconstructs the result, and on a data set
 of many similar shapes the winning merge often differs between shapes by near-ties. A
 :class:`NodePrior` is the bank of internal-node codes of the hierarchies inferred for the
-checkpoint's training shapes. During inference a candidate merge also pays ``weight`` times the
-mean L2 distance of its node's code to its ``neighbours`` nearest codes in the bank, so that, among
-merges that reconstruct about as well, the search takes the one that forms a substructure common
-in the training shapes. No label is used: the bank is only the model's own codes.
+checkpoint's training shapes, read as a density: a Gaussian kernel density estimate with bandwidth
+σ. During inference a candidate merge also pays ``weight`` times its node code's negative log
+density under the bank (``-log mean_j exp(-|c - b_j|² / 2σ²)``, ≥ 0), so that, among merges that
+reconstruct about as well, the search takes the one that forms a substructure *frequent* in the
+training shapes. No label is used: the bank is only the model's own codes.
 
 :func:`build_prior` co-infers: round 1 infers the training shapes without a prior, each further
-round with the prior of the round before; the last round's nodes are the bank. ``grass train
-prior`` runs it and writes the bank beside the checkpoint (:func:`prior_path`), which the §7
-evaluations and the app's Retrieval tab then use by default.
+round with the prior of the round before; the last round's nodes are the bank. Because the density
+rewards what is frequent, the rounds drift towards one way of grouping per kind of substructure
+(rich get richer). The bandwidth is annealed: it starts wide (4 × the median distance of a round-1
+node code to its 10 nearest), so that near-equal alternatives fall into one mode, and narrows by
+0.5 of that unit per round to 2 ×. ``grass train prior`` runs it and writes the bank beside the
+checkpoint (:func:`prior_path`), which the §7 evaluations and the app's Retrieval tab then use by
+default.
 """
 from __future__ import annotations
 
@@ -27,7 +32,7 @@ from ..atomic import atomic_path
 from ..digest import file_digest
 from ..errors import GrassError
 
-PRIOR_FORMAT = "grass-node-prior/1"
+PRIOR_FORMAT = "grass-node-prior/2"  # /1: the k-nearest-neighbour prior of an earlier build
 
 
 class PriorError(GrassError, ValueError):
@@ -36,14 +41,14 @@ class PriorError(GrassError, ValueError):
 
 @dataclass(repr=False)
 class NodePrior:
-    """``codes`` (N, n): the bank of internal-node codes; ``neighbours``: k of the k-NN distance;
-    ``weight``: what one unit of that distance adds to a forest's score (summed reconstruction
-    error); ``model_digest``: SHA-1 of the checkpoint the codes come from; ``info``: how it was
-    built (rounds, shapes, data set)."""
+    """``codes`` (N, n): the bank of internal-node codes; ``bandwidth``: σ of the Gaussian kernel,
+    in code units; ``weight``: what one nat of negative log density adds to a forest's score
+    (summed reconstruction error); ``model_digest``: SHA-1 of the checkpoint the codes come from;
+    ``info``: how it was built (rounds, shapes, data set, bandwidth schedule)."""
 
     codes: np.ndarray
-    neighbours: int = 10
-    weight: float = 1.0
+    bandwidth: float = 0.2
+    weight: float = 0.5
     model_digest: str = ""
     info: dict | None = None
 
@@ -53,16 +58,16 @@ class NodePrior:
             raise PriorError(f"a node prior needs a non-empty (N, n) array of codes, got shape {c.shape}")
         if not np.isfinite(c).all():
             raise PriorError("the node prior's codes have non-finite values (NaN or inf); rebuild it")
-        if int(self.neighbours) < 1:
-            raise PriorError(f"neighbours must be at least 1, got {self.neighbours}")
+        if not (np.isfinite(self.bandwidth) and self.bandwidth > 0):
+            raise PriorError(f"bandwidth must be a finite number > 0, got {self.bandwidth}")
         if not np.isfinite(self.weight) or self.weight < 0:
             raise PriorError(f"weight must be a finite number ≥ 0, got {self.weight}")
         self.codes = c
-        self.neighbours = int(min(int(self.neighbours), len(c)))
+        self.bandwidth = float(self.bandwidth)
         self.weight = float(self.weight)
         self._index = None
         h = hashlib.sha1(self.codes.tobytes())  # once: the codes and settings do not change afterwards
-        h.update(f"{self.neighbours}/{self.weight!r}/{self.model_digest}".encode())
+        h.update(f"{self.bandwidth!r}/{self.weight!r}/{self.model_digest}".encode())
         self._digest = h.hexdigest()[:16]
 
     @property
@@ -79,11 +84,10 @@ class NodePrior:
 
     def describe(self) -> dict:
         """JSON-able summary (what the evaluations report as their search's prior)."""
-        return {**(self.info or {}), "nodes": int(len(self.codes)), "neighbours": self.neighbours,
+        return {**(self.info or {}), "nodes": int(len(self.codes)), "bandwidth": self.bandwidth,
                 "weight": self.weight, "digest": self.digest}
 
-    def distance(self, codes: np.ndarray) -> np.ndarray:
-        """(M,) mean L2 distance of each code (M, n) to its ``neighbours`` nearest bank codes."""
+    def _squared_distances(self, codes: np.ndarray):
         codes = np.asarray(codes, dtype=np.float32)
         if codes.ndim != 2 or codes.shape[1] != self.code_size:
             raise PriorError(f"codes of size {codes.shape[-1]} do not match the prior's {self.code_size}")
@@ -94,13 +98,32 @@ class NodePrior:
             self._index = (bank, (bank * bank).sum(1))
         bank, sq = self._index
         c = torch.from_numpy(codes).double()
-        d2 = ((c * c).sum(1)[:, None] + sq[None, :] - 2.0 * (c @ bank.T)).clamp_(min=0.0)
-        near = torch.topk(d2, self.neighbours, dim=1, largest=False).values
-        return near.sqrt().mean(1).numpy()
+        return ((c * c).sum(1)[:, None] + sq[None, :] - 2.0 * (c @ bank.T)).clamp_(min=0.0)
+
+    def nll(self, codes: np.ndarray) -> np.ndarray:
+        """(M,) negative log kernel density of each code (M, n) under the bank, in nats (≥ 0)."""
+        import torch
+
+        d2 = self._squared_distances(codes)
+        log_mean = torch.logsumexp(-d2 / (2.0 * self.bandwidth ** 2), dim=1) - np.log(len(self.codes))
+        return (-log_mean).clamp_(min=0.0).numpy()
 
     def penalty(self, codes: np.ndarray) -> np.ndarray:
         """(M,) what forming nodes with these codes adds to a forest's score."""
-        return self.weight * self.distance(codes)
+        return self.weight * self.nll(codes)
+
+
+def median_knn_distance(codes: np.ndarray, k: int = 10, rows: int = 1000) -> float:
+    """The median, over at most ``rows`` evenly spaced codes of the bank, of a code's mean
+    distance to its ``k`` nearest bank codes (itself included): the bandwidth's unit."""
+    import torch
+
+    codes = np.asarray(codes, dtype=np.float32)
+    probe = NodePrior(codes)
+    step = max(1, -(-len(codes) // rows))
+    d2 = probe._squared_distances(codes[::step])
+    near = torch.topk(d2, min(k, len(codes)), dim=1, largest=False).values
+    return float(np.median(near.sqrt().mean(1).numpy()))
 
 
 def prior_path(model_path: str | Path) -> Path:
@@ -111,7 +134,7 @@ def prior_path(model_path: str | Path) -> Path:
 
 def save_prior(prior: NodePrior, path: str | Path) -> None:
     """Write atomically (temp file, then rename)."""
-    meta = {"format": PRIOR_FORMAT, "neighbours": prior.neighbours, "weight": prior.weight,
+    meta = {"format": PRIOR_FORMAT, "bandwidth": prior.bandwidth, "weight": prior.weight,
             "model_digest": prior.model_digest, "info": prior.info or {}}
     try:
         text = json.dumps(meta)
@@ -135,11 +158,14 @@ def load_prior(path: str | Path, model_path: str | Path | None = None, code_size
             meta = json.loads(str(z["meta"]))
     except Exception as e:
         raise PriorError(f"{path}: not a node-prior file ({type(e).__name__}: {e})") from None
+    if isinstance(meta, dict) and meta.get("format") == "grass-node-prior/1":
+        raise PriorError(f"{path}: a k-nearest-neighbour node prior from an earlier build; rebuild it with: "
+                         f"grass train prior --model CKPT, or pass --prior none")
     if not isinstance(meta, dict) or meta.get("format") != PRIOR_FORMAT:
         raise PriorError(f"{path}: not a node-prior file (format {meta.get('format') if isinstance(meta, dict) else None!r}, "
                          f"expected {PRIOR_FORMAT!r})")
     try:
-        prior = NodePrior(codes, int(meta["neighbours"]), float(meta["weight"]), str(meta["model_digest"]),
+        prior = NodePrior(codes, float(meta["bandwidth"]), float(meta["weight"]), str(meta["model_digest"]),
                           dict(meta.get("info") or {}))
     except PriorError as e:
         raise PriorError(f"{path}: {e}") from None
@@ -175,23 +201,39 @@ def _internal_codes(model, hierarchies) -> np.ndarray:
     return np.concatenate(out) if out else np.zeros((0, model.n), np.float32)
 
 
-def build_prior(model, layouts: list, model_path: str | Path, rounds: int = 2, neighbours: int = 10,
-                weight: float = 1.0, search: dict | None = None, info: dict | None = None,
+def bandwidth_schedule(rounds: int, scales: tuple[float, float] = (4.0, 2.0), step: float = 0.5) -> list[float]:
+    """The bandwidth, in units of :func:`median_knn_distance` of round 1's bank, of the prior made
+    after each of the ``rounds`` rounds (the one after round r is what round r + 1 searches with;
+    the last is the one kept): from ``scales[0]`` down (or up) by ``step`` per round to
+    ``scales[1]``, then held."""
+    a, b = float(scales[0]), float(scales[1])
+    out = []
+    for r in range(rounds):
+        out.append(max(b, a - step * r) if a >= b else min(b, a + step * r))
+    return out
+
+
+def build_prior(model, layouts: list, model_path: str | Path, rounds: int = 10, weight: float = 0.5,
+                scales: tuple[float, float] = (4.0, 2.0), search: dict | None = None, info: dict | None = None,
                 progress: Callable[[int, int, int], None] | None = None) -> NodePrior:
     """Co-infer the hierarchies of ``layouts`` (``(boxes, adjacency, symmetries)`` per training
     shape) for ``rounds`` rounds (the first without a prior, each next one with the prior of the
-    round before) and return the prior of the last round's nodes. ``search``: further keyword
-    arguments of :func:`~core.model.infer.infer_hierarchy` (default: the greedy search). Shapes
-    whose inference fails are skipped; PriorError when none is left. ``progress(round, done, total)``."""
+    round before, its bandwidth by :func:`bandwidth_schedule`) and return the prior of the last
+    round's nodes, with the schedule's last bandwidth. ``search``: further keyword arguments of
+    :func:`~core.model.infer.infer_hierarchy` (default: the greedy search). Shapes whose inference
+    fails are skipped; PriorError when none is left. ``progress(round, done, total)``."""
     from .infer import infer_hierarchy
 
     if rounds < 1:
         raise PriorError(f"rounds must be at least 1, got {rounds}")
     if not layouts:
         raise PriorError("no shapes to build a node prior from")
+    if not all(np.isfinite(s) and s > 0 for s in scales):
+        raise PriorError(f"bandwidth scales must be finite numbers > 0, got {scales}")
     search = {"beam": 1} | dict(search or {})
     digest = file_digest(model_path)
-    prior = None
+    sched = bandwidth_schedule(rounds, scales)
+    prior, unit = None, None
     for r in range(1, rounds + 1):
         trees = []
         for k, (boxes, adj, syms) in enumerate(layouts):
@@ -204,6 +246,12 @@ def build_prior(model, layouts: list, model_path: str | Path, rounds: int = 2, n
         codes = _internal_codes(model, trees)
         if not len(codes):
             raise PriorError("no training shape could be inferred into a hierarchy with internal nodes")
-        prior = NodePrior(codes, neighbours, weight, digest,
-                          (info or {}) | {"rounds": r, "shapes": len(trees)})
+        if unit is None:
+            unit = median_knn_distance(codes)
+            if not unit > 0:
+                raise PriorError("the first round's node codes are all alike; no bandwidth can be set from them")
+        scale = sched[r - 1]  # what round r + 1 searches with (after the last round: the one kept)
+        prior = NodePrior(codes, scale * unit, weight, digest,
+                          (info or {}) | {"rounds": r, "shapes": len(trees), "bandwidth_unit": unit,
+                                          "bandwidth_scales": [float(x) for x in scales]})
     return prior

@@ -9,7 +9,8 @@ from core.formats import load_dataset
 from core.model.evaluate import layout_of
 from core.model.infer import infer_hierarchy
 from core.model.plan import BOX, collate, plan_tree
-from core.model.prior import NodePrior, PriorError, build_prior, default_prior, load_prior, prior_path, save_prior
+from core.model.prior import (NodePrior, PriorError, bandwidth_schedule, build_prior, default_prior, load_prior,
+                              median_knn_distance, prior_path, save_prior)
 from core.model.train import load_model
 from core.structure.synthesis import synthesize_one
 
@@ -37,8 +38,8 @@ def _sym_over_leaves_only(h) -> bool:
 
 
 def test_a_prior_of_one_hierarchy_steers_inference_to_it(shipped):
-    """With a bank holding only the internal nodes of one hierarchy H (k = 1, a large weight), every
-    merge that forms a node of H costs nothing extra and every other merge costs its distance, so
+    """With a bank holding only the internal nodes of one hierarchy H (a narrow kernel), every merge
+    that forms a node of H costs the least (log of the bank's size) and every other merge far more, so
     the greedy search must rebuild H's groups — which it does not without the prior. (H's symmetry
     nodes are over single parts, so that no image assembly outside the bank is ever needed.)"""
     model, ds = shipped
@@ -50,7 +51,7 @@ def test_a_prior_of_one_hierarchy_steers_inference_to_it(shipped):
             if target is None:
                 continue
             target_inf = infer_hierarchy(model, boxes, adj, syms, beam=1,
-                                         prior=NodePrior(internal_codes(model, target), 1, 1e3))
+                                         prior=NodePrior(internal_codes(model, target), 0.01, 1.0))
             if (internal_part_sets(target_inf) != internal_part_sets(plain)
                     and _sym_over_leaves_only(target_inf.hierarchy)):
                 break
@@ -59,26 +60,34 @@ def test_a_prior_of_one_hierarchy_steers_inference_to_it(shipped):
         break
     else:
         pytest.fail("no shape had a target hierarchy unlike the plain search's with symmetries over single parts")
-    want = NodePrior(internal_codes(model, target_inf.hierarchy), neighbours=1, weight=1e3)
+    want = NodePrior(internal_codes(model, target_inf.hierarchy), bandwidth=0.01, weight=1.0)
     again = infer_hierarchy(model, boxes, adj, syms, beam=1, prior=want)
     assert internal_part_sets(again) == internal_part_sets(target_inf)
-    assert np.median(want.distance(internal_codes(model, again.hierarchy))) < 1e-3  # its nodes are the bank's
+    got = internal_codes(model, again.hierarchy)
+    nearest = np.linalg.norm(got[:, None] - want.codes[None], axis=2).min(1)
+    assert np.median(nearest) < 1e-3  # its nodes are the bank's
     # weight 0 is the plain search
-    zero = infer_hierarchy(model, boxes, adj, syms, beam=1, prior=NodePrior(want.codes, 1, 0.0))
+    zero = infer_hierarchy(model, boxes, adj, syms, beam=1, prior=NodePrior(want.codes, 0.01, 0.0))
     assert internal_part_sets(zero) == internal_part_sets(plain)
 
 
 def test_build_prior_banks_the_internal_nodes_of_the_co_inferred_trees(shipped, tmp_path):
     model, ds = shipped
     layouts = [layout_of(ds[i]) for i in (0, 1, 500, 700)]
-    one = build_prior(model, layouts, DEFAULT_MODEL, rounds=1, neighbours=3, weight=0.5)
+    one = build_prior(model, layouts, DEFAULT_MODEL, rounds=1, weight=0.7, scales=(3.0, 2.0))
     want = np.concatenate([internal_codes(model, infer_hierarchy(model, *lay, beam=1).hierarchy) for lay in layouts])
     assert one.codes.shape == want.shape and np.allclose(one.codes, want, atol=1e-5)
-    assert one.info == {"rounds": 1, "shapes": 4} and one.neighbours == 3 and one.weight == 0.5
-    two = build_prior(model, layouts, DEFAULT_MODEL, rounds=2, neighbours=3, weight=0.5)
+    unit = median_knn_distance(want)
+    assert one.info == {"rounds": 1, "shapes": 4, "bandwidth_unit": pytest.approx(unit, rel=1e-5),
+                        "bandwidth_scales": [3.0, 2.0]}
+    assert one.weight == 0.7 and one.bandwidth == pytest.approx(3.0 * unit, rel=1e-5)
+    two = build_prior(model, layouts, DEFAULT_MODEL, rounds=2, weight=0.7, scales=(3.0, 2.0))
     again = np.concatenate([internal_codes(model, infer_hierarchy(model, *lay, beam=1, prior=one).hierarchy)
                             for lay in layouts])
     assert np.allclose(two.codes, again, atol=1e-5) and two.info["rounds"] == 2
+    assert two.bandwidth == pytest.approx(2.5 * unit, rel=1e-5)  # annealed, in round 1's unit
+    with pytest.raises(PriorError, match="scales"):
+        build_prior(model, layouts, DEFAULT_MODEL, scales=(4.0, 0.0))
     with pytest.raises(PriorError, match="rounds"):
         build_prior(model, layouts, DEFAULT_MODEL, rounds=0)
     with pytest.raises(PriorError, match="no shapes"):
@@ -87,21 +96,21 @@ def test_build_prior_banks_the_internal_nodes_of_the_co_inferred_trees(shipped, 
 
 def test_prior_files_round_trip_and_refuse_what_does_not_fit(tmp_path):
     codes = np.random.default_rng(0).normal(size=(50, 80)).astype(np.float32)
-    p = NodePrior(codes, 4, 2.0, "abc", {"rounds": 2})
+    p = NodePrior(codes, 9.0, 2.0, "abc", {"rounds": 2})
     f = tmp_path / "p.prior.npz"
     save_prior(p, f)
     q = load_prior(f)
     assert np.array_equal(q.codes, codes) and q.digest == p.digest and q.info == {"rounds": 2}
-    assert repr(q) == repr(p) and repr(NodePrior(codes, 5, 2.0, "abc")) != repr(p)  # search cache keys
-    assert np.allclose(q.distance(codes[:3]), [np.sort(np.linalg.norm(codes - c, axis=1))[:4].mean() for c in codes[:3]],
-                       atol=1e-4)
-    assert np.allclose(q.penalty(codes[:3]), 2.0 * q.distance(codes[:3]))
+    assert repr(q) == repr(p) and repr(NodePrior(codes, 9.5, 2.0, "abc")) != repr(p)  # search cache keys
+    d2 = ((codes[:3, None].astype(np.float64) - codes[None]) ** 2).sum(2)
+    assert np.allclose(q.nll(codes[:3]), -np.log(np.exp(-d2 / (2 * 9.0 ** 2)).mean(1)), rtol=1e-6)
+    assert np.allclose(q.penalty(codes[:3]), 2.0 * q.nll(codes[:3]))
     with pytest.raises(PriorError, match="another checkpoint"):
         load_prior(f, DEFAULT_MODEL)
     with pytest.raises(PriorError, match="entries"):
         load_prior(f, code_size=16)
     with pytest.raises(PriorError, match="do not match"):
-        q.distance(codes[:2, :16])
+        q.nll(codes[:2, :16])
     with pytest.raises(PriorError, match="not found"):
         load_prior(tmp_path / "none.npz")
     (tmp_path / "bad.npz").write_bytes(b"not a zip")
@@ -110,10 +119,20 @@ def test_prior_files_round_trip_and_refuse_what_does_not_fit(tmp_path):
     np.savez(tmp_path / "other.npz", codes=codes, meta=np.array(json.dumps({"format": "x"})))
     with pytest.raises(PriorError, match="not a node-prior file"):
         load_prior(tmp_path / "other.npz")
-    huge = json.dumps({"format": "grass-node-prior/1", "neighbours": 1e400, "weight": 1, "model_digest": ""})
-    np.savez(tmp_path / "huge.npz", codes=codes, meta=np.array(huge))
+    lacking = json.dumps({"format": "grass-node-prior/2", "weight": 1, "model_digest": ""})
+    np.savez(tmp_path / "lacking.npz", codes=codes, meta=np.array(lacking))
     with pytest.raises(PriorError, match="malformed"):
+        load_prior(tmp_path / "lacking.npz")
+    huge = json.dumps({"format": "grass-node-prior/2", "bandwidth": 1e400, "weight": 1, "model_digest": ""})
+    np.savez(tmp_path / "huge.npz", codes=codes, meta=np.array(huge))
+    with pytest.raises(PriorError, match="bandwidth"):
         load_prior(tmp_path / "huge.npz")
+    old = json.dumps({"format": "grass-node-prior/1", "neighbours": 10, "weight": 1, "model_digest": ""})
+    np.savez(tmp_path / "old.npz", codes=codes, meta=np.array(old))
+    with pytest.raises(PriorError, match="earlier build.*grass train prior"):
+        load_prior(tmp_path / "old.npz")
+    with pytest.raises(PriorError, match="bandwidth"):
+        NodePrior(codes, 0.0)
     bad = codes.copy()
     bad[3, 5] = np.nan
     with pytest.raises(PriorError, match="non-finite"):
@@ -122,14 +141,35 @@ def test_prior_files_round_trip_and_refuse_what_does_not_fit(tmp_path):
         NodePrior(np.zeros((0, 80)))
     with pytest.raises(PriorError, match="JSON"):
         save_prior(NodePrior(codes, info={"when": object()}), tmp_path / "q.prior.npz")
-    assert sorted(x.name for x in tmp_path.iterdir()) == ["bad.npz", "huge.npz", "other.npz", "p.prior.npz"]  # no temp files
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["bad.npz", "huge.npz", "lacking.npz", "old.npz", "other.npz",
+                                                           "p.prior.npz"]  # no temp files
+
+
+def test_the_density_rewards_what_is_frequent():
+    """Unlike a distance to the nearest few, the kernel density tells a substructure that 30 training
+    shapes share from one that 10 share, even when both have more than a few close codes."""
+    rng = np.random.default_rng(1)
+    a, b, far = np.zeros(8), np.full(8, 3.0), np.full(8, -3.0)
+    bank = np.concatenate([a + 0.05 * rng.normal(size=(30, 8)), b + 0.05 * rng.normal(size=(10, 8))])
+    p = NodePrior(bank, bandwidth=0.5, weight=1.0)
+    na, nb, nf = p.nll(np.stack([a, b, far]).astype(np.float32))
+    assert 0 <= na < nb < nf
+    assert nb - na == pytest.approx(np.log(3.0), abs=0.05)  # the log of the frequencies' ratio
+    assert median_knn_distance(bank, k=1) < 1e-4 < median_knn_distance(bank, k=5) < 1.0  # itself, then its cluster
+
+
+def test_the_bandwidth_is_annealed_then_held():
+    assert bandwidth_schedule(6, (4.0, 2.0)) == [4.0, 3.5, 3.0, 2.5, 2.0, 2.0]
+    assert bandwidth_schedule(3, (2.0, 2.0)) == [2.0, 2.0, 2.0]
+    assert bandwidth_schedule(3, (1.0, 2.0)) == [1.0, 1.5, 2.0]
 
 
 def test_the_shipped_prior_belongs_to_the_shipped_model():
     assert prior_path(DEFAULT_MODEL).name == "ae.prior.npz"
     p = default_prior(DEFAULT_MODEL)
     assert p is not None and p.code_size == 80
-    assert p.neighbours == 10 and p.weight == 1.0 and p.info["rounds"] == 2 and p.info["shapes"] == 900
+    assert p.weight == 0.5 and p.info["rounds"] == 10 and p.info["shapes"] == 900
+    assert p.info["bandwidth_scales"] == [4.0, 2.0] and p.bandwidth == pytest.approx(2.0 * p.info["bandwidth_unit"])
     assert "training shapes" in p.info["selection"]
 
 
@@ -160,6 +200,9 @@ def test_train_prior_and_the_evaluations_prior_option(tmp_path, capsys):
     assert "--rounds" in capsys.readouterr().err and not (tmp_path / "x.npz").exists()
     assert main(["train", "prior", "--weight", "inf", "--out", str(tmp_path / "x.npz")]) == 2
     assert "--weight" in capsys.readouterr().err and not (tmp_path / "x.npz").exists()
+    for bad in ("0:2", "4:x", "nan"):
+        assert main(["train", "prior", "--bandwidth", bad, "--out", str(tmp_path / "x.npz")]) == 2
+        assert "--bandwidth" in capsys.readouterr().err and not (tmp_path / "x.npz").exists()
 
 
 def test_a_prior_beside_any_checkpoint_is_found_and_keys_the_caches(tmp_path):
