@@ -32,7 +32,7 @@ def main() -> None:
     step = max(1, len(ds) // args.shapes)
     layouts = [layout_of(ds[i]) for i in range(0, len(ds), step)][:args.shapes]
     parts = sum(len(b) for b, _, _ in layouts) / len(layouts)
-    prior.distance(prior.codes[:1])  # build the index once, as a long run would
+    prior.nll(prior.codes[:1])  # build the index once, as a long run would
     for name, p in (("without prior", None), (f"with prior ({len(prior.codes)} codes, bandwidth {prior.bandwidth:.3f})", prior)):
         t = time.perf_counter()
         for b, a, s in layouts:
