@@ -91,14 +91,9 @@ class NodePrior:
         codes = np.asarray(codes, dtype=np.float32)
         if codes.ndim != 2 or codes.shape[1] != self.code_size:
             raise PriorError(f"codes of size {codes.shape[-1]} do not match the prior's {self.code_size}")
-        import torch
-
         if self._index is None:  # brute force in torch (the search's own thread pool), once per search step
-            bank = torch.from_numpy(self.codes).double()
-            self._index = (bank, (bank * bank).sum(1))
-        bank, sq = self._index
-        c = torch.from_numpy(codes).double()
-        return ((c * c).sum(1)[:, None] + sq[None, :] - 2.0 * (c @ bank.T)).clamp_(min=0.0)
+            self._index = _bank_index(self.codes)
+        return _squared_distances(codes, *self._index)
 
     def nll(self, codes: np.ndarray) -> np.ndarray:
         """(M,) negative log kernel density of each code (M, n) under the bank, in nats (≥ 0)."""
@@ -113,15 +108,29 @@ class NodePrior:
         return self.weight * self.nll(codes)
 
 
+def _bank_index(bank: np.ndarray):
+    import torch
+
+    b = torch.from_numpy(np.asarray(bank, dtype=np.float32)).double()
+    return b, (b * b).sum(1)
+
+
+def _squared_distances(codes: np.ndarray, bank, sq):
+    """(M, N) squared L2 distances of codes (M, n) to an indexed bank (:func:`_bank_index`)."""
+    import torch
+
+    c = torch.from_numpy(np.asarray(codes, dtype=np.float32)).double()
+    return ((c * c).sum(1)[:, None] + sq[None, :] - 2.0 * (c @ bank.T)).clamp_(min=0.0)
+
+
 def median_knn_distance(codes: np.ndarray, k: int = 10, rows: int = 1000) -> float:
     """The median, over at most ``rows`` evenly spaced codes of the bank, of a code's mean
     distance to its ``k`` nearest bank codes (itself included): the bandwidth's unit."""
     import torch
 
     codes = np.asarray(codes, dtype=np.float32)
-    probe = NodePrior(codes)
     step = max(1, -(-len(codes) // rows))
-    d2 = probe._squared_distances(codes[::step])
+    d2 = _squared_distances(codes[::step], *_bank_index(codes))
     near = torch.topk(d2, min(k, len(codes)), dim=1, largest=False).values
     return float(np.median(near.sqrt().mean(1).numpy()))
 
