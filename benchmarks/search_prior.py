@@ -1,4 +1,5 @@
-"""The §7 greedy hierarchy search with and without the node prior: time per shape.
+"""The §7 greedy hierarchy search with and without the node prior, with and without the
+symmetry-preserving constraint (the evaluations' default): time per shape.
 
 Run by hand:  python benchmarks/search_prior.py [--shapes 200] [--threads 2]
 Shapes: every (1000 / N)-th shape of the default data set; model and prior: the shipped ones.
@@ -33,13 +34,16 @@ def main() -> None:
     layouts = [layout_of(ds[i]) for i in range(0, len(ds), step)][:args.shapes]
     parts = sum(len(b) for b, _, _ in layouts) / len(layouts)
     prior.nll(prior.codes[:1])  # build the index once, as a long run would
-    for name, p in (("without prior", None), (f"with prior ({len(prior.codes)} codes, bandwidth {prior.bandwidth:.3f})", prior)):
-        t = time.perf_counter()
-        for b, a, s in layouts:
-            infer_hierarchy(model, b, a, s, beam=1, prior=p)
-        dt = time.perf_counter() - t
-        print(f"greedy search {name}: {1e3 * dt / len(layouts):.1f} ms per shape "
-              f"({len(layouts)} shapes, {parts:.1f} parts on average, {args.threads} threads)")
+    with_prior = f"with prior ({len(prior.codes)} codes, bandwidth {prior.bandwidth:.3f})"
+    for sym in (False, True):
+        for name, p in (("without prior", None), (with_prior, prior)):
+            t = time.perf_counter()
+            for b, a, s in layouts:
+                infer_hierarchy(model, b, a, s, beam=1, prior=p, symmetric=sym)
+            dt = time.perf_counter() - t
+            print(f"greedy search, {'symmetric' if sym else 'unconstrained'}, {name}: "
+                  f"{1e3 * dt / len(layouts):.1f} ms per shape "
+                  f"({len(layouts)} shapes, {parts:.1f} parts on average, {args.threads} threads)")
 
 
 if __name__ == "__main__":

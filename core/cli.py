@@ -186,6 +186,14 @@ def _warn_stale_priors(run_dir) -> None:
                       f"until it is rebuilt: grass train prior --model {ckpt}", file=sys.stderr)
 
 
+def _prior_search(symmetric: bool | None) -> dict:
+    """The search a node prior is co-inferred with: the §7 evaluations' (SEARCH), with
+    ``symmetric`` as given (None: SEARCH's)."""
+    from .evaluation.descriptors import search_settings
+
+    return search_settings({} if symmetric is None else {"symmetric": bool(symmetric)})
+
+
 def _cmd_train_prior(args: argparse.Namespace) -> int:
     import math
     from pathlib import Path
@@ -234,6 +242,7 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
 
     try:
         prior = build_prior(model, [layout_of(ds[i]) for i in idx], mpath, args.rounds, args.weight, scales,
+                            search=_prior_search(args.symmetric),
                             info={"data": Path(args.data).name, "selection": which}, progress=progress)
     finally:
         bar.close()
@@ -419,6 +428,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--weight", type=float, default=0.5,
                    help="score per nat of negative log density, against the summed reconstruction error "
                         "(default 0.5)")
+    p.add_argument("--symmetric", action=argparse.BooleanOptionalAction, default=None,
+                   help="co-infer with the symmetry-preserving search (default: as the evaluations search, on); "
+                        "a prior is for the search it was built with")
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=_cmd_train_prior)

@@ -18,7 +18,8 @@ from ..errors import GrassError
 def _common(p: argparse.ArgumentParser, data: bool = True) -> None:
     p.add_argument("--model", help="checkpoint (default: the pretrained one in assets/)")
     p.add_argument("--data", help="data set (default: assets/default_dataset.npz)"
-                   + ("" if data else "; unused — the arrangements are built in"))
+                   + ("" if data else "; the arrangements are built in, --plane auto reads only which way "
+                                      "the shapes face"))
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plots", metavar="DIR", help="write PNG figures to DIR")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
@@ -39,6 +40,10 @@ def _search_args(p: argparse.ArgumentParser) -> None:
                    help="what an unmerged part adds to a forest's score: the model's reconstruction of it "
                         "alone (default) or nothing")
     g.add_argument("--lookahead", action="store_true", help="score each merge by its best second merge")
+    g.add_argument("--symmetric", action=argparse.BooleanOptionalAction, default=None,
+                   help="Wang et al.'s M1 and M2 as a constraint: a symmetric part is grouped with its images, "
+                        "or assembled with another member of its group, before anything else (default: on; "
+                        "--no-symmetric: the model's scores alone)")
     g.add_argument("--score", choices=("forest", "subtree"),
                    help="a merge's score: the whole forest's error (default) or the merged subtree's mean")
     g.add_argument("--pick", choices=("decode", "recon"),
@@ -104,6 +109,8 @@ def _search(args, checkpoint=None) -> dict:
     over = {k: getattr(args, k) for k in ("beam", "singletons", "score", "pick") if getattr(args, k, None) is not None}
     if getattr(args, "lookahead", False):
         over["lookahead"] = True
+    if getattr(args, "symmetric", None) is not None:
+        over["symmetric"] = bool(args.symmetric)
     if "beam" in over and over["beam"] < 1:
         raise GrassError("--beam must be at least 1")
     own = checkpoint is None
@@ -114,7 +121,27 @@ def _search(args, checkpoint=None) -> dict:
     if key not in cache:
         cache[key] = (_prior(args, checkpoint, own), args._prior_path)
     over["prior"], args._prior_path = cache[key]
-    return search_settings(over)
+    out = search_settings(over)
+    _warn_prior_search(args, out)
+    return out
+
+
+def _warn_prior_search(args, search: dict) -> None:
+    """A node prior co-inferred with the other setting of ``symmetric`` (priors built before the
+    setting existed were built without it) still runs, but it banks another search's nodes: say
+    so, once per prior."""
+    prior = search.get("prior")
+    if prior is None:
+        return
+    built = bool(((prior.info or {}).get("search") or {}).get("symmetric", False))
+    if built != bool(search.get("symmetric", False)) and id(prior) not in args.__dict__.setdefault("_warned", set()):
+        args._warned.add(id(prior))
+        how = ("with the symmetric search, and this search is not symmetric: pass --symmetric, or rebuild it with "
+               "grass train prior --no-symmetric" if built else
+               "without the symmetric search, and this search is symmetric: pass --no-symmetric, or rebuild it "
+               "with grass train prior")
+        print(f"warning: the node prior {args._prior_path} was co-inferred {how}",
+              file=sys.stderr)
 
 
 def add_eval_commands(esub, model_path) -> None:
@@ -122,9 +149,10 @@ def add_eval_commands(esub, model_path) -> None:
     ``--model`` (the CLI's own helper: default checkpoint, GrassError when missing)."""
     p = esub.add_parser("rules", help="the seven grouping rules of Wang et al. (M1 … A2) on box arrangements")
     _common(p, data=False)
-    p.add_argument("--plane", choices=("front", "side", "top"), default="front",
-                   help="lay the arrangements in the x–y plane (front, default), the z–y plane (side) "
-                        "or the x–z plane (top, a floor plan)")
+    p.add_argument("--plane", choices=("auto", "front", "side", "top"), default="auto",
+                   help="lay the arrangements in the x–y plane (front), the z–y plane (side) or the x–z plane "
+                        "(top, a floor plan); auto (default): the data set's front view, the plane of the up axis "
+                        "and its shapes' mirror-plane normals (z–y for the default set and the GRASS chairs)")
     p.add_argument("--compare", nargs="+", metavar="CKPT",
                    help="also infer every arrangement with these checkpoints (other seeds or sizes of the "
                         "model) and report which rules all of them follow, which none, which only some")
@@ -255,6 +283,16 @@ def _cmd_rules(args, model_path) -> int:
     if args.compare and getattr(args, "scorer", None):
         raise GrassError("--compare and --scorer do not combine: each compared checkpoint scores its own search")
     mpath, model, _ = _setup(args, model_path)
+    if args.plane == "auto":
+        from ..formats import load_dataset
+        from .rules import front_view_plane
+
+        data = args.data
+        if data is None:
+            from ..assets import default_dataset_path
+
+            data = default_dataset_path()
+        args.plane, args._plane_from = front_view_plane(load_dataset(data, max_hierarchies=1).shapes), str(data)
     cases = rule_cases(plane=args.plane)
     spath, scorer = _scorer(args)
     others = []
@@ -262,18 +300,23 @@ def _cmd_rules(args, model_path) -> int:
         others.append((c, _setup(argparse.Namespace(model=c, threads=args.threads), model_path)[1]))
     searches = [_search(args)] + [_search(args, c) for c, _ in others]  # … and so does a bad prior
     res = run_rules(model if scorer is None else scorer, cases, diagnostics=True, search=searches[0])
-    res |= {"plane": args.plane, **_search_json(args)}
+    res |= {"plane": args.plane, "plane_from": getattr(args, "_plane_from", None), **_search_json(args)}
     if others:
         from .rules import agreement
 
         runs = [res] + [run_rules(m, cases, search=sr) for (_, m), sr in zip(others, searches[1:])]
         res["agreement"] = agreement(runs, [str(mpath)] + [c for c, _ in others])
     by = "the model" if spath is None else spath.name
-    lines = [f"rules passed: {res['passed']} / {res['total']} (arrangements in the {args.plane} plane; "
-             f"search scored by {by})"]
+    axes = {"front": "x–y", "side": "z–y", "top": "x–z"}[args.plane]
+    where = f"the {args.plane} plane, {axes}" + (f", the front view of {Path(res['plane_from']).name}'s shapes"
+                                                  if res.get("plane_from") else "")
+    lines = [f"rules passed: {res['passed']} / {res['total']} (arrangements in {where}; search scored by {by})"]
+    if res["enforced"]:
+        lines.append(f"the symmetric search imposes {', '.join(res['enforced'])}; of the rules the model decides: "
+                     f"{res['learned_passed']} / {res['learned_total']}")
     for r, v in res["per_rule"].items():
         lines.append(f"{r:<4}{'pass' if v['passed'] else 'FAIL':<6}{v['variants_passed']}/{v['variants']} variants"
-                     f"  — {v['rule']}")
+                     f"  — {v['rule']}{' (imposed by the search)' if v.get('enforced') else ''}")
         for c in v["cases"]:
             why = ""
             if c.get("best_expected_error") is not None:

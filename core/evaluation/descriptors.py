@@ -120,7 +120,10 @@ class ShapeCodes:
 #: :func:`infer_hierarchy`'s default picks, per shape, the tree that reconstructs best, at the cost
 #: of consistency (shipped model, default set: consistency 0.56 → 0.62, sub-class accuracy
 #: 95.0% → 97.6% going from beam 8 to greedy; the two-step lookahead lowered consistency to 0.39).
-SEARCH = {"beam": 1}
+#: ``symmetric``: Wang et al.'s M1 and M2 constrain the merges (a symmetric part is grouped with its
+#: images, or assembled with another member of its group, before anything else; see the README's
+#: "The symmetry-preserving search"), so that the hierarchies are symmetry hierarchies.
+SEARCH = {"beam": 1, "symmetric": True}
 
 
 def infer_shape(model, shape: Shape, search: dict | None = None) -> InferredHierarchy:
@@ -263,7 +266,7 @@ def _code_version() -> str:
 def search_settings(search: dict | None = None) -> dict:
     """``search`` (keyword arguments of :func:`infer_hierarchy`) completed with SEARCH; raises
     EvaluationError for an unknown keyword."""
-    known = {"score", "beam", "lookahead", "pick", "singletons", "prior"}
+    known = {"score", "beam", "lookahead", "pick", "singletons", "prior", "symmetric"}
     out = dict(SEARCH) | dict(search or {})
     bad = sorted(set(out) - known)
     if bad:

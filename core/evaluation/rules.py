@@ -34,6 +34,9 @@ RULE_TEXT = {
     "A1": "symmetry-preserving assembly before symmetry-breaking assembly",
     "A2": "otherwise, the stronger (closer, longer) contact first",
 }
+#: The rules the symmetry-preserving search (``infer_hierarchy(..., symmetric=True)``) imposes
+#: itself: with it they pass whatever the model, so they say nothing of what it learned.
+ENFORCED_BY_SYMMETRIC = ("M1", "M2")
 THICKNESS = 0.08
 SHAPE_EXTENT = 1.4  # the data set's shapes: centred, longest extent 1.4
 _X = np.array([1.0, 0.0, 0.0])
@@ -243,6 +246,23 @@ PLANES = {
 }
 
 
+def front_view_plane(shapes, limit: int = 300) -> str:
+    """The key of PLANES in which the data set's shapes are seen from the front: the arrangements
+    are drawn as front views (up, and left–right across the mirror planes of Wang et al.'s
+    figures), so they are laid in the plane of the up axis and the normal of the shapes' mirror
+    planes. Counts the reflections of the first hierarchy of up to ``limit`` shapes: "side" (the
+    z–y plane) when their normals run mostly along z, as in the default set and the GRASS chairs,
+    else "front" (x–y)."""
+    along = np.zeros(3)
+    for shape in list(shapes)[:limit]:
+        if not shape.hierarchies:
+            continue
+        for n in shape.hierarchies[0].post_order():
+            if n.type is NodeType.SYM and n.symmetry.kind.value == "reflection":
+                along[int(np.argmax(np.abs(n.symmetry.direction)))] += 1
+    return "side" if along[2] > along[0] else "front"
+
+
 def turned(case: RuleCase, plane: str) -> RuleCase:
     """The arrangement laid in ``plane`` (a key of PLANES): boxes and symmetries turned about the
     origin, adjacency and expectations unchanged."""
@@ -328,7 +348,9 @@ def _parts_of(n, parts, case: RuleCase) -> frozenset:
 def run_rules(model, cases: list[RuleCase] | None = None, diagnostics: bool = False,
               search: dict | None = None) -> dict:
     """Infer every arrangement with ``model`` and check it. JSON-ready:
-    {"passed": rules passed, "total": 7, "per_rule": {rule: {"passed", "variants": [...]}}}.
+    {"passed": rules passed, "total": 7, "per_rule": {rule: {"passed", "variants": [...]}},
+    "enforced": the rules the search imposes (ENFORCED_BY_SYMMETRIC with a symmetric search, else
+    none), "learned_passed" / "learned_total": the others, which the model decides}.
     ``diagnostics``: add :func:`diagnose`'s errors to every case that fails. ``search``: keyword
     arguments of :func:`infer_hierarchy` (default: the evaluations' SEARCH)."""
     cases = rule_cases() if cases is None else cases
@@ -349,7 +371,13 @@ def run_rules(model, cases: list[RuleCase] | None = None, diagnostics: bool = Fa
                        "variants_passed": sum(x.passed for x in rs), "variants": len(rs),
                        "cases": [{"variant": x.variant, "passed": x.passed, "expected": x.expected, "tree": x.tree}
                                  | diag.get((x.rule, x.variant), {}) for x in rs]}
+    enforced = [r for r in ENFORCED_BY_SYMMETRIC if r in per_rule] if search.get("symmetric") else []
+    for r in enforced:
+        per_rule[r]["enforced"] = True
+    learned = [r for r in per_rule if r not in enforced]
     out = {"passed": sum(v["passed"] for v in per_rule.values()), "total": len(per_rule), "per_rule": per_rule,
+           "enforced": enforced, "learned_passed": sum(per_rule[r]["passed"] for r in learned),
+           "learned_total": len(learned),
            "search": {k: v for k, v in search.items() if k != "prior"}}
     if search.get("prior") is not None:
         out["prior"] = search["prior"].describe()

@@ -13,7 +13,9 @@ and symmetry errors, boxes compared with the box error the model was trained wit
 error per leaf is the inferred hierarchy. Candidate plans are composed from their children's plans
 rather than re-planned. ``beam=1, lookahead=True, score="subtree"`` is the original greedy search.
 With a node prior (:mod:`core.model.prior`), each node a candidate forms also pays for how far its
-code lies from the codes of the training shapes' substructures.
+code lies from the codes of the training shapes' substructures. With ``symmetric``, Wang et al.'s
+M1 and M2 decide which merges are open at all (symmetry groups before the assemblies that would
+break them), and the scores choose among those.
 """
 from __future__ import annotations
 
@@ -110,6 +112,68 @@ def _join_plan(kids: list[TreePlan], sym_param=None) -> TreePlan:
                     np.ones(t, bool))
 
 
+class _Orbits:
+    """Wang et al.'s precedence of symmetry over assembly (M1, M2) as a constraint on the merges
+    of hierarchy inference. Per detected symmetry: part → (orbit id, orbit size), for orbits of
+    two or more parts."""
+
+    def __init__(self, symmetries: list[DetectedSymmetry]):
+        self.by_sym = {}
+        for d in symmetries:
+            m = {}
+            for o, orbit in enumerate(d.orbits):
+                if len(set(orbit)) > 1:
+                    for p in orbit:
+                        m[p] = (o, len(set(orbit)))
+            if m:
+                self.by_sym[id(d)] = m
+
+    @staticmethod
+    def _status(m: dict, parts) -> str:
+        """"moved" (every part in an orbit, one per orbit: the set has a distinct image), "mixed"
+        (an orbit held in part by two or more of the parts: a grouping already broke it) or
+        "other" (whole orbits, or parts the symmetry leaves alone)."""
+        counts: dict[int, int] = {}
+        for p in parts:
+            if p in m:
+                counts[m[p][0]] = counts.get(m[p][0], 0) + 1
+        if sum(counts.values()) == len(parts) and all(c == 1 for c in counts.values()):
+            return "moved"
+        sizes = {m[p][0]: m[p][1] for p in parts if p in m}
+        return "mixed" if any(1 < c < sizes[o] for o, c in counts.items()) else "other"
+
+    def breaks(self, a, b) -> bool:
+        """Whether assembling parts ``a`` with parts ``b`` breaks a symmetry: one of them has a
+        distinct image under it (a group it could form first, M1) and the assembly has none — a
+        member assembled with a part the symmetry fixes, or with its own image (which the group
+        explains). Two members whose images are apart too (a leg and its foot, M2) keep it."""
+        for m in self.by_sym.values():
+            sa, sb = self._status(m, a), self._status(m, b)
+            if "mixed" not in (sa, sb) and "moved" in (sa, sb) and self._status(m, a | b) != "moved":
+                return True
+        return False
+
+    def keeps(self, sym: DetectedSymmetry, a, b) -> bool:
+        """Whether parts ``a`` and ``b`` are both moved by ``sym`` and stay so together (their
+        images apart from them): an assembly that M2 puts before grouping either by ``sym``."""
+        m = self.by_sym.get(id(sym))
+        return m is not None and self._status(m, a) == "moved" and self._status(m, b) == "moved" \
+            and self._status(m, a | b) == "moved"
+
+    def restrict(self, items, adj_opts, sym_opts):
+        """The merges M1 and M2 allow (``merge_options``' lists): no assembly that breaks a
+        symmetry, and no grouping of an item by a symmetry while it can still be assembled with
+        another member of the same symmetry (the leg with its foot before the legs are
+        mirrored). If nothing is left, every merge (the symmetries cannot all be kept)."""
+        keep = [o for o in adj_opts if not self.breaks(items[o[0]].parts, items[o[1]].parts)]
+        if not keep and not sym_opts:
+            return adj_opts, sym_opts
+        ready = [o for o in sym_opts
+                 if not any(o[1] in pair and self.keeps(o[0], items[pair[0]].parts, items[pair[1]].parts)
+                            for pair in keep)]
+        return keep, ready
+
+
 def _descriptors(boxes) -> np.ndarray:
     return np.array([np.concatenate([b.center, np.sort(b.lengths)]) for b in boxes]).reshape(-1, 6)
 
@@ -131,7 +195,7 @@ class _Forest:
 def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
                     symmetries: list[DetectedSymmetry], score: str = "forest", beam: int = 8,
                     lookahead: bool = False, pick: str = "decode", singletons: str = "model",
-                    prior: NodePrior | None = None) -> InferredHierarchy:
+                    prior: NodePrior | None = None, symmetric: bool = False) -> InferredHierarchy:
     """The inferred hierarchy (leaves carry their part index) and the parts under each node.
 
     ``score``: how a candidate merge (with its best two-step continuation) is judged —
@@ -155,7 +219,12 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     ``prior`` (:class:`~core.model.prior.NodePrior`): every internal node a candidate forms adds
     the prior's penalty for its code (its negative log density under the internal-node codes of
     the training shapes' hierarchies) to the score, so that near-ties go to substructures the
-    training shapes share most often; None (default): reconstruction error alone."""
+    training shapes share most often; None (default): reconstruction error alone. ``symmetric``:
+    Wang et al.'s rules M1 and M2 as a constraint (:meth:`_Orbits.restrict`): no assembly that
+    breaks a detected symmetry (a member of a group assembled with a part the symmetry fixes, or
+    with its own image), and no grouping by a symmetry while the member can still be assembled
+    with another member of it (a leg with its foot); the scores pick among the merges that
+    remain, and every merge is open again when none does."""
     if singletons not in ("model", "zero"):
         raise ValueError(f"singletons must be 'model' or 'zero', got {singletons!r}")
     if score not in SCORES:
@@ -171,6 +240,13 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
         raise DisconnectedShapeError("parts are not one component under adjacency ∪ symmetry; "
                                      "no hierarchy joins them")
     adj = adjacency_sets(n, adjacency)
+    orbits = _Orbits(symmetries) if symmetric else None
+
+    def allowed(its, adj_opts, sym_opts, maps):
+        if orbits is None or not maps:
+            return adj_opts, sym_opts
+        return orbits.restrict(its, adj_opts, sym_opts)
+
     items = [_Item(BoxNode(boxes[i], part=i), frozenset([i])) for i in range(n)]
     plans: dict[int, TreePlan] = {id(it.node): _leaf_plan(boxes[i]) for i, it in enumerate(items)}
     keep: list = []  # keep candidate nodes alive so that id() keys stay unique
@@ -209,6 +285,7 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
         cand_trees, owner, second, minus, firsts_made = [], [], [], [], []
         for st in active:
             adj_opts, sym_opts = merge_options(st.items, adj, st.maps, split_images=True)
+            adj_opts, sym_opts = allowed(st.items, adj_opts, sym_opts, st.maps)
             firsts = [("adj", o) for o in adj_opts] + [("sym", o) for o in sym_opts]
             maps = st.maps
             if not firsts:
@@ -230,6 +307,7 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
                 if not lookahead:
                     continue
                 a2, s2 = merge_options(rest, adj, maps, split_images=True)
+                a2, s2 = allowed(rest, a2, s2, maps)
                 last = len(rest) - 1
                 for kind2, opts in (("adj", [o for o in a2 if last in o]), ("sym", [o for o in s2 if o[1] == last])):
                     for o in opts:

@@ -262,5 +262,6 @@ def build_prior(model, layouts: list, model_path: str | Path, rounds: int = 10, 
         scale = sched[r - 1]  # what round r + 1 searches with (after the last round: the one kept)
         prior = NodePrior(codes, scale * unit, weight, digest,
                           (info or {}) | {"rounds": r, "shapes": len(trees), "bandwidth_unit": unit,
+                                          "search": {k: v for k, v in search.items() if k != "prior"},
                                           "bandwidth_scales": [float(x) for x in scales]})
     return prior

@@ -94,15 +94,45 @@ def test_consistency_with_held_out_data(capsys, small_data):
 
 
 def test_rules_in_another_plane(capsys):
-    front = run_json(capsys, "rules")
+    auto = run_json(capsys, "rules")
+    front = run_json(capsys, "rules", "--plane", "front")
     side = run_json(capsys, "rules", "--plane", "side")
-    assert (front["plane"], side["plane"]) == ("front", "side")
+    # the default set's mirror planes face z: its front view, where auto lays them, is the z–y plane
+    assert (auto["plane"], front["plane"], side["plane"]) == ("side", "front", "side")
+    assert auto["plane_from"].endswith("default_dataset.npz") and front["plane_from"] is None
     assert side["total"] == 7
     trees = lambda r: [c["tree"] for v in r["per_rule"].values() for c in v["cases"]]
     assert len(trees(side)) == len(trees(front)) and trees(side) != trees(front)  # the turn reaches inference
+    assert trees(auto) == trees(side)
     with pytest.raises(SystemExit) as e:  # argparse: unknown choice
         main(["eval", "rules", "--plane", "diagonal"])
     assert e.value.code == 2 and "--plane" in capsys.readouterr().err
+
+
+def test_symmetric_search_is_the_default_and_says_what_it_imposes(capsys):
+    on = run_json(capsys, "rules", "--prior", "none")
+    off = run_json(capsys, "rules", "--prior", "none", "--no-symmetric")
+    assert on["search"] == {"beam": 1, "symmetric": True} and off["search"] == {"beam": 1, "symmetric": False}
+    assert on["enforced"] == ["M1", "M2"] and off["enforced"] == []
+    assert on["per_rule"]["M1"]["passed"] and on["per_rule"]["M2"]["passed"]
+    assert on["learned_total"] == 5 and on["learned_passed"] == on["passed"] - 2
+    assert off["learned_total"] == 7 and off["learned_passed"] == off["passed"]
+
+
+def test_a_prior_built_for_the_other_search_is_flagged(capsys, tmp_path):
+    from core.assets import DEFAULT_MODEL
+    from core.model.prior import load_prior, save_prior
+
+    shipped = load_prior(DEFAULT_MODEL.with_suffix(".prior.npz"), DEFAULT_MODEL)
+    assert shipped.info["search"]["symmetric"] is True  # built by grass train prior with the default search
+    old = tmp_path / "old.prior.npz"
+    shipped.info = {k: v for k, v in shipped.info.items() if k != "search"}  # as built before the setting
+    save_prior(shipped, old)
+    assert main(["eval", "rules", "--prior", str(old), "--json"]) == 0
+    err = capsys.readouterr().err
+    assert "co-inferred without the symmetric search" in err and "--no-symmetric" in err
+    assert main(["eval", "rules", "--prior", str(old), "--no-symmetric", "--json"]) == 0
+    assert "warning" not in capsys.readouterr().err
 
 
 def test_scorer_option(capsys, small_data, small_scorer):
@@ -119,11 +149,12 @@ def test_scorer_option(capsys, small_data, small_scorer):
 
 def test_search_options_reach_every_inferring_command(capsys, small_data):
     r = run_json(capsys, "rules", "--singletons", "zero", "--prior", "none")
-    assert r["search"] == {"beam": 1, "singletons": "zero"} and r["prior"] is None and r["per_rule"]["M1"]["passed"]
+    assert r["search"] == {"beam": 1, "symmetric": True, "singletons": "zero"} and r["prior"] is None
+    assert r["per_rule"]["M1"]["passed"]
     r = run_json(capsys, "partial", "--data", small_data, "--per-category", 2, "--beam", 2, "--pick", "recon")
-    assert r["search"] == {"beam": 2, "pick": "recon"}
+    assert r["search"] == {"beam": 2, "symmetric": True, "pick": "recon"}
     r = run_json(capsys, "retrieval", "--data", small_data, "--lookahead")
-    assert r["search"] == {"beam": 1, "lookahead": True}
+    assert r["search"] == {"beam": 1, "symmetric": True, "lookahead": True}
     assert main(["eval", "rules", "--beam", "0"]) == 2
     assert "--beam" in capsys.readouterr().err
 

@@ -24,14 +24,14 @@ def test_codes_of_every_node_and_their_averages(ae_model, small):
         assert c.node_depth[c.root_row(pos)] == 0
         inf = c.inferred(pos)
         assert inf.parts_of(inf.hierarchy.root) == c.node_parts[c.root_row(pos)]
-    # the evaluations infer with the greedy search (SEARCH), not infer_hierarchy's default beam
+    # the evaluations infer with the greedy, symmetric search (SEARCH), not infer_hierarchy's default beam
     from core.model.evaluate import layout_of
     from core.model.infer import infer_hierarchy
 
-    assert D.SEARCH == {"beam": 1}
+    assert D.SEARCH == {"beam": 1, "symmetric": True}
     for pos in range(len(c)):
         layout = layout_of(small[int(c.indices[pos])])
-        assert c.hierarchies[pos].equals(infer_hierarchy(ae_model, *layout, beam=1).hierarchy)
+        assert c.hierarchies[pos].equals(infer_hierarchy(ae_model, *layout, beam=1, symmetric=True).hierarchy)
     # batched encoding equals encoding one tree at a time
     one = D.encode_hierarchies(ae_model, [c.hierarchies[3]])
     assert np.allclose(one[2][0], c.node_codes[c.rows_of(3).start:c.rows_of(3).stop], atol=1e-5)
@@ -63,7 +63,7 @@ def test_search_settings_key_the_cache_and_reach_the_search(ae_model, small, sma
     from core.model.infer import infer_hierarchy
     from core.model.prior import default_prior
 
-    assert D.search_settings({"singletons": "zero"}) == {"beam": 1, "singletons": "zero"}
+    assert D.search_settings({"singletons": "zero"}) == {"beam": 1, "symmetric": True, "singletons": "zero"}
     with pytest.raises(D.EvaluationError, match="unknown search settings"):
         D.search_settings({"width": 3})
     idx = list(range(6))  # the chairs
@@ -76,7 +76,7 @@ def test_search_settings_key_the_cache_and_reach_the_search(ae_model, small, sma
     assert shipped is not None
     for pos in range(len(b)):
         want = infer_hierarchy(ae_model, *layout_of(small[int(b.indices[pos])]), beam=1, singletons="zero",
-                               prior=shipped).hierarchy
+                               prior=shipped, symmetric=True).hierarchy
         assert b.hierarchies[pos].equals(want)
     # the two searches really differ on some chair, so the test above could fail
     assert any(not x.equals(y) for x, y in zip(a.hierarchies, b.hierarchies))

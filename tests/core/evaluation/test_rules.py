@@ -67,7 +67,8 @@ def test_a_forced_arrangement_passes_with_a_real_model(ae_model):
     forced = RuleCase("M1", "forced", boxes, [], [mirror_x([(0, 1)])], "SYM{0, 1}",
                       lambda inf: has_node(inf, {0, 1}, NodeType.SYM, kind="reflection"))
     res = run_rules(ae_model, [forced])
-    assert res == {"passed": 1, "total": 1, "per_rule": res["per_rule"], "search": {"beam": 1}}
+    assert res == {"passed": 1, "total": 1, "per_rule": res["per_rule"], "enforced": ["M1"], "learned_passed": 0,
+                   "learned_total": 0, "search": {"beam": 1, "symmetric": True}}
     assert res["per_rule"]["M1"]["cases"][0]["tree"] in ("SYM-refl2(0)→[0, 1]", "SYM-refl2(1)→[0, 1]")
 
 
@@ -75,7 +76,7 @@ def test_m1_follows_when_unmerged_parts_score_nothing(ae_model):
     # the shipped model reconstructs the mirrored posts as one SYM node better than either
     # post assembled with the bar; the greedy search takes that merge once lone parts add nothing
     cases = [c for c in rule_cases() if c.rule == "M1"]
-    res = run_rules(ae_model, cases, search={"beam": 1, "singletons": "zero"})
+    res = run_rules(ae_model, cases, search={"beam": 1, "singletons": "zero", "symmetric": False})
     assert res["per_rule"]["M1"]["variants_passed"] == 3 and res["search"]["singletons"] == "zero"
 
 
@@ -120,3 +121,24 @@ def test_agreement_tells_rules_every_model_follows_from_luck():
         agreement([a, b], ["a"])
     with pytest.raises(ValueError):
         agreement([], [])
+
+
+def test_the_front_view_plane_follows_the_shapes_mirror_planes():
+    from types import SimpleNamespace
+
+    from core.evaluation.rules import front_view_plane
+    from core.formats import load_dataset
+    from core.hierarchy import AdjNode, BoxNode, Hierarchy, SymNode
+    from core.symmetry import Symmetry
+
+    from core.assets import DEFAULT_DATASET
+
+    assert front_view_plane(load_dataset(DEFAULT_DATASET, max_hierarchies=1).shapes) == "side"  # left–right is z
+
+    def shape(normal):
+        b = [BoxNode(box(0, 0, 1, 0.1)), BoxNode(box(0.3, 0.3, 0.1, 0.5))]
+        return SimpleNamespace(hierarchies=[Hierarchy(AdjNode(b[0], SymNode(b[1], Symmetry.reflection(normal, [0, 0, 0]))))])
+
+    assert front_view_plane([shape([1.0, 0, 0])] * 3 + [shape([0, 0, 1.0])]) == "front"
+    assert front_view_plane([shape([1.0, 0, 0])] + [shape([0, 0, 1.0])] * 2) == "side"
+    assert front_view_plane([]) == "front"  # nothing to go by: the drawing's own x–y plane

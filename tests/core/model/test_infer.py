@@ -178,3 +178,72 @@ def test_refinement_ignores_a_translations_redundant_offset(monkeypatch):
 
     monkeypatch.setattr(R, "collate", shifted)
     assert np.allclose(R.refine_codes(model, hs, settings, cfg.loss), want, atol=1e-6)
+
+
+def test_orbits_say_which_assemblies_break_a_symmetry():
+    from core.model.infer import _Orbits
+    from core.structure.symmetry_detect import DetectedSymmetry
+    from core.symmetry import Symmetry
+
+    mirror = DetectedSymmetry(Symmetry.reflection([1.0, 0, 0], [0, 0, 0]), [(1, 2), (3, 4)])
+    o = _Orbits([mirror])
+    f = frozenset
+    assert o.breaks(f({1}), f({0}))  # a member with a part the mirror fixes (M1: group first)
+    assert o.breaks(f({1}), f({2}))  # a member with its own image (the group explains it)
+    assert not o.breaks(f({1}), f({3}))  # leg and foot: their images are apart too (M2)
+    assert not o.breaks(f({1, 2}), f({0}))  # the formed group with the fixed bar (A1)
+    assert not o.breaks(f({0}), f({5}))
+    row = DetectedSymmetry(Symmetry.translation([0.3, 0, 0], 3), [(1, 2, 3)])
+    t = _Orbits([row])
+    assert t.breaks(f({1}), f({2})) and t.breaks(f({2}), f({0}))
+    assert not t.breaks(f({1, 2}), f({3}))  # already broken (two of three members): no constraint left
+
+
+@pytest.mark.parametrize("category", ["chair", "bike", "excavator"])
+def test_symmetric_search_never_assembles_a_member_before_its_group(category):
+    """Random weights choose the merges; the constraint alone must keep every assembly
+    symmetry-preserving, and the tree must still cover every part."""
+    import torch
+
+    from core.hierarchy import NodeType
+    from core.model.grassae import GrassAE
+    from core.model.infer import _Orbits
+
+    torch.manual_seed(3)
+    model = GrassAE().eval()
+    g = generate(category, 5, 0)
+    a = analyze_meshes(g.meshes)
+    assert a.symmetries, "the shape needs a symmetry for the test to mean anything"
+    orbits = _Orbits(a.symmetries)
+    inf = infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, beam=1, symmetric=True)
+    validate_hierarchy(inf.hierarchy, a.boxes, 1e-3)
+
+    def broken(h):
+        return [n for n in h.hierarchy.post_order() if n.type is NodeType.ADJ
+                and orbits.breaks(h.parts_of(n.left), h.parts_of(n.right))]
+
+    assert broken(inf) == []
+    assert sorted(leaf.part for leaf in inf.hierarchy.leaves()) != [] and inf.parts_of(inf.hierarchy.root) == \
+        frozenset(range(len(a.boxes)))
+
+
+def test_symmetric_search_follows_m1_and_m2_whatever_the_weights():
+    """The rule arrangements of M1 (a mirrored pair on a bar) and M2 (mirrored legs with feet):
+    unconstrained, random weights sometimes assemble a member with the bar first or mirror the
+    legs alone; constrained, never."""
+    import torch
+
+    from core.evaluation.rules import rule_cases
+    from core.model.grassae import GrassAE
+
+    cases = [c for c in rule_cases() if c.rule in ("M1", "M2")]
+    plain_misses = 0
+    for seed in range(6):
+        torch.manual_seed(seed)
+        model = GrassAE().eval()
+        for c in cases:
+            plain = infer_hierarchy(model, c.boxes, c.adjacency, c.symmetries, beam=1)
+            plain_misses += not c.check(plain)
+            inf = infer_hierarchy(model, c.boxes, c.adjacency, c.symmetries, beam=1, symmetric=True)
+            assert c.check(inf), (seed, c.rule, c.variant)
+    assert plain_misses > 0

@@ -79,13 +79,18 @@ def test_build_prior_banks_the_internal_nodes_of_the_co_inferred_trees(shipped, 
     assert one.codes.shape == want.shape and np.allclose(one.codes, want, atol=1e-5)
     unit = median_knn_distance(want)
     assert one.info == {"rounds": 1, "shapes": 4, "bandwidth_unit": pytest.approx(unit, rel=1e-5),
-                        "bandwidth_scales": [3.0, 2.0]}
+                        "bandwidth_scales": [3.0, 2.0], "search": {"beam": 1}}
     assert one.weight == 0.7 and one.bandwidth == pytest.approx(3.0 * unit, rel=1e-5)
     two = build_prior(model, layouts, DEFAULT_MODEL, rounds=2, weight=0.7, scales=(3.0, 2.0))
     again = np.concatenate([internal_codes(model, infer_hierarchy(model, *lay, beam=1, prior=one).hierarchy)
                             for lay in layouts])
     assert np.allclose(two.codes, again, atol=1e-5) and two.info["rounds"] == 2
     assert two.bandwidth == pytest.approx(2.5 * unit, rel=1e-5)  # annealed, in round 1's unit
+    sym = build_prior(model, layouts, DEFAULT_MODEL, rounds=1, search={"symmetric": True})
+    want = np.concatenate([internal_codes(model, infer_hierarchy(model, *lay, beam=1, symmetric=True).hierarchy)
+                           for lay in layouts])
+    assert np.allclose(sym.codes, want, atol=1e-5) and sym.info["search"] == {"beam": 1, "symmetric": True}
+    assert sym.codes.shape != one.codes.shape or not np.allclose(sym.codes, one.codes)  # the search it was built with
     with pytest.raises(PriorError, match="scales"):
         build_prior(model, layouts, DEFAULT_MODEL, scales=(4.0, 0.0))
     with pytest.raises(PriorError, match="rounds"):
@@ -232,7 +237,8 @@ class _Constant(NodePrior):
         return np.full(len(codes), self.weight)
 
 
-@pytest.mark.parametrize("search", [{"beam": 1}, {"beam": 4, "lookahead": True, "pick": "recon"}])
+@pytest.mark.parametrize("search", [{"beam": 1}, {"beam": 1, "symmetric": True},
+                                    {"beam": 4, "lookahead": True, "pick": "recon"}])
 def test_a_finished_tree_pays_for_exactly_its_own_nodes(shipped, search):
     """Whatever path the search took — symmetry merges that absorb assembled images included — the
     score of the tree it returns is that tree's reconstruction error plus the penalties of the
