@@ -290,7 +290,7 @@ def _cmd_infer(args: argparse.Namespace) -> int:
     else:
         meshes, _names = load_parts(path)
         a = analyze_meshes(meshes)
-    inferred = infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries)
+    inferred = infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, symmetric=args.symmetric)
     if args.json:
         json.dump(hierarchy_json(inferred), sys.stdout)
         sys.stdout.write("\n")
@@ -439,6 +439,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("path", help="OBJ / GLB / PLY / STL (parts = groups or scene nodes, else connected components) "
                                 "or JSON {\"boxes\": [[12 numbers], …]}")
     p.add_argument("--model", help="checkpoint (default: the pretrained one in assets/)")
+    p.add_argument("--symmetric", action="store_true",
+                   help="symmetry groups before the assemblies that would break them (Wang et al.'s M1 and M2, "
+                        "as the §7 evaluations search); default: the beam search's best reconstruction alone")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_infer)
 

@@ -2,8 +2,8 @@
 structure matching ("Find similar" for the subtree selected in the hierarchy panel).
 
 The heavy step — inferring and encoding every shape of the data set — runs in a worker through
-:func:`core.evaluation.retrieval.retrieval_results` — the §7 greedy search with the node prior
-beside the checkpoint, when it has one — cached per model, prior and data set (in memory and on
+:func:`core.evaluation.retrieval.retrieval_results` — the §7 greedy, symmetry-preserving search
+with the node prior beside the checkpoint, when it has one — cached per model, prior and data set (in memory and on
 disk), so a second visit is instant.
 """
 from __future__ import annotations

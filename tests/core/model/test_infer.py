@@ -59,6 +59,12 @@ def test_infer_covers_every_part_of_a_segmented_obj(checkpoint, tmp_path):
         assert s["symmetry"] in ("reflection", "rotation", "translation") and len(s["members"]) >= 2
     assert covered == set(range(len(g.parts)))
     assert any(s["symmetry"] == "rotation" and len(s["members"]) >= 4 for s in syms) or not syms
+    r = subprocess.run([sys.executable, "-m", "core", "infer", str(path), "--model", str(checkpoint), "--json",
+                        "--symmetric"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    tree = json.loads(r.stdout)
+    groups = _members(tree, [])
+    assert any(s["symmetry"] == "rotation" and len(s["members"]) >= 4 for s in groups)  # the legs grouped first
 
 
 def test_inferred_hierarchy_is_valid_and_json_lists_members(checkpoint):
