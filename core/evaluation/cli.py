@@ -307,7 +307,9 @@ def _cmd_rules(args, model_path) -> int:
         runs = [res] + [run_rules(m, cases, search=sr) for (_, m), sr in zip(others, searches[1:])]
         res["agreement"] = agreement(runs, [str(mpath)] + [c for c, _ in others])
     by = "the model" if spath is None else spath.name
-    axes = {"front": "x–y", "side": "z–y", "top": "x–z"}[args.plane]
+    from .rules import PLANE_AXES
+
+    axes = PLANE_AXES[args.plane]
     where = f"the {args.plane} plane, {axes}" + (f", the front view of {Path(res['plane_from']).name}'s shapes"
                                                   if res.get("plane_from") else "")
     lines = [f"rules passed: {res['passed']} / {res['total']} (arrangements in {where}; search scored by {by})"]

@@ -263,6 +263,9 @@ def front_view_plane(shapes, limit: int = 300) -> str:
     return "side" if along[2] > along[0] else "front"
 
 
+PLANE_AXES = {"front": "x–y", "side": "z–y", "top": "x–z"}
+
+
 def turned(case: RuleCase, plane: str) -> RuleCase:
     """The arrangement laid in ``plane`` (a key of PLANES): boxes and symmetries turned about the
     origin, adjacency and expectations unchanged."""
@@ -430,6 +433,12 @@ def rules_figure(cases: list[RuleCase], result: dict):
             ax.set_xlim(-1.0, 1.0)
             ax.set_ylim(-1.0, 1.0)
             ax.set_aspect("equal")
-            ax.set_title(f"{r} {c.variant}: {'pass' if ok else 'fail'}", fontsize=8)
-    fig.tight_layout()
+            imposed = " (imposed)" if result["per_rule"].get(r, {}).get("enforced") else ""
+            ax.set_title(f"{r} {c.variant}: {'pass' if ok else 'fail'}{imposed}", fontsize=8)
+    plane = result.get("plane")
+    if plane not in (None, "front"):  # the cases are drawn as designed, in the drawing's own x–y
+        fig.suptitle(f"drawn as designed; inferred laid in the {plane} plane ({PLANE_AXES[plane]})", fontsize=9)
+        fig.tight_layout(rect=(0, 0, 1, 0.985))
+    else:
+        fig.tight_layout()
     return fig
