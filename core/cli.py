@@ -211,8 +211,8 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
         scales = (float(a), float(b or a))
     except ValueError:
         raise GrassError(f"--bandwidth wants START:END or one number, got {args.bandwidth!r}") from None
-    if args.rounds < 1 or not (math.isfinite(args.weight) and args.weight >= 0):
-        raise GrassError("--rounds must be at least 1 and --weight a finite number ≥ 0")
+    if args.rounds < 1 or args.sweeps < 0 or not (math.isfinite(args.weight) and args.weight >= 0):
+        raise GrassError("--rounds must be at least 1, --sweeps 0 or more and --weight a finite number ≥ 0")
     if not all(math.isfinite(x) and x > 0 for x in scales):
         raise GrassError(f"--bandwidth values must be finite numbers > 0, got {args.bandwidth!r}")
     torch.set_num_threads(max(1, args.threads))
@@ -234,21 +234,21 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else prior_path(mpath)
     from tqdm import tqdm
 
-    bar = tqdm(total=args.rounds * len(idx), disable=args.quiet, desc="co-inference", unit="shape")
+    bar = tqdm(total=(args.rounds + args.sweeps) * len(idx), disable=args.quiet, desc="co-inference", unit="shape")
 
     def progress(r, k, n):
         bar.update(1)
-        bar.set_postfix_str(f"round {r}/{args.rounds}")
+        bar.set_postfix_str(f"round {r}/{args.rounds}" if r <= args.rounds else f"sweep {r - args.rounds}/{args.sweeps}")
 
     try:
         prior = build_prior(model, [layout_of(ds[i]) for i in idx], mpath, args.rounds, args.weight, scales,
-                            search=_prior_search(args.symmetric),
+                            search=_prior_search(args.symmetric), sweeps=args.sweeps,
                             info={"data": Path(args.data).name, "selection": which}, progress=progress)
     finally:
         bar.close()
     save_prior(prior, out)
     print(f"node prior of {len(prior.codes)} substructures from {prior.info['shapes']} shapes "
-          f"({which}, {args.rounds} rounds) → {out}", file=sys.stderr)
+          f"({which}, {args.rounds} rounds, {prior.info.get('sweeps', 0)} sweeps) → {out}", file=sys.stderr)
     return 0
 
 
@@ -342,6 +342,8 @@ def _cmd_eval_recon(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .model.prior import ROUNDS as PRIOR_ROUNDS, SWEEPS as PRIOR_SWEEPS, WEIGHT as PRIOR_WEIGHT
+
     parser = argparse.ArgumentParser(prog="grass", description="GRASS Studio: shape-structure tools.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     p = sub.add_parser("info", help="summarise a data set (GRASS folder, trainingData .mat or native .npz)")
@@ -421,13 +423,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", help="data set (default: assets/default_dataset.npz)")
     p.add_argument("--out", help="prior file (default: beside the checkpoint, X.pt → X.prior.npz)")
     p.add_argument("--indices", help="build from shapes A:B (default: the checkpoint's training shapes)")
-    p.add_argument("--rounds", type=int, default=10, help="co-inference rounds (default 10)")
+    p.add_argument("--rounds", type=int, default=PRIOR_ROUNDS,
+                   help=f"synchronous co-inference rounds (default {PRIOR_ROUNDS})")
+    p.add_argument("--sweeps", type=int, default=PRIOR_SWEEPS,
+                   help="then at most this many sequential sweeps, each shape re-inferred against the other "
+                        f"shapes' current nodes; they stop when one changes nothing (default {PRIOR_SWEEPS})")
     p.add_argument("--bandwidth", default="4:2",
                    help="the kernel's bandwidth in units of the median distance of a round-1 node code to its "
                         "10 nearest, annealed from START to END by 0.5 per round (default 4:2; one number: fixed)")
-    p.add_argument("--weight", type=float, default=0.5,
+    p.add_argument("--weight", type=float, default=PRIOR_WEIGHT,
                    help="score per nat of negative log density, against the summed reconstruction error "
-                        "(default 0.5)")
+                        f"(default {PRIOR_WEIGHT})")
     p.add_argument("--symmetric", action=argparse.BooleanOptionalAction, default=None,
                    help="co-infer with the symmetry-preserving search (default: as the evaluations search, on); "
                         "a prior is for the search it was built with")

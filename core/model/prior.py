@@ -10,11 +10,14 @@ reconstruct about as well, the search takes the one that forms a substructure *f
 training shapes. No label is used: the bank is only the model's own codes.
 
 :func:`build_prior` co-infers: round 1 infers the training shapes without a prior, each further
-round with the prior of the round before; the last round's nodes are the bank. Because the density
-rewards what is frequent, the rounds drift towards one way of grouping per kind of substructure
-(rich get richer). The bandwidth is annealed: it starts wide (4 × the median distance of a round-1
-node code to its 10 nearest), so that near-equal alternatives fall into one mode, and narrows by
-0.5 of that unit per round to 2 ×. ``grass train prior`` runs it and writes the bank beside the
+round with the prior of the round before. Because the density rewards what is frequent, the
+rounds drift towards one way of grouping per kind of substructure (rich get richer). The bandwidth
+is annealed: it starts wide (4 × the median distance of a round-1 node code to its 10 nearest), so
+that near-equal alternatives fall into one mode, and narrows by 0.5 of that unit per round. After
+the rounds (4 by default), sequential sweeps re-infer one shape at a time against the other
+shapes' current nodes (at 2 ×), each next shape seeing the changes made before it, until a sweep
+changes nothing: a fixed point of the co-inference, which the synchronous rounds, pulling every
+shape back to its own last hierarchy, swing around. The nodes left are the bank. ``grass train prior`` runs it and writes the bank beside the
 checkpoint (:func:`prior_path`), which the §7 evaluations and the app's Retrieval tab then use by
 default.
 """
@@ -33,6 +36,9 @@ from ..digest import file_digest
 from ..errors import GrassError
 
 PRIOR_FORMAT = "grass-node-prior/2"  # /1: the k-nearest-neighbour prior of an earlier build
+#: build_prior's defaults (``grass train prior``'s): synchronous rounds, then at most SWEEPS
+#: sequential sweeps, each nat of negative log density weighted WEIGHT.
+ROUNDS, SWEEPS, WEIGHT = 4, 8, 0.5
 
 
 class PriorError(GrassError, ValueError):
@@ -222,19 +228,26 @@ def bandwidth_schedule(rounds: int, scales: tuple[float, float] = (4.0, 2.0), st
     return out
 
 
-def build_prior(model, layouts: list, model_path: str | Path, rounds: int = 10, weight: float = 0.5,
+def build_prior(model, layouts: list, model_path: str | Path, rounds: int = ROUNDS, weight: float = WEIGHT,
                 scales: tuple[float, float] = (4.0, 2.0), search: dict | None = None, info: dict | None = None,
-                progress: Callable[[int, int, int], None] | None = None) -> NodePrior:
+                progress: Callable[[int, int, int], None] | None = None, sweeps: int = SWEEPS,
+                seed: int = 0) -> NodePrior:
     """Co-infer the hierarchies of ``layouts`` (``(boxes, adjacency, symmetries)`` per training
     shape) for ``rounds`` rounds (the first without a prior, each next one with the prior of the
-    round before, its bandwidth by :func:`bandwidth_schedule`) and return the prior of the last
-    round's nodes, with the schedule's last bandwidth. ``search``: further keyword arguments of
+    round before, its bandwidth by :func:`bandwidth_schedule`), then for at most ``sweeps``
+    sequential sweeps (:func:`_sweep`: each shape in turn, in an order drawn with ``seed``,
+    re-inferred against the other shapes' current nodes, with the bandwidth ``scales[1]``; they
+    stop early once a sweep changes no hierarchy), and return the prior of the nodes that are left,
+    with the last bandwidth searched with (the schedule's last without sweeps). ``search``: further keyword arguments of
     :func:`~core.model.infer.infer_hierarchy` (default: the greedy search). Shapes whose inference
-    fails are skipped; PriorError when none is left. ``progress(round, done, total)``."""
+    fails are skipped; PriorError when none is left. ``progress(step, done, total)``, step counting
+    the rounds and then the sweeps."""
     from .infer import infer_hierarchy
 
     if rounds < 1:
         raise PriorError(f"rounds must be at least 1, got {rounds}")
+    if sweeps < 0:
+        raise PriorError(f"sweeps must be 0 or more, got {sweeps}")
     if not layouts:
         raise PriorError("no shapes to build a node prior from")
     if not all(np.isfinite(s) and s > 0 for s in scales):
@@ -245,9 +258,11 @@ def build_prior(model, layouts: list, model_path: str | Path, rounds: int = 10, 
     prior, unit = None, None
     for r in range(1, rounds + 1):
         trees = []
+        kept = []
         for k, (boxes, adj, syms) in enumerate(layouts):
             try:
                 trees.append(infer_hierarchy(model, boxes, adj, syms, prior=prior, **search).hierarchy)
+                kept.append(k)
             except GrassError:
                 pass
             if progress:
@@ -259,9 +274,50 @@ def build_prior(model, layouts: list, model_path: str | Path, rounds: int = 10, 
             unit = median_knn_distance(codes)
             if not unit > 0:
                 raise PriorError("the first round's node codes are all alike; no bandwidth can be set from them")
-        scale = sched[r - 1]  # what round r + 1 searches with (after the last round: the one kept)
-        prior = NodePrior(codes, scale * unit, weight, digest,
-                          (info or {}) | {"rounds": r, "shapes": len(trees), "bandwidth_unit": unit,
-                                          "search": {k: v for k, v in search.items() if k != "prior"},
-                                          "bandwidth_scales": [float(x) for x in scales]})
-    return prior
+        prior = NodePrior(codes, sched[r - 1] * unit, weight)  # what round r + 1 searches with
+    changed = []
+    end = float(scales[1]) if sweeps else sched[-1]  # the sweeps search with the schedule's END
+    if sweeps:
+        own = [_internal_codes(model, [t]) for t in trees]
+        rng = np.random.default_rng(seed)
+        for s in range(sweeps):
+            n = _sweep(model, [layouts[k] for k in kept], own, end * unit, weight, search, rng,
+                       (lambda k, total, s=s: progress(rounds + s + 1, k, total)) if progress else None)
+            changed.append(n)
+            if n == 0:
+                break
+        codes = np.concatenate(own)
+    # the prior kept: the last nodes, with the last bandwidth searched with
+    return NodePrior(codes, end * unit, weight, digest,
+                     (info or {}) | {"rounds": rounds, "shapes": len(trees), "bandwidth_unit": unit,
+                                     "search": {k: v for k, v in search.items() if k != "prior"},
+                                     "bandwidth_scales": [float(x) for x in scales],
+                                     **({"sweeps": len(changed), "sweeps_changed": changed} if sweeps else {})})
+
+
+def _sweep(model, layouts, own: list, bandwidth: float, weight: float, search: dict, rng,
+           progress=None) -> int:
+    """One sequential co-inference sweep: every shape, in a random order, re-inferred with the
+    prior of the *other* shapes' current internal-node codes (``own``, one array per shape,
+    updated in place), so that a shape is drawn to what the rest share, not to its own last
+    hierarchy, and each next shape sees the changes made before it. How many hierarchies changed."""
+    from .infer import infer_hierarchy
+
+    changed = 0
+    order = rng.permutation(len(layouts))
+    for done, k in enumerate(order, 1):
+        others = [c for j, c in enumerate(own) if j != k and len(c)]
+        if others:
+            try:
+                h = infer_hierarchy(model, *layouts[k], prior=NodePrior(np.concatenate(others), bandwidth, weight),
+                                    **search).hierarchy
+            except GrassError:
+                h = None
+            if h is not None:
+                new = _internal_codes(model, [h])
+                if new.shape != own[k].shape or not np.allclose(new, own[k], atol=1e-6):
+                    changed += 1
+                own[k] = new
+        if progress:
+            progress(done, len(layouts))
+    return changed

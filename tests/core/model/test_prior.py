@@ -9,8 +9,8 @@ from core.formats import load_dataset
 from core.model.evaluate import layout_of
 from core.model.infer import infer_hierarchy
 from core.model.plan import BOX, collate, plan_tree
-from core.model.prior import (NodePrior, PriorError, bandwidth_schedule, build_prior, default_prior, load_prior,
-                              median_knn_distance, prior_path, save_prior)
+from core.model.prior import (NodePrior, PriorError, _sweep, bandwidth_schedule, build_prior, default_prior,
+                              load_prior, median_knn_distance, prior_path, save_prior)
 from core.model.train import load_model
 from core.structure.synthesis import synthesize_one
 
@@ -74,19 +74,19 @@ def test_a_prior_of_one_hierarchy_steers_inference_to_it(shipped):
 def test_build_prior_banks_the_internal_nodes_of_the_co_inferred_trees(shipped, tmp_path):
     model, ds = shipped
     layouts = [layout_of(ds[i]) for i in (0, 1, 500, 700)]
-    one = build_prior(model, layouts, DEFAULT_MODEL, rounds=1, weight=0.7, scales=(3.0, 2.0))
+    one = build_prior(model, layouts, DEFAULT_MODEL, rounds=1, weight=0.7, scales=(3.0, 2.0), sweeps=0)
     want = np.concatenate([internal_codes(model, infer_hierarchy(model, *lay, beam=1).hierarchy) for lay in layouts])
     assert one.codes.shape == want.shape and np.allclose(one.codes, want, atol=1e-5)
     unit = median_knn_distance(want)
     assert one.info == {"rounds": 1, "shapes": 4, "bandwidth_unit": pytest.approx(unit, rel=1e-5),
                         "bandwidth_scales": [3.0, 2.0], "search": {"beam": 1}}
     assert one.weight == 0.7 and one.bandwidth == pytest.approx(3.0 * unit, rel=1e-5)
-    two = build_prior(model, layouts, DEFAULT_MODEL, rounds=2, weight=0.7, scales=(3.0, 2.0))
+    two = build_prior(model, layouts, DEFAULT_MODEL, rounds=2, weight=0.7, scales=(3.0, 2.0), sweeps=0)
     again = np.concatenate([internal_codes(model, infer_hierarchy(model, *lay, beam=1, prior=one).hierarchy)
                             for lay in layouts])
     assert np.allclose(two.codes, again, atol=1e-5) and two.info["rounds"] == 2
     assert two.bandwidth == pytest.approx(2.5 * unit, rel=1e-5)  # annealed, in round 1's unit
-    sym = build_prior(model, layouts, DEFAULT_MODEL, rounds=1, search={"symmetric": True})
+    sym = build_prior(model, layouts, DEFAULT_MODEL, rounds=1, search={"symmetric": True}, sweeps=0)
     want = np.concatenate([internal_codes(model, infer_hierarchy(model, *lay, beam=1, symmetric=True).hierarchy)
                            for lay in layouts])
     assert np.allclose(sym.codes, want, atol=1e-5) and sym.info["search"] == {"beam": 1, "symmetric": True}
@@ -97,6 +97,33 @@ def test_build_prior_banks_the_internal_nodes_of_the_co_inferred_trees(shipped, 
         build_prior(model, layouts, DEFAULT_MODEL, rounds=0)
     with pytest.raises(PriorError, match="no shapes"):
         build_prior(model, [], DEFAULT_MODEL)
+    with pytest.raises(PriorError, match="sweeps"):
+        build_prior(model, layouts, DEFAULT_MODEL, sweeps=-1)
+
+
+def test_sequential_sweeps_reach_a_fixed_point_against_the_other_shapes(shipped):
+    """A sweep re-infers each shape against the bank of the *other* shapes' current nodes and
+    replaces its own; once a sweep changes nothing, every shape's hierarchy is what the search
+    makes of it against the rest: a fixed point."""
+    model, ds = shipped
+    search = {"beam": 1, "symmetric": True}
+    layouts = [layout_of(ds[i]) for i in (0, 1, 2, 3, 4, 5)]  # chairs: they share substructures
+    start = [infer_hierarchy(model, *lay, **search).hierarchy for lay in layouts]
+    own = [internal_codes(model, h) for h in start]
+    bw = 2.0 * median_knn_distance(np.concatenate(own))
+    rng = np.random.default_rng(0)
+    changed = [_sweep(model, layouts, own, bw, 0.5, search, rng) for _ in range(6)]
+    assert changed[0] > 0 and changed[-1] == 0, changed  # the sweeps did change hierarchies, then converged
+    for k, lay in enumerate(layouts):
+        others = NodePrior(np.concatenate([c for j, c in enumerate(own) if j != k]), bw, 0.5)
+        again = internal_codes(model, infer_hierarchy(model, *lay, prior=others, **search).hierarchy)
+        assert again.shape == own[k].shape and np.allclose(again, own[k], atol=1e-5)
+    # build_prior: its rounds, then the same sweeps (same order: seed 0), stopping at the first that changes nothing
+    p = build_prior(model, layouts, DEFAULT_MODEL, rounds=1, weight=0.5, scales=(2.0, 2.0), search=search, sweeps=6)
+    assert p.info["sweeps"] == changed.index(0) + 1 and p.info["sweeps_changed"] == changed[:changed.index(0) + 1]
+    assert p.codes.shape == np.concatenate(own).shape and np.allclose(p.codes, np.concatenate(own), atol=1e-5)
+    assert p.bandwidth == pytest.approx(bw, rel=1e-5)
+    assert build_prior(model, layouts, DEFAULT_MODEL, rounds=1, search=search, sweeps=0).info.get("sweeps") is None
 
 
 def test_prior_files_round_trip_and_refuse_what_does_not_fit(tmp_path):
@@ -173,17 +200,18 @@ def test_the_shipped_prior_belongs_to_the_shipped_model():
     assert prior_path(DEFAULT_MODEL).name == "ae.prior.npz"
     p = default_prior(DEFAULT_MODEL)
     assert p is not None and p.code_size == 80
-    assert p.weight == 0.5 and p.info["rounds"] == 10 and p.info["shapes"] == 900
+    assert p.weight == 0.5 and p.info["rounds"] == 4 and p.info["shapes"] == 900
+    assert 1 <= p.info["sweeps"] <= 8 and p.info["sweeps_changed"][-1] == 0  # the sweeps converged
     assert p.info["bandwidth_scales"] == [4.0, 2.0] and p.bandwidth == pytest.approx(2.0 * p.info["bandwidth_unit"])
     assert "training shapes" in p.info["selection"]
 
 
 def test_train_prior_and_the_evaluations_prior_option(tmp_path, capsys):
     out = tmp_path / "p.prior.npz"
-    assert main(["train", "prior", "--indices", "0:8", "--rounds", "1", "--out", str(out), "--quiet",
+    assert main(["train", "prior", "--indices", "0:8", "--rounds", "1", "--sweeps", "2", "--out", str(out), "--quiet",
                  "--threads", "1"]) == 0
     p = load_prior(out, DEFAULT_MODEL)
-    assert p.info["shapes"] == 8 and p.info["selection"] == "shapes 0:8"
+    assert p.info["shapes"] == 8 and p.info["selection"] == "shapes 0:8" and 1 <= p.info["sweeps"] <= 2
     capsys.readouterr()
 
     def partial(*extra):
@@ -203,6 +231,8 @@ def test_train_prior_and_the_evaluations_prior_option(tmp_path, capsys):
     assert "another checkpoint" in capsys.readouterr().err
     assert main(["train", "prior", "--rounds", "0", "--out", str(tmp_path / "x.npz")]) == 2
     assert "--rounds" in capsys.readouterr().err and not (tmp_path / "x.npz").exists()
+    assert main(["train", "prior", "--sweeps", "-1", "--out", str(tmp_path / "x.npz")]) == 2
+    assert "--sweeps" in capsys.readouterr().err and not (tmp_path / "x.npz").exists()
     assert main(["train", "prior", "--weight", "inf", "--out", str(tmp_path / "x.npz")]) == 2
     assert "--weight" in capsys.readouterr().err and not (tmp_path / "x.npz").exists()
     for bad in ("0:2", "4:x", "nan"):
