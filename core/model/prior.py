@@ -17,9 +17,9 @@ that near-equal alternatives fall into one mode, and narrows by 0.5 of that unit
 the rounds (4 by default), sequential sweeps re-infer one shape at a time against the other
 shapes' current nodes (at 2 ×), each next shape seeing the changes made before it, until a sweep
 changes nothing: a fixed point of the co-inference, which the synchronous rounds, pulling every
-shape back to its own last hierarchy, swing around. The nodes left are the bank. ``grass train prior`` runs it and writes the bank beside the
-checkpoint (:func:`prior_path`), which the §7 evaluations and the app's Retrieval tab then use by
-default.
+shape back to its own last hierarchy, swing around. The nodes left are the bank. ``grass train
+prior`` runs it and writes the bank beside the checkpoint (:func:`prior_path`), which the §7
+evaluations and the app's Retrieval tab then use by default.
 """
 from __future__ import annotations
 
@@ -238,9 +238,9 @@ def build_prior(model, layouts: list, model_path: str | Path, rounds: int = ROUN
     sequential sweeps (:func:`_sweep`: each shape in turn, in an order drawn with ``seed``,
     re-inferred against the other shapes' current nodes, with the bandwidth ``scales[1]``; they
     stop early once a sweep changes no hierarchy), and return the prior of the nodes that are left,
-    with the last bandwidth searched with (the schedule's last without sweeps). ``search``: further keyword arguments of
-    :func:`~core.model.infer.infer_hierarchy` (default: the greedy search). Shapes whose inference
-    fails are skipped; PriorError when none is left. ``progress(step, done, total)``, step counting
+    with the last bandwidth searched with (the schedule's last without sweeps). ``search``: further
+    keyword arguments of :func:`~core.model.infer.infer_hierarchy` (default: the greedy search).
+    Shapes whose inference fails are skipped; PriorError when none is left. ``progress(step, done, total)``, step counting
     the rounds and then the sweeps."""
     from .infer import infer_hierarchy
 
