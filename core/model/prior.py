@@ -267,18 +267,23 @@ def build_prior(model, layouts: list, model_path: str | Path, rounds: int = ROUN
                 pass
             if progress:
                 progress(r, k + 1, len(layouts))
-        codes = _internal_codes(model, trees)
+        last = r == rounds
+        if last and sweeps:  # the sweeps revise each shape's nodes on their own
+            own = [_internal_codes(model, [t]) for t in trees]
+            codes = np.concatenate(own) if own else np.zeros((0, model.n), np.float32)
+        else:
+            codes = _internal_codes(model, trees)
         if not len(codes):
             raise PriorError("no training shape could be inferred into a hierarchy with internal nodes")
         if unit is None:
             unit = median_knn_distance(codes)
             if not unit > 0:
                 raise PriorError("the first round's node codes are all alike; no bandwidth can be set from them")
-        prior = NodePrior(codes, sched[r - 1] * unit, weight)  # what round r + 1 searches with
+        if not last:
+            prior = NodePrior(codes, sched[r - 1] * unit, weight)  # what round r + 1 searches with
     changed = []
     end = float(scales[1]) if sweeps else sched[-1]  # the sweeps search with the schedule's END
     if sweeps:
-        own = [_internal_codes(model, [t]) for t in trees]
         rng = np.random.default_rng(seed)
         for s in range(sweeps):
             n = _sweep(model, [layouts[k] for k in kept], own, end * unit, weight, search, rng,
