@@ -244,6 +244,8 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
         prior = build_prior(model, [layout_of(ds[i]) for i in idx], mpath, args.rounds, args.weight, scales,
                             search=_prior_search(args.symmetric), sweeps=args.sweeps,
                             info={"data": Path(args.data).name, "selection": which}, progress=progress)
+        bar.total = bar.n  # the sweeps stop early once one changes nothing: end the bar at 100%
+        bar.refresh()
     finally:
         bar.close()
     save_prior(prior, out)

@@ -240,8 +240,8 @@ def build_prior(model, layouts: list, model_path: str | Path, rounds: int = ROUN
     stop early once a sweep changes no hierarchy), and return the prior of the nodes that are left,
     with the last bandwidth searched with (the schedule's last without sweeps). ``search``: further
     keyword arguments of :func:`~core.model.infer.infer_hierarchy` (default: the greedy search).
-    Shapes whose inference fails are skipped; PriorError when none is left. ``progress(step, done, total)``, step counting
-    the rounds and then the sweeps."""
+    Shapes whose inference fails are skipped; PriorError when none is left. ``progress(step, done,
+    total)``, step counting the rounds and then the sweeps."""
     from .infer import infer_hierarchy
 
     if rounds < 1:
