@@ -309,20 +309,71 @@ def _sweep(model, layouts, own: list, bandwidth: float, weight: float, search: d
     from .infer import infer_hierarchy
 
     changed = 0
+    bank = _SweepBank(own, bandwidth, weight)
     order = rng.permutation(len(layouts))
     for done, k in enumerate(order, 1):
-        others = [c for j, c in enumerate(own) if j != k and len(c)]
-        if others:
+        others = bank.without(k)
+        if others is not None:
             try:
-                h = infer_hierarchy(model, *layouts[k], prior=NodePrior(np.concatenate(others), bandwidth, weight),
-                                    **search).hierarchy
+                h = infer_hierarchy(model, *layouts[k], prior=others, **search).hierarchy
             except GrassError:
                 h = None
             if h is not None:
                 new = _internal_codes(model, [h])
                 if new.shape != own[k].shape or not np.allclose(new, own[k], atol=1e-6):
                     changed += 1
-                own[k] = new
+                    bank.replace(k, new)
         if progress:
             progress(done, len(layouts))
     return changed
+
+
+class _SweepBank:
+    """The sweeps' bank: every shape's current nodes (``own``, one array per shape) indexed once;
+    :meth:`without` gives shape k's prior, the density of the other shapes' nodes, by masking k's
+    rows instead of copying the rest for every shape; :meth:`replace` swaps a shape's nodes (in
+    ``own`` too) and re-indexes only then."""
+
+    def __init__(self, own: list, bandwidth: float, weight: float):
+        self.own, self.bandwidth, self.weight = own, float(bandwidth), float(weight)
+        self._index = None
+
+    def replace(self, k: int, codes: np.ndarray) -> None:
+        self.own[k] = codes
+        self._index = None
+
+    def without(self, k: int) -> "_LeaveOut | None":
+        """The prior of every shape's nodes but k's; None when no other shape has any."""
+        if self._index is None:
+            sizes = [len(c) for c in self.own]
+            self._offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+            rows = [c for c in self.own if len(c)]
+            self._index = _bank_index(np.concatenate(rows)) if rows else None
+        lo, hi = int(self._offsets[k]), int(self._offsets[k + 1])
+        if self._index is None or len(self._index[1]) - (hi - lo) == 0:
+            return None
+        return _LeaveOut(self._index, lo, hi, self.bandwidth, self.weight)
+
+
+@dataclass(repr=False)
+class _LeaveOut:
+    """A :class:`NodePrior` over an indexed bank less its rows lo:hi (what the search calls:
+    :meth:`penalty`)."""
+
+    index: tuple
+    lo: int
+    hi: int
+    bandwidth: float
+    weight: float
+
+    def nll(self, codes: np.ndarray) -> np.ndarray:
+        import torch
+
+        d2 = _squared_distances(codes, *self.index)
+        logits = -d2 / (2.0 * self.bandwidth ** 2)
+        logits[:, self.lo:self.hi] = -np.inf
+        log_mean = torch.logsumexp(logits, dim=1) - np.log(len(self.index[1]) - (self.hi - self.lo))
+        return (-log_mean).clamp_(min=0.0).numpy()
+
+    def penalty(self, codes: np.ndarray) -> np.ndarray:
+        return self.weight * self.nll(codes)

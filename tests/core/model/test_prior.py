@@ -9,7 +9,7 @@ from core.formats import load_dataset
 from core.model.evaluate import layout_of
 from core.model.infer import infer_hierarchy
 from core.model.plan import BOX, collate, plan_tree
-from core.model.prior import (NodePrior, PriorError, _sweep, bandwidth_schedule, build_prior, default_prior,
+from core.model.prior import (NodePrior, PriorError, _sweep, _SweepBank, bandwidth_schedule, build_prior, default_prior,
                               load_prior, median_knn_distance, prior_path, save_prior)
 from core.model.train import load_model
 from core.structure.synthesis import synthesize_one
@@ -188,6 +188,28 @@ def test_the_density_rewards_what_is_frequent():
     assert 0 <= na < nb < nf
     assert nb - na == pytest.approx(np.log(3.0), abs=0.05)  # the log of the frequencies' ratio
     assert median_knn_distance(bank, k=1) < 1e-4 < median_knn_distance(bank, k=5) < 1.0  # itself, then its cluster
+
+
+def test_the_sweeps_bank_reads_the_other_shapes_nodes_as_a_prior_of_them_would():
+    """A sweep gives shape k the density of every other shape's nodes by masking k's rows of one
+    indexed bank: the same penalties as a NodePrior of the others, before and after a shape's
+    nodes are replaced (also by nodes of another count), and no prior where no other shape has any."""
+    rng = np.random.default_rng(3)
+    own = [rng.normal(size=(n, 8)).astype(np.float32) for n in (3, 0, 5, 2)]
+    bank = _SweepBank(own, bandwidth=0.7, weight=0.5)
+    queries = rng.normal(size=(6, 8)).astype(np.float32)
+
+    def check():
+        for k in range(len(own)):
+            ref = NodePrior(np.concatenate([c for j, c in enumerate(own) if j != k and len(c)]), 0.7, 0.5)
+            assert np.allclose(bank.without(k).penalty(queries), ref.penalty(queries), rtol=1e-6, atol=1e-9)
+
+    check()
+    bank.replace(2, rng.normal(size=(1, 8)).astype(np.float32))
+    assert own[2].shape == (1, 8)  # the sweep's arrays are updated in place
+    check()
+    lone = _SweepBank([np.zeros((2, 8), np.float32), np.zeros((0, 8), np.float32)], 0.7, 0.5)
+    assert lone.without(0) is None and lone.without(1) is not None
 
 
 def test_the_bandwidth_is_annealed_then_held():
