@@ -402,6 +402,10 @@ def _split_note(cfg, ds, args, mpath=None):
                                      "the model may have trained on the held-out shapes")
 
 
+def _f3(x) -> str:
+    return "-" if x is None else f"{x:.3f}"
+
+
 def _cmd_consistency(args, model_path) -> int:
     import numpy as np
 
@@ -436,7 +440,11 @@ def _cmd_consistency(args, model_path) -> int:
     paper = [c for c in ("chair", "candelabra") if c in train["per_category"] and c in tst["per_category"]]
     res = {"train": train["c"], "test": tst["c"], "per_category": per, "split": note, **_search_json(args),
            "definition": "1 − mean binary entropy of the order of ℓ1, ℓ2 below ℓ over label triplets; "
-                         "per category, averaged over categories (core/evaluation/consistency.py)"}
+                         "per category, averaged over categories (core/evaluation/consistency.py)",
+           "without_ties": {"train": train["c_without_ties"], "test": tst["c_without_ties"],
+                            "note": "diagnostic, not C: the entropy of the order among the parts that do not tie "
+                                    "(the formula's P renormalised); C counts a mix of ties and orders as "
+                                    "inconsistency"}}
     if res_random is not None:
         res["random_hierarchies"] = res_random
     if res_rule is not None:
@@ -451,11 +459,14 @@ def _cmd_consistency(args, model_path) -> int:
              *[f"rule without a model, {k.replace('_', ' ')}: train {v['train']:.3f}  held-out {v['test']:.3f}"
                for k, v in (res_rule or {}).items()],
              f"split: {note}",
-             f"{'category':<12}{'train':>8}{'test':>8}{'ties':>8}"]
+             f"{'category':<12}{'train':>8}{'test':>8}{'ties':>8}{'train*':>9}{'test*':>8}"]
     for c, v in per.items():
         tr, te = v["train"], v["test"]
         lines.append(f"{c:<12}{tr['c'] if tr else float('nan'):>8.3f}{te['c'] if te else float('nan'):>8.3f}"
-                     f"{tr['tie_fraction'] if tr else float('nan'):>8.2f}")
+                     f"{tr['tie_fraction'] if tr else float('nan'):>8.2f}"
+                     f"{_f3(tr and tr['c_without_ties']):>9}{_f3(te and te['c_without_ties']):>8}")
+    lines.append(f"* without ties, a diagnostic beside C (the order among the parts that do not tie): "
+                 f"train {_f3(train['c_without_ties'])}  held-out {_f3(tst['c_without_ties'])}")
     _emit(args, res, "\n".join(lines))
 
     def fig():

@@ -38,6 +38,18 @@ def test_half_and_half_orders_give_a_known_value():
     assert r.c < 1
 
 
+def test_ties_count_against_c_but_not_in_its_diagnostic_without_ties():
+    # centre a: b first once, c first once → 1 either way; centres b and c: one order, once a tie → ½
+    # in C (the probabilities ½ and 0), 0 among the parts that do not tie
+    r = consistency([tree(["a", "b", "c"], AB_C), tree(["a", "b", "c"], AC_B)])
+    assert r.c == pytest.approx(1 / 3)
+    assert r.c_without_ties == pytest.approx(1 - 1 / 3)
+    assert consistency([tree(["a", "b", "c"], AB_C)] * 3).c_without_ties == pytest.approx(1.0)
+    # every part ties (three leaves under one root): C = 1, nothing left for the diagnostic
+    flat = consistency([tree(["a", "b", "c"], [({0}, 1), ({1}, 1), ({2}, 1), ({0, 1, 2}, 0)])] * 2)
+    assert flat.c == pytest.approx(1.0) and flat.tie_fraction == 1.0 and flat.c_without_ties is None
+
+
 def test_symmetry_images_hang_below_their_sym_node():
     # parts 0, 1 = leg (1 is the image of 0 under a SYM over leaf 0), 2 = seat; SYM{0,1} joined with seat
     t = tree(["leg", "leg", "seat"], [({0}, 2), ({0, 1}, 1), ({2}, 1), ({0, 1, 2}, 0)])
