@@ -357,8 +357,8 @@ class _SweepBank:
 
 @dataclass(repr=False)
 class _LeaveOut:
-    """A :class:`NodePrior` over an indexed bank less its rows lo:hi (what the search calls:
-    :meth:`penalty`)."""
+    """What the search asks of a :class:`NodePrior` (:meth:`penalty`), over an indexed bank
+    (:func:`_bank_index`) less its rows lo:hi."""
 
     index: tuple
     lo: int

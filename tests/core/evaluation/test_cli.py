@@ -23,7 +23,7 @@ def test_consistency_json(capsys, small_data):
     assert 0 <= r["train"] <= 1 and 0 <= r["test"] <= 1
     assert set(r["per_category"]) == {"chair", "candelabra"} and "fresh procedural" in r["split"]
     assert set(r["paper_categories"]) == {"categories", "train", "test"}
-    nt = r["without_ties"]  # the diagnostic beside C: ties count against C, not against it
+    nt = r["without_ties"]  # the diagnostic beside C: ties count against C but not against it
     assert 0 <= nt["train"] <= 1 and 0 <= nt["test"] <= 1 and "not C" in nt["note"]
     assert all(v["train"]["c_without_ties"] is None or v["train"]["c_without_ties"] >= 0 for v in r["per_category"].values())
 
