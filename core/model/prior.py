@@ -101,17 +101,24 @@ class NodePrior:
             self._index = _bank_index(self.codes)
         return _squared_distances(codes, *self._index)
 
-    def nll(self, codes: np.ndarray) -> np.ndarray:
-        """(M,) negative log kernel density of each code (M, n) under the bank, in nats (≥ 0)."""
+    def nll(self, codes: np.ndarray, exclude: tuple[int, int] | None = None) -> np.ndarray:
+        """(M,) negative log kernel density of each code (M, n) under the bank, in nats (≥ 0);
+        ``exclude`` (lo, hi): under the bank less its rows lo:hi (at least one row must be left)."""
         import torch
 
-        d2 = self._squared_distances(codes)
-        log_mean = torch.logsumexp(-d2 / (2.0 * self.bandwidth ** 2), dim=1) - np.log(len(self.codes))
+        logits = -self._squared_distances(codes) / (2.0 * self.bandwidth ** 2)
+        n = len(self.codes)
+        if exclude is not None:
+            lo, hi = exclude
+            logits[:, lo:hi] = -np.inf
+            n -= hi - lo
+        log_mean = torch.logsumexp(logits, dim=1) - np.log(n)
         return (-log_mean).clamp_(min=0.0).numpy()
 
-    def penalty(self, codes: np.ndarray) -> np.ndarray:
-        """(M,) what forming nodes with these codes adds to a forest's score."""
-        return self.weight * self.nll(codes)
+    def penalty(self, codes: np.ndarray, exclude: tuple[int, int] | None = None) -> np.ndarray:
+        """(M,) what forming nodes with these codes adds to a forest's score (``exclude``: as for
+        :meth:`nll`)."""
+        return self.weight * self.nll(codes, exclude)
 
 
 def _bank_index(bank: np.ndarray):
@@ -329,51 +336,38 @@ def _sweep(model, layouts, own: list, bandwidth: float, weight: float, search: d
 
 
 class _SweepBank:
-    """The sweeps' bank: every shape's current nodes (``own``, one array per shape) indexed once;
-    :meth:`without` gives shape k's prior, the density of the other shapes' nodes, by masking k's
-    rows instead of copying the rest for every shape; :meth:`replace` swaps a shape's nodes (in
-    ``own`` too) and re-indexes only then."""
+    """The sweeps' bank: every shape's current nodes (``own``, one array per shape) as one
+    :class:`NodePrior`; :meth:`without` gives shape k's prior, the density of the other shapes'
+    nodes, by leaving k's rows out instead of copying the rest for every shape; :meth:`replace`
+    swaps a shape's nodes (in ``own`` too), and the bank is rebuilt only then."""
 
     def __init__(self, own: list, bandwidth: float, weight: float):
         self.own, self.bandwidth, self.weight = own, float(bandwidth), float(weight)
-        self._index = None
+        self._prior, self._stale = None, True
 
     def replace(self, k: int, codes: np.ndarray) -> None:
         self.own[k] = codes
-        self._index = None
+        self._stale = True
 
     def without(self, k: int) -> "_LeaveOut | None":
         """The prior of every shape's nodes but k's; None when no other shape has any."""
-        if self._index is None:
-            sizes = [len(c) for c in self.own]
-            self._offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        if self._stale:
+            self._offsets = np.concatenate([[0], np.cumsum([len(c) for c in self.own])]).astype(int)
             rows = [c for c in self.own if len(c)]
-            self._index = _bank_index(np.concatenate(rows)) if rows else None
+            self._prior = NodePrior(np.concatenate(rows), self.bandwidth, self.weight) if rows else None
+            self._stale = False
         lo, hi = int(self._offsets[k]), int(self._offsets[k + 1])
-        if self._index is None or len(self._index[1]) - (hi - lo) == 0:
+        if self._prior is None or len(self._prior.codes) == hi - lo:
             return None
-        return _LeaveOut(self._index, lo, hi, self.bandwidth, self.weight)
+        return _LeaveOut(self._prior, (lo, hi))
 
 
 @dataclass(repr=False)
 class _LeaveOut:
-    """What the search asks of a :class:`NodePrior` (:meth:`penalty`), over an indexed bank
-    (:func:`_bank_index`) less its rows lo:hi."""
+    """What the search asks of a prior (:meth:`penalty`): ``prior`` less its rows ``rows`` (lo, hi)."""
 
-    index: tuple
-    lo: int
-    hi: int
-    bandwidth: float
-    weight: float
-
-    def nll(self, codes: np.ndarray) -> np.ndarray:
-        import torch
-
-        d2 = _squared_distances(codes, *self.index)
-        logits = -d2 / (2.0 * self.bandwidth ** 2)
-        logits[:, self.lo:self.hi] = -np.inf
-        log_mean = torch.logsumexp(logits, dim=1) - np.log(len(self.index[1]) - (self.hi - self.lo))
-        return (-log_mean).clamp_(min=0.0).numpy()
+    prior: NodePrior
+    rows: tuple[int, int]
 
     def penalty(self, codes: np.ndarray) -> np.ndarray:
-        return self.weight * self.nll(codes)
+        return self.prior.penalty(codes, self.rows)
