@@ -93,10 +93,13 @@ class Studio:
     #: gradient steps that fit an imported shape's code to its parts (see core.model.refine)
     REFINE_STEPS = 100
 
-    def __init__(self, model, path: str | Path | None = None, loss_weights=None):
+    def __init__(self, model, path: str | Path | None = None, loss_weights=None, digest: str | None = None):
         self.model = model
         self.path = None if path is None else Path(path)
         self.loss_weights = loss_weights  # the checkpoint's training loss weights (box-error form)
+        #: the content digest of the checkpoint as loaded (caches key the model by it, so a file
+        #: replaced on disk while the app runs does not file this model's results under the new one)
+        self.digest = digest
         self._lock = threading.Lock()
 
     @classmethod
@@ -106,9 +109,11 @@ class Studio:
         from .assets import DEFAULT_MODEL
         from .model.train import load_model
 
+        from .digest import file_digest
+
         p = Path(path) if path is not None else DEFAULT_MODEL
         model, cfg = load_model(p)
-        return cls(model, p, cfg.loss)
+        return cls(model, p, cfg.loss, file_digest(p))
 
     @property
     def feature_size(self) -> int:

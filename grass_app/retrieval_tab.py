@@ -43,7 +43,8 @@ class RetrievalTab(QtWidgets.QWidget):
         self.matches: list = []
         self.match_highlight: list[np.ndarray] = []
         self._task = None
-        self._key = None
+        self._generation = 0  # bumped by every reset and start: callbacks of older tasks are ignored
+        self._stale_query = False  # the shape changed while the tab was hidden
 
         outer = QtWidgets.QHBoxLayout(self)
         left = QtWidgets.QVBoxLayout()
@@ -97,7 +98,7 @@ class RetrievalTab(QtWidgets.QWidget):
         outer.addLayout(right, 4)
 
         self.compute_btn.clicked.connect(lambda: self._guarded(self.compute))
-        self.category.currentTextChanged.connect(lambda _t: self.draw_curves())
+        self.category.currentTextChanged.connect(lambda _t: self._guarded(self.draw_curves))
         self.find_btn.clicked.connect(lambda: self._guarded(self.find_similar))
         self.descriptor.currentTextChanged.connect(lambda _t: self._guarded(self.query))
         self.neighbour_list.itemDoubleClicked.connect(lambda it: self._guarded(lambda: self._open_item(it)))
@@ -116,10 +117,20 @@ class RetrievalTab(QtWidgets.QWidget):
             if self.error:
                 self.error(str(e))
 
-    def _thumb(self, index: int, highlight=None, background=(255, 255, 255)):
-        from core.studio import shape_structure
+    def _structure(self, index: int):
+        """Data-set shape ``index`` as drawn in the galleries: its stored hierarchy's boxes, or, for
+        a shape stored as flat parts alone, those of the hierarchy inferred when indexing."""
+        from core.studio import Structure, shape_structure
 
-        st = shape_structure(self.session.dataset[index], index=index, meshes=False)  # boxes only: fast
+        shape = self.session.dataset[index]
+        if shape.hierarchy is not None or self.codes is None:
+            return shape_structure(shape, index=index, meshes=False)  # boxes only: fast
+        h = self.codes.hierarchies[self.codes.position(index)]
+        return Structure(shape.name, h, "dataset", parts=shape.parts, labels=shape.labels, category=shape.category,
+                         subclass=shape.subclass, index=index, note="the inferred hierarchy")
+
+    def _thumb(self, index: int, highlight=None, background=(255, 255, 255)):
+        st = self._structure(index)
         img = paint_boxes(st.view.boxes, structure_colors(st), THUMB, highlight=None if highlight is None
                           else highlight(st), background=background)
         return QtGui.QIcon(QtGui.QPixmap.fromImage(img))
@@ -138,6 +149,8 @@ class RetrievalTab(QtWidgets.QWidget):
     def _reset(self) -> None:
         if self._task is not None:
             self._task.cancel()
+        self._task = None
+        self._generation += 1
         self.codes = self.results = self.neighbours = None
         self.matches, self.match_highlight = [], []
         self.neighbour_list.clear()
@@ -146,6 +159,10 @@ class RetrievalTab(QtWidgets.QWidget):
             self.plot_holder.removeWidget(self.canvas)
             self.canvas.deleteLater()
             self.canvas = None
+        self.category.blockSignals(True)
+        self.category.clear()
+        self.category.setEnabled(False)
+        self.category.blockSignals(False)
         ok = self.session.studio is not None and self.session.dataset is not None and bool(self.session.dataset.source)
         self.compute_btn.setEnabled(ok)
         self.status.setText("Index the data set to compare shapes by their codes." if ok
@@ -161,22 +178,34 @@ class RetrievalTab(QtWidgets.QWidget):
         ds, studio = s.dataset, s.studio
         n = self.per_category.value()
         indices = select_indices(ds, per_category=n) if n else None
+        if not any(ds[i].category and ds[i].subclass for i in (range(len(ds)) if indices is None else indices)):
+            if self.error:  # found before, not after, inferring every shape
+                self.error("Retrieval compares shapes by sub-class within a category, and no shape of this data set "
+                           "has both. Open a data set with categories and sub-classes (the default set has them).")
+            return
         cache_dir = self.cache_dir
 
         def work(ctx):
             from core.evaluation.retrieval import retrieval_results
 
-            def progress(done, total):
+            def progress(done, total, stage):
                 ctx.check()
-                ctx.progress(done, total, "inferring hierarchies")
+                ctx.progress(done, total, stage)
 
             return ds, studio, retrieval_results(studio.path, ds.source, indices, cache_dir=cache_dir,
-                                                 model=studio.model, ds=ds, progress=progress)
+                                                 model=studio.model, ds=ds, progress=progress,
+                                                 model_digest=studio.digest)
 
         self.compute_btn.setEnabled(False)
         self.status.setText("Indexing…")
-        self._task = self.runner.start(work, "Indexing the data set for retrieval", on_done=self._on_computed,
-                                       on_error=self._on_error, on_cancel=self._reset)
+        self._generation += 1
+        gen = self._generation
+
+        def current(fn):  # a callback of a task that a reset or a newer start has replaced does nothing
+            return lambda *a: fn(*a) if gen == self._generation else None
+
+        self._task = self.runner.start(work, "Indexing the data set for retrieval", on_done=current(self._on_computed),
+                                       on_error=current(self._on_error), on_cancel=current(self._reset))
 
     def _on_error(self, message: str) -> None:
         self._reset()
@@ -204,7 +233,9 @@ class RetrievalTab(QtWidgets.QWidget):
                  f"nearest-neighbour sub-class accuracy {mean.accuracy:.1%}",
                  f"mAP {mean.mean_average_precision:.3f}"]
         if codes.failed:
-            parts.append(f"{len(codes.failed)} shapes could not be inferred")
+            names = ", ".join(self.session.dataset[i].name for i, _ in codes.failed[:3])
+            parts.append(f"{len(codes.failed)} shapes could not be inferred ({names}"
+                         f"{', …' if len(codes.failed) > 3 else ''}: {codes.failed[0][1]})")
         self.status.setText("; ".join(parts))
         self.compute_btn.setEnabled(True)
         self.computed.emit()
@@ -249,8 +280,17 @@ class RetrievalTab(QtWidgets.QWidget):
     def _update_buttons(self) -> None:
         self.find_btn.setEnabled(self._query_pos() is not None and self.session.selected_node is not None)
 
+    def showEvent(self, event) -> None:
+        super().showEvent(event)
+        if self._stale_query:
+            self._guarded(self.query)
+
     def query(self) -> None:
         self._update_buttons()
+        if not self.isVisible():  # drawn when the tab is shown: no thumbnails for a hidden tab
+            self._stale_query = True
+            return
+        self._stale_query = False
         pos = self._query_pos()
         if pos is None:
             if self.codes is not None:
@@ -286,6 +326,14 @@ class RetrievalTab(QtWidgets.QWidget):
                 self.error("the selected node covers no parts of the shape")
             return
         row, matches = similar_to_selection(self.codes, pos, parts, k=10)
+        if row == self.codes.root_row(pos):
+            self.matches, self.match_highlight = [], []
+            self.match_list.clear()
+            self.match_label.setText("The selection is the whole shape: its nearest shapes are listed above. "
+                                     "Select a smaller subtree to find similar ones.")
+            self.matched.emit()
+            return
+        leaf = int(self.codes.node_types[row]) == 0  # one part: matched with similar parts
         self.matches = matches
         self.match_highlight = []
         self.match_list.clear()
@@ -302,8 +350,13 @@ class RetrievalTab(QtWidgets.QWidget):
             it.setToolTip(", ".join(sorted(m.labels)) or "no labels")
             self.match_list.addItem(it)
         labels = sorted(self.codes.row_labels(row))
-        self.match_label.setText(f"{len(matches)} subtrees like {{{', '.join(labels)}}}" if labels
-                                 else f"{len(matches)} similar subtrees")
+        text = (f"{len(matches)} {'parts' if leaf else 'subtrees'} like {{{', '.join(labels)}}}" if labels
+                else f"{len(matches)} similar {'parts' if leaf else 'subtrees'}")
+        used = self.codes.node_parts[row]
+        if used != frozenset(parts):  # the inferred hierarchy groups the shape differently
+            text += (f" (query: the inferred subtree nearest the selection, {len(used)} parts against "
+                     f"{len(parts)} selected)")
+        self.match_label.setText(text)
         self.matched.emit()
 
     def _open_item(self, item) -> None:

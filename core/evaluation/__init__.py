@@ -9,7 +9,8 @@ For the app (all thread-safe to call from a worker; results cached per checkpoin
 set content, selection and inference code):
 
 * ``retrieval.retrieval_results(model_path, data_path, indices=None, cache_dir=None, model=None,
-  ds=None, progress=None) -> (ShapeCodes, {"mean" | "root" | "d2": RetrievalResult})`` — the
+  ds=None, progress=None, model_digest=None) -> (ShapeCodes, {"mean" | "root" | "d2":
+  RetrievalResult})`` (``progress(done, total, stage)``) — the
   codes of every shape and the PR curves per category (``RetrievalResult.per_category[cat]``:
   ``PRCurve.recall``, ``.precision`` (101,), ``.average_precision``, ``.accuracy``);
   ``retrieval.pr_figure(results) -> matplotlib.figure.Figure`` (no pyplot).

@@ -406,6 +406,12 @@ def _f3(x) -> str:
     return "-" if x is None else f"{x:.3f}"
 
 
+def _failed_json(*codes) -> dict:
+    """{"failed_shapes": the shapes whose hierarchy could not be inferred, left out of the figure
+    ([{"index", "reason"}]; empty when none)}."""
+    return {"failed_shapes": [{"index": int(i), "reason": r} for c in codes if c is not None for i, r in c.failed]}
+
+
 def _cmd_consistency(args, model_path) -> int:
     import numpy as np
 
@@ -424,7 +430,8 @@ def _cmd_consistency(args, model_path) -> int:
         train_sel = sel
     if not train_sel:
         raise EvaluationError("no training shapes in the selection")
-    train = summary(consistency_by_category(_codes(args, mpath, model, dpath, ds, train_sel), cats))
+    train_codes = _codes(args, mpath, model, dpath, ds, train_sel)
+    train = summary(consistency_by_category(train_codes, cats))
     if isinstance(test, list):
         held = [i for i in sel if i in set(test)]
         test_codes = _codes(args, mpath, model, dpath, ds, held) if held else None
@@ -444,7 +451,8 @@ def _cmd_consistency(args, model_path) -> int:
            "without_ties": {"train": train["c_without_ties"], "test": tst["c_without_ties"],
                             "note": "diagnostic, not C: the entropy of the order among the parts that do not tie "
                                     "(the formula's P renormalised); C counts a mix of ties and orders as "
-                                    "inconsistency"}}
+                                    "inconsistency"},
+           **_failed_json(train_codes, test_codes)}
     if res_random is not None:
         res["random_hierarchies"] = res_random
     if res_rule is not None:
@@ -538,7 +546,7 @@ def _cmd_retrieval(args, model_path) -> int:
                               "no selected shape has one (the default data set has them)")
     codes = _codes(args, mpath, model, dpath, ds, sel)
     results = run_retrieval(codes, d2_descriptors(ds, list(codes.indices)))
-    res = retrieval_json(results, len(codes)) | _search_json(args)
+    res = retrieval_json(results, len(codes)) | _search_json(args) | _failed_json(codes)
     lines = [f"{len(codes)} shapes; leave-one-out within each category, L2, nearest-neighbour sub-class",
              f"{'descriptor':<12}{'accuracy':>10}{'mAP':>8}  per category accuracy"]
     for name, r in results.items():
@@ -557,7 +565,7 @@ def _cmd_partial(args, model_path) -> int:
     _need_labels(ds, sel, "partial matching")
     codes = _codes(args, mpath, model, dpath, ds, sel)
     r = evaluate_partial(codes, include_leaves=args.include_leaves)
-    res = r.to_json() | _search_json(args)
+    res = r.to_json() | _search_json(args) | _failed_json(codes)
     lines = [f"{r.queries} query subtrees; hit = same set of part labels; mean over categories",
              "  ".join(f"P@{k} {r.precision[k]:.3f}" for k in r.ks)]
     for c, v in r.per_category.items():

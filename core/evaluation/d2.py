@@ -7,6 +7,8 @@ sees the whole shape's geometry but no parts, hierarchy or symmetry.
 """
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 from scipy.spatial.distance import pdist
 
@@ -26,11 +28,15 @@ def d2_histogram(points: np.ndarray, bins: int = D2_BINS) -> np.ndarray:
     return h / max(h.sum(), 1)
 
 
-def d2_descriptors(ds: DataSet, indices: list[int], bins: int = D2_BINS, points: int = D2_POINTS) -> np.ndarray:
-    """(S, bins) D2 descriptors of the shapes ``indices`` (seeded by the shape index)."""
+def d2_descriptors(ds: DataSet, indices: list[int], bins: int = D2_BINS, points: int = D2_POINTS,
+                   progress: Callable[[int, int], None] | None = None) -> np.ndarray:
+    """(S, bins) D2 descriptors of the shapes ``indices`` (seeded by the shape index);
+    ``progress(done, total)`` after each shape (it may raise to stop)."""
     out = np.zeros((len(indices), bins))
     for k, i in enumerate(indices):
         s = ds[int(i)]
         boxes = s.part_boxes() if s.parts is not None else s.hierarchy.expanded_boxes()
         out[k] = d2_histogram(sample_boxes(boxes, points, seed=int(i)), bins)
+        if progress:
+            progress(k + 1, len(indices))
     return out

@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import pickle
 import threading
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -22,7 +23,7 @@ import numpy as np
 
 from ..atomic import atomic_path
 from ..dataset import DataSet, Shape
-from ..digest import file_digest
+from ..digest import file_digest, path_digest
 from ..errors import GrassError
 from ..hierarchy import Hierarchy
 from ..model.evaluate import layout_of
@@ -136,7 +137,7 @@ def infer_shape(model, shape: Shape, search: dict | None = None) -> InferredHier
 
 
 def _tree_arrays(plan):
-    """Per node of one plan: (subtree code-sum weights via children, depth). Post-order arrays."""
+    """(T,) the depth of every node of one plan (post-order; the root, last, has depth 0)."""
     t = plan.n_nodes
     depth = np.zeros(t, np.int64)
     for i in range(t - 1, -1, -1):
@@ -196,10 +197,10 @@ def compute_codes(model, ds: DataSet, indices: list[int] | None = None,
             inf = infer_shape(model if scorer is None else scorer, s, search)
         except GrassError as e:
             failed.append((i, str(e)))
-            continue
-        kept.append(i)
-        hs.append(inf.hierarchy)
-        parts_rows.append([inf.node_parts[id(n)] for n in inf.hierarchy.post_order()])
+        else:
+            kept.append(i)
+            hs.append(inf.hierarchy)
+            parts_rows.append([inf.node_parts[id(n)] for n in inf.hierarchy.post_order()])
         if progress:
             progress(k + 1, len(idx))
     if not kept:
@@ -286,15 +287,19 @@ def resolved_search(search: dict | None, checkpoint: str | Path) -> dict:
 
 
 def cache_key(model_path: str | Path, data_path: str | Path, indices: list[int] | None, what: str = "codes",
-              search: dict | None = None, scorer_path: str | Path | None = None) -> str:
+              search: dict | None = None, scorer_path: str | Path | None = None,
+              model_digest: str | None = None) -> str:
+    """The key of a cached result: what it is, the code version, the search settings, the
+    scorer's and the model's content (``model_digest``: the digest of the checkpoint as it was
+    loaded, when the caller computes with an already loaded model; default: the file's now) and
+    the data set's (a file or a folder, see :func:`~core.digest.path_digest`) and the selection."""
     h = hashlib.sha1()
     h.update(f"{what}/{CACHE_VERSION}/{_code_version()}/".encode())
     h.update(repr(sorted(search_settings(search).items())).encode())
     if scorer_path is not None:
         h.update(f"scorer/{file_digest(scorer_path)}/".encode())
-    h.update(file_digest(model_path).encode())
-    p = Path(data_path)
-    h.update((file_digest(p) if p.is_file() else str(p.resolve())).encode())
+    h.update((model_digest or file_digest(model_path)).encode())
+    h.update(path_digest(data_path).encode())
     h.update(repr(None if indices is None else list(map(int, indices))).encode())
     return h.hexdigest()[:20]
 
@@ -326,9 +331,13 @@ def cached(key: str, compute: Callable[[], object], cache_dir: str | Path | None
         if value is None:
             value = compute()
             if path is not None:
-                with atomic_path(path, suffix=".pkl") as tmp:
-                    with open(tmp, "wb") as f:
-                        pickle.dump(value, f, protocol=pickle.HIGHEST_PROTOCOL)
+                try:
+                    with atomic_path(path, suffix=".pkl") as tmp:
+                        with open(tmp, "wb") as f:
+                            pickle.dump(value, f, protocol=pickle.HIGHEST_PROTOCOL)
+                except OSError as e:  # GrassWriteError: a read-only folder, a full disk: keep the result
+                    warnings.warn(f"could not write the cache file {path} ({e}); the result is kept "
+                                  "in memory for this session only", RuntimeWarning, stacklevel=2)
         with _lock:
             _memory[key] = value
         return value
@@ -342,15 +351,16 @@ def clear_memory_cache() -> None:
 def shape_codes(model_path: str | Path, data_path: str | Path, indices: list[int] | None = None,
                 cache_dir: str | Path | None = None, model=None, ds: DataSet | None = None,
                 progress: Callable[[int, int], None] | None = None, search: dict | None = None,
-                scorer_path: str | Path | None = None, scorer=None) -> ShapeCodes:
+                scorer_path: str | Path | None = None, scorer=None, model_digest: str | None = None) -> ShapeCodes:
     """:func:`compute_codes` for a checkpoint and a data-set file, cached per their contents, the
     selection, the search settings and the scorer checkpoint (``scorer_path``; default: the model
     scores its own search). ``model`` / ``ds`` / ``scorer``: already loaded objects for those
-    paths (saves loading). Unless ``search`` says ``"prior"`` (a NodePrior or None), the search
+    paths (saves loading; ``model_digest``: the digest of ``model`` as loaded, see
+    :func:`cache_key`). Unless ``search`` says ``"prior"`` (a NodePrior or None), the search
     uses the node prior beside the scoring checkpoint when there is one
     (:func:`~core.model.prior.default_prior`)."""
     search = resolved_search(search, scorer_path if scorer_path is not None else model_path)
-    key = cache_key(model_path, data_path, indices, search=search, scorer_path=scorer_path)
+    key = cache_key(model_path, data_path, indices, search=search, scorer_path=scorer_path, model_digest=model_digest)
 
     def compute():
         m = model

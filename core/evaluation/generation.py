@@ -8,7 +8,8 @@
 * ``coverage`` (Achlioptas et al.): the fraction of reference shapes that are the nearest
   reference of at least one sample. ``mmd`` (minimum matching distance): the mean over
   references of the distance to the nearest sample. ``one_nn_accuracy``: the leave-one-out
-  1-nearest-neighbour classifier's accuracy on samples ∪ references labelled by origin; 0.5 is
+  1-nearest-neighbour classifier's accuracy on samples ∪ references labelled by origin
+  (class-balanced: the mean of the two sets' accuracies, the plain accuracy for equal sets); 0.5 is
   ideal, 1.0 means the sets are told apart, 0.0 means every sample has a copy in the references.
   A tie (the nearest distance in the own set equals that in the other set) counts as half right.
 * ``connected_fraction``: samples whose boxes are one component under box contact (tolerance
@@ -72,7 +73,9 @@ def mmd(d_sr: np.ndarray) -> float:
 
 def one_nn_accuracy(d_ss: np.ndarray, d_rr: np.ndarray, d_sr: np.ndarray) -> float:
     """Leave-one-out 1-NN accuracy over samples (S) ∪ references (R): d_ss (S, S), d_rr (R, R),
-    d_sr (S, R). Each point is classified by its nearest other point; ties count 0.5."""
+    d_sr (S, R). Each point is classified by its nearest other point; ties count 0.5. The mean of
+    the two sets' accuracies (class-balanced), so that 0.5 stays the ideal when S ≠ R (with S = R,
+    the plain accuracy)."""
     d_ss = np.array(d_ss, dtype=float)
     d_rr = np.array(d_rr, dtype=float)
     d_sr = np.asarray(d_sr, dtype=float)
@@ -83,8 +86,7 @@ def one_nn_accuracy(d_ss: np.ndarray, d_rr: np.ndarray, d_sr: np.ndarray) -> flo
         a, b = own.min(axis=1), other.min(axis=1)
         return np.where(a < b, 1.0, np.where(a > b, 0.0, 0.5))
 
-    right = np.concatenate([score(d_ss, d_sr), score(d_rr, d_sr.T)])
-    return float(right.mean())
+    return float(0.5 * (score(d_ss, d_sr).mean() + score(d_rr, d_sr.T).mean()))
 
 
 # --- distances between structures ------------------------------------------------------------
@@ -116,9 +118,11 @@ def interpenetration(a: OrientedBox, b: OrientedBox) -> float:
     lattice in the smaller box): 1 for coincident boxes, small for a leg sunk into a seat."""
     small, big = (a, b) if a.volume <= b.volume else (b, a)
     pts = small.center + (_LATTICE * small.half_lengths) @ small.axes
-    inter = float(big.contains(pts, tol=0.0).mean()) * small.volume
-    union = a.volume + b.volume - inter
-    return inter / union if union > 0 else 1.0
+    inside = float(big.contains(pts, tol=0.0).mean())
+    if a.volume + b.volume <= 0:  # two flat boxes: the share of the one inside the other (1: coincident)
+        return inside
+    inter = inside * small.volume
+    return inter / (a.volume + b.volume - inter)
 
 
 def structure_ok(boxes: list[OrientedBox], penetration: float = PENETRATION,

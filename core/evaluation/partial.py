@@ -88,10 +88,11 @@ def row_for_parts(codes: ShapeCodes, pos: int, parts) -> int:
 
 
 def find_similar_subtrees(codes: ShapeCodes, query, k: int = 10, same_category: bool = True,
-                          include_leaves: bool = False, query_shape: int | None = None) -> list[SubtreeMatch]:
+                          include_leaves: bool = False, query_shape: int | None = None,
+                          only_leaves: bool = False) -> list[SubtreeMatch]:
     """The ``k`` subtrees of other shapes nearest to ``query``: a node row of ``codes`` or an
     (n,) descriptor (then ``query_shape``, a position, says which shape to exclude and whose
-    category to search). Sorted by increasing distance."""
+    category to search). Sorted by increasing distance. ``only_leaves``: single parts only."""
     if np.ndim(query) == 0:
         row = int(query)
         q = codes.subtree_codes[row]
@@ -99,7 +100,9 @@ def find_similar_subtrees(codes: ShapeCodes, query, k: int = 10, same_category: 
     else:
         q = np.asarray(query, dtype=np.float32).reshape(-1)
         pos = query_shape
-    cand = subtree_rows(codes, include_leaves=include_leaves)
+    cand = subtree_rows(codes, include_leaves=include_leaves or only_leaves)
+    if only_leaves:
+        cand = cand[codes.node_types[cand] == 0]
     if pos is not None:
         cand = cand[codes.node_shape[cand] != pos]
         if same_category:
@@ -118,10 +121,19 @@ def find_similar_subtrees(codes: ShapeCodes, query, k: int = 10, same_category: 
 
 
 def similar_to_selection(codes: ShapeCodes, pos: int, parts, k: int = 10, same_category: bool = True,
-                         include_leaves: bool = False) -> tuple[int, list[SubtreeMatch]]:
+                         include_leaves: bool | None = None) -> tuple[int, list[SubtreeMatch]]:
     """The app's "Find similar": parts selected in shape ``pos`` → (the inferred node row used as
-    the query, its ``k`` nearest subtrees in other shapes)."""
+    the query, its ``k`` nearest subtrees in other shapes). ``include_leaves`` None: a query that
+    is a single part (a leaf) is matched with single parts, any other with subtrees of two or more
+    parts. A
+    selection that maps to the root (the whole shape) gets no matches: the whole shape's nearest
+    shapes are :func:`~core.evaluation.retrieval.query_shape`'s."""
     row = row_for_parts(codes, pos, parts)
+    if row == codes.root_row(pos):
+        return row, []
+    if include_leaves is None:
+        leaf = int(codes.node_types[row]) == 0
+        return row, find_similar_subtrees(codes, row, k, same_category=same_category, only_leaves=leaf)
     return row, find_similar_subtrees(codes, row, k, same_category=same_category, include_leaves=include_leaves)
 
 

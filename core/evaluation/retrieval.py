@@ -17,6 +17,7 @@ category), :func:`pr_figure` (a matplotlib Figure, no pyplot).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 from scipy.spatial.distance import cdist
@@ -53,7 +54,10 @@ class RetrievalResult:
     def to_json(self) -> dict:
         return {"accuracy": self.accuracy, "mean_average_precision": self.mean_average_precision,
                 "per_category": {c: {"accuracy": r.accuracy, "average_precision": r.average_precision,
-                                     "queries": r.queries} for c, r in self.per_category.items()}}
+                                     "queries": r.queries,
+                                     "pr_curve": {"recall": [round(float(x), 4) for x in r.recall],
+                                                  "precision": [round(float(x), 4) for x in r.precision]}}
+                                 for c, r in self.per_category.items()}}
 
 
 @dataclass
@@ -104,24 +108,29 @@ def query_shape(codes: ShapeCodes, pos: int, k: int | None = 10, descriptor: str
 def _interpolated_precision(relevant: np.ndarray, scores: np.ndarray) -> np.ndarray:
     """(R,) the best precision at any recall ≥ r, for r on RECALL_GRID."""
     prec, rec, _ = precision_recall_curve(relevant, scores)
+    prec, rec = prec[:-1], rec[:-1]  # sklearn's closing point (recall 0, precision 1) is no real cut-off
     ok = rec[None, :] >= RECALL_GRID[:, None] - 1e-12
     return np.where(ok, prec[None, :], 0.0).max(axis=1)
 
 
 def evaluate_descriptor(desc: np.ndarray, categories: list[str], subclasses: list[str],
-                        name: str = "mean") -> RetrievalResult:
+                        name: str = "mean", progress: Callable[[int, int], None] | None = None) -> RetrievalResult:
     """Leave-one-out retrieval within each category. desc (S, d); categories, subclasses (S,).
 
     A query whose sub-class has no other member in its category has no relevant shape: it counts
     for accuracy (it cannot be right) but not for AP / PR. Categories with one sub-class or one
-    shape are left out.
+    shape are left out, and so are shapes without a sub-class (""). ``progress(done, total)``:
+    the queries ranked so far (it may raise to stop).
     """
     desc = np.asarray(desc, dtype=float)
     cats = np.array(categories)
     subs = np.array(subclasses)
     per = {}
+    done = 0
     for c in sorted(set(categories)):
         rows = np.nonzero(cats == c)[0]
+        start, done = done, done + len(rows)
+        rows = rows[subs[rows] != ""]  # a shape without a sub-class is no one's match, nor a query
         if len(rows) < 2 or len(set(subs[rows])) < 2:
             continue
         d = cdist(desc[rows], desc[rows])
@@ -137,9 +146,15 @@ def evaluate_descriptor(desc: np.ndarray, categories: list[str], subclasses: lis
             score = -d[qi, others]
             aps.append(average_precision_score(rel, score))
             curves.append(_interpolated_precision(rel, score))
+            if progress and qi % 50 == 49:
+                progress(start + qi + 1, len(desc))
+        if progress:
+            progress(done, len(desc))
         if not curves:
             continue
         per[c] = PRCurve(c, RECALL_GRID.copy(), np.mean(curves, axis=0), float(np.mean(aps)), acc, len(rows))
+    if progress:
+        progress(len(desc), len(desc))
     if not per:
         raise EvaluationError("no category has two sub-classes with shapes to retrieve: "
                               "retrieval needs shapes with categories and sub-classes")
@@ -147,13 +162,15 @@ def evaluate_descriptor(desc: np.ndarray, categories: list[str], subclasses: lis
                            float(np.mean([r.average_precision for r in per.values()])), per)
 
 
-def run_retrieval(codes: ShapeCodes, d2: np.ndarray | None = None) -> dict[str, RetrievalResult]:
+def run_retrieval(codes: ShapeCodes, d2: np.ndarray | None = None,
+                  progress: Callable[[int, int, str], None] | None = None) -> dict[str, RetrievalResult]:
     """The averaged codes and the baselines: {"mean", "root", "d2" (when given)} → result.
-    d2: (S, bins) aligned with ``codes``."""
-    out = {k: evaluate_descriptor(descriptor_matrix(codes, k), codes.categories, codes.subclasses, k)
-           for k in ("mean", "root")}
-    if d2 is not None:
-        out["d2"] = evaluate_descriptor(d2, codes.categories, codes.subclasses, "d2")
+    d2: (S, bins) aligned with ``codes``. ``progress(done, total, stage)`` while ranking."""
+    descs = {k: descriptor_matrix(codes, k) for k in ("mean", "root")} | ({} if d2 is None else {"d2": d2})
+    out = {}
+    for k, desc in descs.items():
+        step = (lambda d, t, k=k: progress(d, t, f"ranking by the {k} descriptor")) if progress else None
+        out[k] = evaluate_descriptor(desc, codes.categories, codes.subclasses, k, progress=step)
     return out
 
 
@@ -201,9 +218,13 @@ def save_figure(fig, path) -> None:
 
 
 def retrieval_results(model_path, data_path, indices: list[int] | None = None, cache_dir=None, model=None,
-                      ds=None, progress=None) -> tuple["ShapeCodes", dict[str, RetrievalResult]]:
+                      ds=None, progress: Callable[[int, int, str], None] | None = None,
+                      model_digest: str | None = None) -> tuple["ShapeCodes", dict[str, RetrievalResult]]:
     """For the app's worker thread: the shapes' codes and the leave-one-out results of the three
-    descriptors ("mean", "root", "d2"), cached per model and data-set content and selection."""
+    descriptors ("mean", "root", "d2"), cached per model and data-set content and selection.
+    ``progress(done, total, stage)`` through every stage (inference, D2, ranking; it may raise to
+    stop); ``model_digest``: the digest of ``model`` as loaded (see
+    :func:`~core.evaluation.descriptors.cache_key`)."""
     from .descriptors import cache_key, cached, resolved_search, shape_codes
 
     if ds is None:
@@ -211,12 +232,16 @@ def retrieval_results(model_path, data_path, indices: list[int] | None = None, c
 
         ds = load_dataset(data_path)
     search = resolved_search(None, model_path)
-    codes = shape_codes(model_path, data_path, indices, cache_dir=cache_dir, model=model, ds=ds, progress=progress,
-                        search=search)
+    infer = (lambda d, t: progress(d, t, "inferring hierarchies")) if progress else None
+    codes = shape_codes(model_path, data_path, indices, cache_dir=cache_dir, model=model, ds=ds, progress=infer,
+                        search=search, model_digest=model_digest)
 
     def compute():
         from .d2 import d2_descriptors
 
-        return run_retrieval(codes, d2_descriptors(ds, list(codes.indices)))
+        d2 = d2_descriptors(ds, list(codes.indices),
+                            progress=(lambda d, t: progress(d, t, "D2 descriptors")) if progress else None)
+        return run_retrieval(codes, d2, progress)
 
-    return codes, cached(cache_key(model_path, data_path, indices, "retrieval", search=search), compute, cache_dir)
+    key = cache_key(model_path, data_path, indices, "retrieval", search=search, model_digest=model_digest)
+    return codes, cached(key, compute, cache_dir)

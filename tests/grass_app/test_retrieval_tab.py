@@ -69,3 +69,54 @@ def test_pr_curves_query_and_partial_matching(window, qtbot, small_dataset, tmp_
     item = tab.match_list.item(0)
     tab._open_item(item)
     assert w.session.current.index == tab.matches[0].shape_index
+
+
+def test_a_stale_task_does_not_cancel_the_next_one_and_parts_match_parts(window, qtbot, small_dataset, tmp_path):
+    from core.evaluation.descriptors import clear_memory_cache
+
+    w = window
+    tab = w.retrieval
+    tab.cache_dir = str(tmp_path / "cache")
+    clear_memory_cache()  # so that indexing takes a while and the first run is cancelled mid-way
+    with qtbot.waitSignal(w.dataset_loaded, timeout=60_000):
+        w.open_path(small_dataset)
+    w.tabs.setCurrentWidget(tab)
+    tab.compute()
+    first = tab._task
+    tab._reset()  # as a change of model or data set does: the first run is cancelled …
+    assert first._cancel.is_set() and tab._task is None
+    with qtbot.waitSignal(tab.computed, timeout=240_000):
+        tab.compute()  # … and its late "cancelled" must not reset this one
+    assert tab.codes is not None and tab.results is not None and tab._task is None
+    # a single part selected: matched with single parts of other shapes
+    chair = next(i for i, s in enumerate(w.session.dataset) if s.category == "chair")
+    with qtbot.waitSignal(tab.queried, timeout=10_000):
+        w.browser.select_index(chair + 1)
+    v = w.session.current.view
+    leaf = next(k for k, n in v.nodes.items() if n.type is NodeType.BOX)
+    w.hierarchy.select_key(leaf)
+    with qtbot.waitSignal(tab.matched, timeout=10_000):
+        tab.find_btn.click()
+    assert tab.matches and all(int(tab.codes.node_types[m.row]) == 0 for m in tab.matches)
+    assert all(len(m.parts) == 1 for m in tab.matches) and "parts like" in tab.match_label.text()
+    # the whole shape selected: no subtree search, a pointer to the ranked shapes instead
+    w.hierarchy.select_key(v.root)
+    with qtbot.waitSignal(tab.matched, timeout=10_000):
+        tab.find_btn.click()
+    assert tab.matches == [] and tab.match_list.count() == 0 and "whole shape" in tab.match_label.text()
+
+
+def test_a_data_set_without_subclasses_gets_a_dialog_before_any_work(window, qtbot, small_dataset, tmp_path):
+    from core.formats import load_dataset, save_dataset
+
+    ds = load_dataset(small_dataset)
+    for s in ds.shapes:
+        s.subclass = None
+    save_dataset(ds, tmp_path / "nosub.npz")
+    w = window
+    with qtbot.waitSignal(w.dataset_loaded, timeout=60_000):
+        w.open_path(tmp_path / "nosub.npz")
+    w.tabs.setCurrentWidget(w.retrieval)
+    with qtbot.waitSignal(w.error_shown, timeout=5_000) as err:
+        w.retrieval.compute_btn.click()
+    assert "sub-class" in err.args[0] and w.retrieval._task is None  # no indexing started

@@ -34,12 +34,16 @@ def test_retrieval_json(capsys, small_data, tmp_path):
     assert set(r["baselines"]) == {"root", "d2"} and set(r["per_category"]) == {
         "chair", "bike", "airplane", "excavator", "candelabra"}
     assert (tmp_path / "retrieval_pr.png").is_file()
+    curve = r["per_category"]["chair"]["pr_curve"]  # the PR curves themselves, not only the PNG
+    assert len(curve["recall"]) == len(curve["precision"]) == 101 and curve["recall"][-1] == 1.0
+    assert all(0 <= p <= 1 for p in curve["precision"]) and r["failed_shapes"] == []
 
 
 def test_partial_json(capsys, small_data):
     r = run_json(capsys, "partial", "--data", small_data, "--per-category", 2)
     for k in (1, 5, 10):
         assert 0 <= r[f"precision_at_{k}"] <= 1
+    assert r["failed_shapes"] == []
 
 
 def test_generation_json(capsys, small_data):

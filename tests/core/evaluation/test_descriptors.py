@@ -51,6 +51,34 @@ def test_cache_in_memory_and_on_disk(ae_model, small, small_data, tmp_path):
     assert D.cache_key(DEFAULT_MODEL, small_data, idx) != D.cache_key(DEFAULT_MODEL, small_data, [0])
 
 
+def test_a_cache_that_cannot_be_written_keeps_the_result(tmp_path):
+    blocked = tmp_path / "a-file"  # the cache folder's path is taken by a file: no folder can be made
+    blocked.write_text("")
+    calls = []
+    try:
+        with pytest.warns(RuntimeWarning, match="could not write the cache file"):
+            v = D.cached("unwritable-key", lambda: calls.append(1) or {"x": 1}, blocked)
+        assert v == {"x": 1} and blocked.read_text() == ""
+        assert D.cached("unwritable-key", lambda: calls.append(1) or {"x": 2}, blocked) is v  # from memory
+        assert calls == [1]
+    finally:
+        D.clear_memory_cache()
+
+
+def test_folder_data_sets_are_keyed_by_their_files(tmp_path):
+    from core.assets import DEFAULT_MODEL
+    from core.digest import path_digest
+
+    folder = tmp_path / "grass"
+    folder.mkdir()
+    (folder / "box_data.mat").write_bytes(b"one")
+    k1, d1 = D.cache_key(DEFAULT_MODEL, folder, None), path_digest(folder)
+    (folder / "box_data.mat").write_bytes(b"two")  # edited in place: same path, new content
+    assert D.cache_key(DEFAULT_MODEL, folder, None) != k1 and path_digest(folder) != d1
+    # the model as loaded: its digest, not the file's now, keys the result
+    assert D.cache_key(DEFAULT_MODEL, folder, None, model_digest="abc") != D.cache_key(DEFAULT_MODEL, folder, None)
+
+
 def test_selection_errors(small):
     with pytest.raises(D.EvaluationError, match="categories"):
         D.select_indices(small, categories=["teapot"])

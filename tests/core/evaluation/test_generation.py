@@ -37,6 +37,13 @@ def test_one_nn_ties_count_half():
     assert one_nn_accuracy(d, d, d) == 0.5
 
 
+def test_one_nn_accuracy_stays_near_half_for_sets_of_different_sizes():
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=(400, 2)), rng.normal(size=(40, 2))  # one distribution, 10 × more samples
+    # the plain accuracy would be about 0.8 here (most points' nearest neighbour is a sample)
+    assert abs(one_nn_accuracy(cdist(a, a), cdist(b, b), cdist(a, b)) - 0.5) < 0.1
+
+
 def test_chamfer_matrix_is_the_mean_of_the_two_directed_means():
     rng = np.random.default_rng(2)
     a = [rng.normal(size=(50, 3)) for _ in range(3)]
@@ -59,6 +66,11 @@ def test_connected_and_interpenetrating_structures():
     ok, no_overlap, worst = structure_ok([_box(0, 0), _box(0, 0)])  # on top of each other
     assert ok and not no_overlap and worst == pytest.approx(1.0)
     assert interpenetration(_box(0, 0), _box(0.9, 0)) < 0.15  # slightly sunk in
+    # flat (zero-volume) boxes: side by side they do not overlap at all; one on the other fully
+    flat = lambda x: OrientedBox.axis_aligned([x, 0, 0], [1.0, 1.0, 0.0])
+    assert interpenetration(flat(0), flat(1)) == 0.0
+    assert structure_ok([flat(0), flat(1)])[:2] == (True, True)
+    assert interpenetration(flat(0), flat(0)) == 1.0
 
 
 def test_sampling_spread(ae_model):

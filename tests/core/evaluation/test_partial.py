@@ -80,3 +80,16 @@ def test_similar_to_selection():
     codes = make_codes([(0.0, 5.0), (0.1, 5.1), (5.05, 0.05)])
     row, matches = similar_to_selection(codes, 0, {1, 2}, k=1)
     assert row == 2 and matches[0].row == 15
+
+
+def test_similar_to_selection_matches_a_part_with_parts_and_refuses_the_whole_shape():
+    from core.evaluation.partial import similar_to_selection
+
+    codes = make_codes([(0.0, 5.0), (0.1, 5.1), (5.05, 0.05)])
+    row, matches = similar_to_selection(codes, 0, {0}, k=2)  # the seat alone: a leaf
+    assert row == 0 and matches and all(int(codes.node_types[m.row]) == 0 for m in matches)
+    assert [m.row for m in matches] == [6, 12]  # the other shapes' seats (codes 101, 102)
+    row, matches = similar_to_selection(codes, 0, {0}, k=2, include_leaves=False)
+    assert matches and all(int(codes.node_types[m.row]) != 0 for m in matches)
+    row, matches = similar_to_selection(codes, 0, {0, 1, 2, 3})
+    assert row == 5 and matches == []

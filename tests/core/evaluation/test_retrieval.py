@@ -24,6 +24,15 @@ def test_a_known_imperfect_ranking():
     assert r.per_category["c"].average_precision == pytest.approx((0.5 + 1 / 3 + 0.5 + 0.5) / 4)
 
 
+def test_the_pr_curve_starts_at_the_best_real_precision():
+    # query 0 (x): ranked 1 (y), 2 (x): its best precision at any recall is ½, also at recall 0
+    # (sklearn's closing point, precision 1 at recall 0, is not a cut-off of the ranking)
+    desc = np.array([[0.0], [1.0], [3.0], [100.0]])
+    r = evaluate_descriptor(desc, ["c"] * 4, ["x", "y", "x", "y"])
+    # per query, the precision interpolated at recall 0: 0: ½ (rank 2); 1: ⅓ (rank 3); 2: ½; 3: ½
+    assert r.per_category["c"].precision[0] == pytest.approx((0.5 + 1 / 3 + 0.5 + 0.5) / 4)
+
+
 def test_retrieval_stays_within_a_category_and_averages_categories():
     desc = np.array([[0.0], [0.1], [5.0], [5.1], [0.0], [5.0], [0.05], [5.05]])
     cats = ["a"] * 4 + ["b"] * 4
@@ -64,11 +73,29 @@ def test_retrieval_results_for_the_app_are_cached(ae_model, small_data, tmp_path
     from core.assets import DEFAULT_MODEL
     from core.evaluation.retrieval import query_shape, retrieval_results
 
+    seen = []
     codes, res = retrieval_results(DEFAULT_MODEL, small_data, [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11],
-                                   cache_dir=tmp_path, model=ae_model)
+                                   cache_dir=tmp_path, model=ae_model,
+                                   progress=lambda d, t, stage: seen.append((stage, d, t)))
     assert set(res) == {"mean", "root", "d2"}
+    # every stage reports progress, up to its total
+    stages = [s for s, _, _ in seen]
+    assert {"inferring hierarchies", "D2 descriptors", "ranking by the mean descriptor",
+            "ranking by the d2 descriptor"} <= set(stages)
+    for stage in set(stages):
+        last = [(d, t) for s, d, t in seen if s == stage][-1]
+        assert last[0] == last[1] == 12
     assert retrieval_results(DEFAULT_MODEL, small_data, [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11])[1] is res
     n = query_shape(codes, 0, k=3)
     assert len(n.positions) == 3 and 0 not in n.positions.tolist()
     assert np.all(np.diff(n.distances) >= 0)
     assert all(codes.categories[p] == codes.categories[0] for p in n.positions)
+
+
+def test_shapes_without_a_subclass_are_left_out():
+    desc = np.array([[0.0], [0.1], [5.0], [5.1], [0.05], [5.05]])
+    subs = ["x", "x", "y", "y", "", ""]  # the last two have no sub-class: neither queries nor matches
+    r = evaluate_descriptor(desc, ["c"] * 6, subs)
+    assert r.per_category["c"].queries == 4 and r.accuracy == 1.0
+    assert r.mean_average_precision == pytest.approx(1.0)
+    assert r.to_json()["per_category"]["c"]["pr_curve"]["precision"][0] == 1.0
