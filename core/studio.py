@@ -130,17 +130,19 @@ class Studio:
             mu, _ = self.model.encode(collate([plan_tree(h, subtrees=False) for h in hierarchies]))
         return mu
 
-    def refined_codes(self, hierarchies: list[Hierarchy], steps: int | None = None) -> np.ndarray:
+    def refined_codes(self, hierarchies: list[Hierarchy], steps: int | None = None,
+                      check: Callable[[], None] | None = None) -> np.ndarray:
         """Root codes (B, n) fitted to the hierarchies by a few gradient steps from their latent
         means (networks fixed; :func:`core.model.refine.refine_codes`): their free decodes come
-        nearer the shapes than the means'. Tens of milliseconds per shape: call from a worker."""
+        nearer the shapes than the means'. Tens to hundreds of milliseconds per shape: call from a
+        worker. The model is locked for one step at a time, so the GUI thread's decodes wait for
+        a step (milliseconds), not for the fit; ``check()`` before every step may raise to stop."""
         from .model.refine import RefineSettings, refine_codes
 
         if not hierarchies:
             return np.zeros((0, self.feature_size), np.float32)
         settings = RefineSettings(steps=self.REFINE_STEPS if steps is None else int(steps))
-        with self._lock:
-            return refine_codes(self.model, hierarchies, settings, self.loss_weights)
+        return refine_codes(self.model, hierarchies, settings, self.loss_weights, lock=self._lock, check=check)
 
     def structure_of(self, shape: Shape, index: int | None = None, meshes: bool = True,
                      encode: bool = True) -> Structure:
@@ -225,7 +227,7 @@ class Studio:
             inferred = infer_hierarchy(self.model, a.boxes, a.adjacency, a.symmetries)
         check()
         say(3, 4, "fitting the code")
-        code = self.refined_codes([inferred.hierarchy])[0]
+        code = self.refined_codes([inferred.hierarchy], check=check)[0]
         say(4, 4, "done")
         return Structure(path.stem, inferred.hierarchy, "imported", code=code, meshes=meshes,
                          parts=boxes_to_array(a.boxes), labels=labels, code_fitted=True)

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from PySide6 import QtCore, QtGui, QtWidgets
 
+from core.errors import GrassError
+
 from core.studio import shape_structure
 
 from .session import Session
@@ -118,8 +120,12 @@ class Browser(QtWidgets.QWidget):
                 ctx.check()
                 if shape.hierarchy is None:
                     continue
-                s = shape_structure(shape, meshes=False)
-                batch.append((i, paint_boxes(s.view.boxes, structure_colors(s), THUMB)))
+                try:
+                    s = shape_structure(shape, meshes=False)
+                    img = paint_boxes(s.view.boxes, structure_colors(s), THUMB)
+                except GrassError:  # one shape that cannot be drawn keeps its blank icon, not the rest
+                    continue
+                batch.append((i, img))
                 if len(batch) == 50:
                     ctx.partial((ds, batch))
                     ctx.progress(i + 1, len(ds), "")

@@ -53,7 +53,12 @@ class MainWindow(QtWidgets.QMainWindow):
         self.setWindowTitle("GRASS Studio")
         self.setAcceptDrops(True)
         self.session = Session(self)
+        self._closing = False
         self.runner = TaskRunner(self, guard=self._safe)  # callbacks' errors become dialogs
+        # an exception in any slot not wrapped in _safe becomes a dialog too (then goes on to the
+        # hook before, which prints it, or under pytest-qt fails the test)
+        self._previous_excepthook = sys.excepthook
+        sys.excepthook = self._slot_exception
         self._pending_imports: list[Path] = []
         self._generation = {"model": 0, "dataset": 0}  # the newest request of each kind wins
         if path is not None:
@@ -92,7 +97,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.cancel_btn = QtWidgets.QToolButton(self)
         self.cancel_btn.setText("Cancel")
         self.cancel_btn.hide()
-        self.cancel_btn.clicked.connect(self.runner.cancel_all)
+        self.cancel_btn.clicked.connect(lambda: self.runner.cancel_all())
         self.statusBar().addPermanentWidget(self.progress)
         self.statusBar().addPermanentWidget(self.cancel_btn)
         self.runner.changed.connect(self._on_tasks)
@@ -103,7 +108,6 @@ class MainWindow(QtWidgets.QMainWindow):
         # shows a shape sooner; a timer starts it anyway when no data set is being opened.
         self.model_path = model_path
         self._model_started = False
-        self._closing = False
         QtCore.QTimer.singleShot(3000, self._start_model)
 
     def _start_model(self) -> None:
@@ -194,7 +198,18 @@ class MainWindow(QtWidgets.QMainWindow):
         self.recent_menu.setEnabled(bool(self.recent_files()))
 
     # --- errors ------------------------------------------------------------------------------
+    def _slot_exception(self, etype, value, tb) -> None:
+        try:
+            if not self._closing and issubclass(etype, Exception):
+                text = str(value) if issubclass(etype, GrassError) else (
+                    f"unexpected error: {etype.__name__}: {value}\n\n{''.join(traceback.format_exception(etype, value, tb))}")
+                self.show_error(text)
+        finally:
+            self._previous_excepthook(etype, value, tb)
+
     def _safe(self, fn) -> None:
+        if self._closing:  # a late callback after the window closed: nothing left to update
+            return
         try:
             fn()
         except GrassError as e:
@@ -220,7 +235,7 @@ class MainWindow(QtWidgets.QMainWindow):
     def _on_tasks(self) -> None:
         busy = self.runner.busy()
         self.progress.setVisible(busy)
-        self.cancel_btn.setVisible(busy)
+        self.cancel_btn.setVisible(self.runner.can_cancel())
         if not busy and self.statusBar().currentMessage() == getattr(self, "_progress_text", None):
             self.statusBar().clearMessage()
 
@@ -259,7 +274,8 @@ class MainWindow(QtWidgets.QMainWindow):
             for p in pending:
                 self.import_path(p)
 
-        self.runner.start(work, "Loading the model", on_done=done, on_error=self._on_failed)
+        # not stopped by Cancel (a second or two; the app needs its model), only by a newer request
+        self.runner.start(work, "Loading the model", on_done=done, on_error=self._on_failed, cancellable=False)
 
     def _ask_model(self) -> None:
         path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Load model", self.last_folder(),
@@ -336,6 +352,9 @@ class MainWindow(QtWidgets.QMainWindow):
             return studio.import_file(path, progress=lambda d, t, s: ctx.progress(d, t, s), check=ctx.check)
 
         def done(s):
+            if self.session.studio is not studio:  # another model was loaded meanwhile: its code is
+                self.import_path(path)             # another model's, so import again with the new one
+                return
             self._remember(path, recent=False)
             self.session.add_imported(s)
             self.statusBar().showMessage(f"imported {path.name}: {len(s.view)} boxes", 5000)
@@ -470,6 +489,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.settings.sync()
         self.runner.shutdown()
         self.viewports.close()
+        if sys.excepthook == self._slot_exception:
+            sys.excepthook = self._previous_excepthook
         super().closeEvent(event)
 
 

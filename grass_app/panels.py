@@ -207,7 +207,7 @@ class InterpolationPanel(QtWidgets.QWidget):
             self._fitting.add(key)
 
             def work(ctx, st=st, studio=studio):
-                return studio.refined_codes([st.hierarchy])[0]
+                return studio.refined_codes([st.hierarchy], check=ctx.check)[0]
 
             def done(z, st=st, studio=studio, key=key):
                 self._fitting.discard(key)
@@ -266,37 +266,47 @@ class InterpolationPanel(QtWidgets.QWidget):
         folder = Path(folder)
 
         def work(ctx):
-            from core.atomic import atomic_path
+            import os
+            import shutil
+            import tempfile
 
-            structs = studio.interpolate(za, zb, np.linspace(0.0, 1.0, n))
-            folder.mkdir(parents=True, exist_ok=True)
-            for old in folder.glob("frame_*.png"):  # frames of an earlier, longer strip
-                if old.stem[6:].isdigit() and int(old.stem[6:]) >= n:
-                    old.unlink()
-            paths = []
-            images = []
-            for i, st in enumerate(structs):
-                ctx.check()
-                img = paint_boxes(st.view.boxes, structure_colors(st), 320)
-                p = folder / f"frame_{i:03d}.png"
-                with atomic_path(p, suffix=".png") as tmp:
-                    if not img.save(str(tmp), "PNG"):
-                        from core.errors import GrassWriteError
-
-                        raise GrassWriteError(f"{p}: could not be written")
-                paths.append(p)
-                images.append(p)
-                ctx.progress(i + 1, n + 1, "frames")
             from PIL import Image
 
-            frames = [Image.open(p).convert("P", palette=Image.Palette.ADAPTIVE) for p in images]
-            gif = folder / "strip.gif"
-            with atomic_path(gif, suffix=".gif") as tmp:
-                frames[0].save(tmp, save_all=True, append_images=frames[1:] + frames[-2:0:-1],
-                               duration=120, loop=0)
-            for f in frames:
-                f.close()
-            return paths + [gif]
+            from core.errors import GrassWriteError
+
+            structs = studio.interpolate(za, zb, np.linspace(0.0, 1.0, n))
+            try:  # everything is written beside, then moved in: a cancel or an error leaves the folder as it was
+                folder.mkdir(parents=True, exist_ok=True)
+                stage = Path(tempfile.mkdtemp(prefix=".strip-", dir=folder))
+            except OSError as e:
+                raise GrassWriteError(f"{folder}: cannot write the strip here ({e.strerror or e})") from None
+            try:
+                names = []
+                for i, st in enumerate(structs):
+                    ctx.check()
+                    img = paint_boxes(st.view.boxes, structure_colors(st), 320)
+                    names.append(f"frame_{i:03d}.png")
+                    if not img.save(str(stage / names[-1]), "PNG"):
+                        raise GrassWriteError(f"{folder / names[-1]}: could not be written")
+                    ctx.progress(i + 1, n + 1, "frames")
+                frames = [Image.open(stage / f).convert("P", palette=Image.Palette.ADAPTIVE) for f in names]
+                try:
+                    frames[0].save(stage / "strip.gif", save_all=True, append_images=frames[1:] + frames[-2:0:-1],
+                                   duration=120, loop=0)
+                finally:
+                    for f in frames:
+                        f.close()
+                ctx.check()
+                for f in names + ["strip.gif"]:
+                    os.replace(stage / f, folder / f)
+                for old in folder.glob("frame_*.png"):  # frames of an earlier, longer strip
+                    if old.stem[6:].isdigit() and int(old.stem[6:]) >= n:
+                        old.unlink()
+            except OSError as e:
+                raise GrassWriteError(f"{folder}: the strip could not be written ({e.strerror or e})") from None
+            finally:
+                shutil.rmtree(stage, ignore_errors=True)
+            return [folder / f for f in names] + [folder / "strip.gif"]
 
         return self.runner.start(work, "Exporting the strip", on_done=on_done, on_error=on_error)
 

@@ -50,8 +50,9 @@ class _Signals(QtCore.QObject):
 
 
 class Task(QtCore.QRunnable):
-    def __init__(self, fn: Callable[[TaskContext], Any], title: str = ""):
+    def __init__(self, fn: Callable[[TaskContext], Any], title: str = "", cancellable: bool = True):
         super().__init__()
+        self.cancellable = cancellable  # False: the Cancel button leaves it be (see TaskRunner.cancel_all)
         self.setAutoDelete(False)  # the runner keeps it until its signals have been delivered
         self.fn = fn
         self.title = title
@@ -103,10 +104,13 @@ class TaskRunner(QtCore.QObject):
               on_done: Callable[[Any], None] | None = None,
               on_error: Callable[[str], None] | None = None,
               on_cancel: Callable[[], None] | None = None,
-              on_partial: Callable[[Any], None] | None = None, priority: int = 0) -> Task:
+              on_partial: Callable[[Any], None] | None = None, priority: int = 0,
+              cancellable: bool = True) -> Task:
         """Run ``fn(ctx)`` in the pool; the callbacks run on the GUI thread (through ``guard``).
-        Lower ``priority`` tasks (thumbnails: −1) wait behind the user's own requests."""
-        task = Task(fn, title)
+        Lower ``priority`` tasks (thumbnails: −1) wait behind the user's own requests.
+        ``cancellable`` False: the Cancel button (:meth:`cancel_all`) does not stop it (what the
+        app cannot do without, e.g. loading its model); the task's own ``cancel()`` still does."""
+        task = Task(fn, title, cancellable)
         g = self.guard
         if on_partial:
             task.signals.partial.connect(lambda r: g(lambda: on_partial(r)))
@@ -138,13 +142,18 @@ class TaskRunner(QtCore.QObject):
     def busy(self) -> bool:
         return bool(self.running)
 
-    def cancel_all(self) -> None:
+    def can_cancel(self) -> bool:
+        return any(t.cancellable for t in self.running)
+
+    def cancel_all(self, everything: bool = False) -> None:
+        """The Cancel button: stop the running tasks that may be stopped (``everything``: all)."""
         for t in list(self.running):
-            t.cancel()
+            if everything or t.cancellable:
+                t.cancel()
 
     def shutdown(self, timeout_ms: int = 10_000) -> bool:
         """Cancel everything and wait for the pool; True if it emptied in time."""
-        self.cancel_all()
+        self.cancel_all(everything=True)
         ok = self.pool.waitForDone(timeout_ms)
         QtCore.QCoreApplication.processEvents()
         return ok

@@ -11,7 +11,9 @@ topology. A small pull towards the starting code keeps codes from drifting where
 """
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import torch
@@ -35,19 +37,22 @@ class RefineSettings:
 
 
 def refine_codes(model: GrassAE, hierarchies: list[Hierarchy], settings: RefineSettings | None = None,
-                 weights: LossWeights | None = None) -> np.ndarray:
+                 weights: LossWeights | None = None, lock=None,
+                 check: Callable[[], None] | None = None) -> np.ndarray:
     """Refined root codes (B, n), one per hierarchy, as numpy. ``weights`` (the model's training
-    loss weights) sets the box-error form when given."""
+    loss weights) sets the box-error form when given. The model is not changed (gradients reach
+    the codes only, and an evaluation-mode model stays as it is), so other threads may use it
+    meanwhile: ``lock`` (a context manager, e.g. a threading.Lock) is held for each step alone,
+    not for the whole fit; ``check()`` is called before every step (it may raise to stop)."""
     s = settings or RefineSettings()
     b = collate([plan_tree(h, subtrees=False) for h in hierarchies])
     frame = weights.box_frame if weights is not None else s.box_frame
+    lock = contextlib.nullcontext() if lock is None else lock
     was_training = model.training
-    model.eval()
-    req = [p.requires_grad for p in model.parameters()]
-    for p in model.parameters():
-        p.requires_grad_(False)
+    if was_training:
+        model.eval()
     try:
-        with torch.no_grad():
+        with lock, torch.no_grad():
             codes = model.encode_nodes(b)
             mu, _ = model.latent(codes[b.roots])
         if s.steps <= 0:
@@ -65,8 +70,10 @@ def refine_codes(model: GrassAE, hierarchies: list[Hierarchy], settings: RefineS
         n_inst = torch.zeros(b.n_trees).index_add_(0, tree, torch.ones(len(tree)))
         best = z.detach().clone()
         best_loss = torch.full((b.n_trees,), np.inf)
-        with torch.enable_grad():
-            for step in range(s.steps + 1):
+        for step in range(s.steps + 1):
+            if check is not None:
+                check()
+            with lock, torch.enable_grad():
                 icodes = torch.zeros(len(b.inst_node), model.n)
                 icodes[b.starts_root] = model.root_dec(z)
                 sym_pred = model._decode_levels(b, icodes)
@@ -88,10 +95,9 @@ def refine_codes(model: GrassAE, hierarchies: list[Hierarchy], settings: RefineS
                     break
                 loss = per.sum() + s.anchor * ((z - mu) ** 2).sum()
                 opt.zero_grad()
-                loss.backward()
+                loss.backward(inputs=[z])  # the codes' gradient only: no parameter's .grad is touched
                 opt.step()
         return best.numpy()
     finally:
-        for p, r in zip(model.parameters(), req):
-            p.requires_grad_(r)
-        model.train(was_training)
+        if was_training:
+            model.train(True)

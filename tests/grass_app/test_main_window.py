@@ -152,6 +152,20 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
     frames = [np.asarray(Image.open(p).convert("RGB")) for p in paths[:-1]]
     assert frames[0].shape == (320, 320, 3) and (frames[0] < 250).any()
     assert not np.array_equal(frames[0], frames[-1])
+    # a cancelled export leaves the folder as it was: no new frames, no leftovers
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    cancelled = []
+    w.interp.frames.setValue(40)
+    task = w.interp.export_strip(folder, on_done=lambda r: cancelled.append("done"))
+    task.cancel()
+    task.signals.cancelled.connect(lambda: cancelled.append("cancelled"))
+    qtbot.waitUntil(lambda: not w.runner.busy(), timeout=60_000)
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before and "done" not in cancelled
+    # a shorter strip replaces a longer one's frames
+    w.interp.frames.setValue(3)
+    w.interp.export_strip(folder)
+    qtbot.waitUntil(lambda: not w.runner.busy(), timeout=60_000)
+    assert sorted(p.name for p in folder.iterdir()) == ["frame_000.png", "frame_001.png", "frame_002.png", "strip.gif"]
 
 
 def test_sampling_twice_with_one_seed_gives_the_same_structures(default_window, qtbot):
@@ -325,3 +339,23 @@ def test_a_shape_without_hierarchy_gives_a_dialog_not_an_exception(window, qtbot
     window.browser.select_index(1)
     assert window.session.current.name == ds[1].name
     assert window.viewports.boxes.visible() == ds[1].hierarchy.expanded_count()
+
+
+@pytest.mark.qt_no_exception_capture  # pytest-qt's own hook would stand in front of the window's
+def test_an_exception_in_any_slot_becomes_a_dialog(window, qtbot):
+    """A slot outside the error guard that raises still gives a dialog (the window's exception
+    hook, installed when the window is made), and then goes on to the hook before it."""
+    import sys
+
+    assert sys.excepthook == window._slot_exception
+    before = []
+    window._previous_excepthook = lambda *exc: before.append(exc[0])
+    button = QtWidgets.QPushButton(window)
+
+    def bad():
+        raise KeyError("the generator record has no 'seed'")
+
+    button.clicked.connect(bad)
+    with qtbot.waitSignal(window.error_shown, timeout=5_000) as err:
+        button.click()
+    assert "KeyError" in err.args[0] and "seed" in err.args[0] and before == [KeyError]

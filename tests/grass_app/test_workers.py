@@ -28,3 +28,25 @@ def test_results_errors_and_cancel(qtbot):
     assert "bad thing" in errs[0] or "bad thing" in errs[1]
     assert any("ZeroDivisionError" in e for e in errs)
     assert runner.shutdown() and not runner.running
+
+
+def test_cancel_all_leaves_tasks_that_may_not_be_cancelled(qtbot):
+    runner = TaskRunner()
+    got, cancelled = [], []
+
+    def slow(tag):
+        def fn(ctx):
+            for _ in range(30):
+                ctx.check()
+                time.sleep(0.01)
+            return tag
+        return fn
+
+    runner.start(slow("model"), "Loading the model", on_done=got.append, on_cancel=lambda: cancelled.append("model"),
+                 cancellable=False)
+    runner.start(slow("thumbs"), "Thumbnails", on_done=got.append, on_cancel=lambda: cancelled.append("thumbs"))
+    assert runner.can_cancel()
+    runner.cancel_all()  # the Cancel button
+    qtbot.waitUntil(lambda: len(got) + len(cancelled) == 2, timeout=10_000)
+    assert got == ["model"] and cancelled == ["thumbs"]
+    assert not runner.can_cancel() and runner.shutdown()

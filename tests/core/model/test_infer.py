@@ -253,3 +253,53 @@ def test_symmetric_search_follows_m1_and_m2_whatever_the_weights():
             inf = infer_hierarchy(model, c.boxes, c.adjacency, c.symmetries, beam=1, symmetric=True)
             assert c.check(inf), (seed, c.rule, c.variant)
     assert plain_misses > 0
+
+
+def test_refinement_locks_the_model_one_step_at_a_time_and_stops_on_request():
+    """Studio.refined_codes holds the model lock for one step, not for the whole fit (so the GUI
+    thread's decodes wait milliseconds), never touches the parameters' gradients, and a check
+    that raises stops it between steps."""
+    import threading
+
+    import torch
+
+    from core.assets import DEFAULT_DATASET
+    from core.studio import Studio
+
+    class CountingLock:
+        def __init__(self):
+            self.lock, self.entered, self.held = threading.Lock(), 0, False
+
+        def __enter__(self):
+            self.lock.acquire()
+            assert not self.held
+            self.entered += 1
+            self.held = True
+
+        def __exit__(self, *exc):
+            self.held = False
+            self.lock.release()
+
+    studio = Studio.load()
+    hs = [s.hierarchies[0] for s in load_dataset(DEFAULT_DATASET, max_hierarchies=1).shapes[:3]]
+    studio._lock = lock = CountingLock()
+    checks = []
+    z = studio.refined_codes(hs, steps=8, check=lambda: checks.append(lock.held))
+    assert z.shape == (3, studio.feature_size) and np.isfinite(z).all()
+    assert lock.entered == 1 + 9 and not lock.held  # the encode, then each of the 9 passes alone
+    assert len(checks) == 9 and not any(checks)  # every check runs with the model free
+    assert all(p.grad is None for p in studio.model.parameters())
+
+    class Stop(Exception):
+        pass
+
+    calls = []
+
+    def stop_after_three():
+        calls.append(1)
+        if len(calls) > 3:
+            raise Stop()
+
+    with pytest.raises(Stop):
+        studio.refined_codes(hs, steps=50, check=stop_after_three)
+    assert len(calls) == 4 and not lock.held and not any(p.grad is not None for p in studio.model.parameters())

@@ -7,7 +7,7 @@ import pytest
 
 from core.formats import load_dataset, save_dataset
 from core.procedural import CATEGORIES, SUBCLASSES, generate
-from core.procedural.dataset import build_shape, make_dataset, shape_meshes
+from core.procedural.dataset import GENERATOR_VERSION, build_shape, make_dataset, shape_meshes
 from core.structure.evaluate import evaluate_analysis
 
 
@@ -65,6 +65,21 @@ def test_meshes_rebuild_exactly_and_make_is_deterministic(small):
     assert all(np.array_equal(m.vertices, p.mesh.vertices) for m, p in zip(shape_meshes(s), g.parts))
     again = build_shape(s.category, s.metadata["generator"]["index"], 0, 4)
     assert np.array_equal(again.parts, s.parts) and all(x == y for x, y in zip(again.hierarchies, s.hierarchies))
+
+
+def test_a_malformed_generator_record_is_a_typed_error(small):
+    import copy
+
+    from core.procedural.dataset import DatasetBuildError
+
+    ds, _ = small
+    for broken in ({"version": GENERATOR_VERSION}, {"version": GENERATOR_VERSION, "category": "chair",
+                                                    "index": "x", "seed": 0},
+                   {"version": GENERATOR_VERSION, "category": "boat", "index": 0, "seed": 0}, "not a record"):
+        s = copy.copy(ds[3])
+        s.metadata = dict(s.metadata, generator=broken)
+        with pytest.raises(DatasetBuildError, match=s.name):
+            shape_meshes(s)
 
 
 def test_render_writes_a_picture(small, tmp_path):
