@@ -30,6 +30,11 @@ class Shape:
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> None:
+        """GeometryError unless parts are finite (P, 12) boxes with one label each (also what
+        saving checks again: a shape changed after it was made must still load)."""
         if self.parts is not None:
             p = np.asarray(self.parts, dtype=float)
             if p.ndim != 2 or p.shape[1] != 12:

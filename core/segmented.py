@@ -49,6 +49,8 @@ def _read_obj_groups(path: Path) -> list[tuple[str, trimesh.Trimesh]]:
             tag = parts[0]
             try:
                 if tag == "v":
+                    if len(parts) < 4:  # x y z [w | r g b]: fewer than three coordinates is no vertex
+                        raise ValueError("a vertex needs three coordinates")
                     verts.append([float(x) for x in parts[1:4]])
                 elif tag in ("o", "g"):
                     name = " ".join(parts[1:]) or f"part{len(groups)}"

@@ -224,7 +224,7 @@ class Studio:
         check()
         say(2, 4, "inferring the hierarchy")
         with self._lock:
-            inferred = infer_hierarchy(self.model, a.boxes, a.adjacency, a.symmetries)
+            inferred = infer_hierarchy(self.model, a.boxes, a.adjacency, a.symmetries, check=check)
         check()
         say(3, 4, "fitting the code")
         code = self.refined_codes([inferred.hierarchy], check=check)[0]

@@ -8,7 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..dataset import DataSet, Shape
-from ..errors import GrassFormatError
+from ..errors import GrassError, GrassFormatError
 from .grass_mat import is_grass_folder, read_grass_folder, read_training_data, write_grass_folder
 from .native import is_native, load_native, save_dataset
 
@@ -56,7 +56,7 @@ def _attach_training_parts(ds: DataSet, folder: Path) -> None:
         return
     try:
         records = read_training_data(candidates[0])
-    except GrassFormatError as e:
+    except GrassError as e:  # a broken sibling file: the folder still opens, without parts
         ds.metadata["parts_note"] = f"parts not attached: {e}"
         return
     if len(records) != len(ds.shapes):

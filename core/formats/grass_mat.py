@@ -266,7 +266,11 @@ def _training_record(rec) -> tuple[np.ndarray, Hierarchy]:
                 raise HierarchyError(f"treekids row {r + 1}: a symmetry node has one child")
             child = take(left, r)
             vec = params[left - 1]
-            vec = np.asarray(vec, dtype=float).reshape(-1) if isinstance(vec, np.ndarray) else None
+            try:
+                vec = (np.asarray(vec, dtype=float).reshape(-1)
+                       if isinstance(vec, np.ndarray) and not np.iscomplexobj(vec) else None)
+            except (TypeError, ValueError):  # text, a nested cell or a struct where numbers belong
+                vec = None
             if vec is None or vec.size != 8:
                 raise HierarchyError(f"symparams{{{left}}} must hold the 8-D vector of symmetry node {r + 1}")
             nodes[r] = SymNode(child, Symmetry.from_vector(vec, subtree_center(child)), vec.copy())

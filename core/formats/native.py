@@ -59,7 +59,16 @@ def save_dataset(ds: DataSet, path: str | Path) -> Path:
         path = path.with_name(path.name + ".npz")
     shapes_meta, parts, parts_count = [], [], []
     hs, ops, boxes, syms, leaf_parts, oc, bc, sc = [], [], [], [], [], [], [], []
-    for i, s in enumerate(ds.shapes):
+    for i, s in enumerate(ds.shapes):  # what loading would refuse is not written (the old file stays)
+        try:
+            s.validate()
+        except GeometryError as e:
+            raise GrassWriteError(f"{path}: not written: shape {i}: {e}") from None
+        np_parts = 0 if s.parts is None else len(s.parts)
+        for h in s.hierarchies:
+            if any(n.part is not None and not 0 <= n.part < np_parts for n in h.leaves()):
+                raise GrassWriteError(f"{path}: not written: shape {i} ({s.name}): a hierarchy leaf refers to a "
+                                      f"part it does not have ({np_parts} parts)")
         shapes_meta.append({"name": s.name, "category": s.category, "subclass": s.subclass,
                             "labels": s.labels, "metadata": s.metadata})
         if s.parts is None:
@@ -111,6 +120,10 @@ def save_dataset(ds: DataSet, path: str | Path) -> Path:
         with open(tmp, "wb") as f:
             np.savez_compressed(f, **arrays)
     return path
+
+
+def _str_or_none(v) -> bool:
+    return v is None or isinstance(v, str)
 
 
 def load_native(path: str | Path, max_hierarchies: int | None = None) -> DataSet:
@@ -187,6 +200,14 @@ def load_native(path: str | Path, max_hierarchies: int | None = None) -> DataSet
     for i, m in enumerate(metas):
         if not isinstance(m, dict) or not isinstance(m.get("name"), str):
             raise GrassFormatError("shape entry lacks a name", path, i)
+        bad = [k for k, ok in (("category", _str_or_none(m.get("category"))), ("subclass", _str_or_none(m.get("subclass"))),
+                               ("labels", m.get("labels") is None or (isinstance(m["labels"], list)
+                                                                      and all(isinstance(x, str) for x in m["labels"]))),
+                               ("metadata", m.get("metadata") is None or isinstance(m["metadata"], dict)))
+               if not ok]
+        if bad:
+            raise GrassFormatError(f"shape entry has a malformed {', '.join(bad)} (category, subclass: text; labels: "
+                                   "a list of texts; metadata: an object)", path, i)
         pc = int(parts_count[i])
         shape_parts = None if pc < 0 else parts[p0:p0 + pc]
         p0 += max(pc, 0)
@@ -235,5 +256,8 @@ def load_native(path: str | Path, max_hierarchies: int | None = None) -> DataSet
                 leaf.part = p
         shapes[s].hierarchies.append(h)
     extras = {k[len("extra/"):]: v for k, v in arrays.items() if k.startswith("extra/")}
+    meta = schema.get("metadata") or {}
+    if not isinstance(meta, dict):
+        raise GrassFormatError(f"the data set's metadata must be an object, not {type(meta).__name__}", path)
     return DataSet(shapes=shapes, name=str(schema.get("name") or path.stem), source=str(path),
-                   metadata=schema.get("metadata") or {}, extras=extras)
+                   metadata=meta, extras=extras)

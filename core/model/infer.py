@@ -20,6 +20,7 @@ break them), and the scores choose among those.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -60,6 +61,10 @@ class InferredHierarchy:
 
 
 SCORES = ("forest", "subtree")
+#: the most touching pairs of parts a layout may have for inference: the search scores every
+#: mergeable pair at every step, so its cost grows with parts × pairs (the default set's and the
+#: GRASS chairs' shapes have at most about a hundred; 1000 pairs of 50 coincident boxes take ~20 s)
+MAX_CONTACTS = 1000
 PICKS = ("decode", "recon")
 
 
@@ -195,7 +200,8 @@ class _Forest:
 def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
                     symmetries: list[DetectedSymmetry], score: str = "forest", beam: int = 8,
                     lookahead: bool = False, pick: str = "decode", singletons: str = "model",
-                    prior: NodePrior | None = None, symmetric: bool = False) -> InferredHierarchy:
+                    prior: NodePrior | None = None, symmetric: bool = False,
+                    check: Callable[[], None] | None = None) -> InferredHierarchy:
     """The inferred hierarchy (leaves carry their part index) and the parts under each node.
 
     ``score``: how a candidate merge (with its best two-step continuation) is judged —
@@ -224,7 +230,10 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     breaks a detected symmetry (a member of a group assembled with a part the symmetry fixes, or
     with its own image), and no grouping by a symmetry while the member can still be assembled
     with another member of it (a leg with its foot); the scores pick among the merges that
-    remain, and every merge is open again when none does."""
+    remain, and every merge is open again when none does. ``check()`` is called before every
+    merge step (it may raise to stop: the app's Cancel). A layout with more than
+    MAX_CONTACTS touching pairs of parts (piles of duplicate or overlapping parts, whose search
+    would take minutes) is refused with a HierarchyError."""
     if singletons not in ("model", "zero"):
         raise ValueError(f"singletons must be 'model' or 'zero', got {singletons!r}")
     if score not in SCORES:
@@ -239,6 +248,10 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     if len(components(n, adjacency, symmetries)) > 1:
         raise DisconnectedShapeError("parts are not one component under adjacency ∪ symmetry; "
                                      "no hierarchy joins them")
+    pairs = len({(min(int(a), int(b)), max(int(a), int(b))) for a, b in adjacency if a != b})
+    if pairs > MAX_CONTACTS:
+        raise HierarchyError(f"{pairs} pairs of the {n} parts touch (at most {MAX_CONTACTS}): the search over them "
+                             "would take minutes. Merge duplicate or overlapping parts first")
     adj = adjacency_sets(n, adjacency)
     orbits = _Orbits(symmetries) if symmetric else None
 
@@ -279,9 +292,12 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
             e = model.recon_errors(collate([plans[id(it.node)] for it in items]))
             total = {id(it.node): float(v) for it, v in zip(items, e)}
     maps0 = [(s, s.part_maps()) for s in symmetries]
-    active = [_Forest(items, maps0, sum(total.values()))]
-    done: list[_Forest] = [active[0]] if n == 1 else []
+    start = _Forest(items, maps0, sum(total.values()))
+    active = [] if n == 1 else [start]  # one part: the leaf is the whole tree
+    done: list[_Forest] = [start] if n == 1 else []
     while active:
+        if check is not None:
+            check()
         cand_trees, owner, second, minus, firsts_made = [], [], [], [], []
         for st in active:
             adj_opts, sym_opts = merge_options(st.items, adj, st.maps, split_images=True)

@@ -60,9 +60,9 @@ def load_model(path: str | Path) -> tuple[GrassAE, TrainConfig]:
         cfg = TrainConfig.from_dict(json.loads(state["config"]))
         model = GrassAE(cfg.model)
         model.load_state_dict(state["model"])
+        model.score_box_frame = float(cfg.loss.box_frame)
     except (ValueError, TypeError, KeyError, RuntimeError) as e:
         raise CheckpointError(f"{path}: checkpoint does not match this model ({e})") from None
-    model.score_box_frame = float(cfg.loss.box_frame)
     model.eval()
     return model, cfg
 
@@ -149,15 +149,24 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
             raise CheckpointError(f"{init}: made with another model config ({init_cfg.model})")
         model.load_state_dict(init_model.state_dict())
     if resume and (out / "last.pt").is_file():
-        state = load_checkpoint(out / "last.pt")
-        saved = TrainConfig.from_dict(json.loads(state["config"]))
+        last = out / "last.pt"
+        state = load_checkpoint(last)
+        try:
+            saved = TrainConfig.from_dict(json.loads(state["config"]))
+        except (ValueError, TypeError, KeyError) as e:
+            raise CheckpointError(f"{last}: its run config is not one this version reads ({e}); "
+                                  "train into a new folder instead of --resume") from None
         if saved.model != cfg.model:
-            raise CheckpointError(f"{out / 'last.pt'}: the run was made with another model config ({saved.model})")
-        model.load_state_dict(state["model"])
-        opt.load_state_dict(state["optimizer"])
-        sched.load_state_dict(state["scheduler"])
-        torch.set_rng_state(state["rng"])
-        start, history, best = state["epoch"], state["history"], state.get("best")
+            raise CheckpointError(f"{last}: the run was made with another model config ({saved.model})")
+        try:
+            model.load_state_dict(state["model"])
+            opt.load_state_dict(state["optimizer"])
+            sched.load_state_dict(state["scheduler"])
+            torch.set_rng_state(state["rng"])
+            start, history, best = int(state["epoch"]), list(state["history"]), state.get("best")
+        except (ValueError, TypeError, KeyError, RuntimeError) as e:
+            raise CheckpointError(f"{last}: cannot resume from it ({type(e).__name__}: {e}); it was written by "
+                                  "another version or is damaged — train into a new folder instead of --resume") from None
     net = model
     if world > 1:
         from torch.nn.parallel import DistributedDataParallel

@@ -284,13 +284,32 @@ def t_missing_symparam(data, path):
     return "8-D vector", 0
 
 
+def t_text_symparam(data, path):
+    rec = _rec(data, 0)
+    k = rec["treekids"]
+    r = int(np.nonzero(k[:, 2] == 1)[0][0])
+    rec["symparams"][0, k[r, 0] - 1] = np.array(["abcdefgh"])  # text where 8 numbers belong
+    _save_training(path, data)
+    return "8-D vector", 0
+
+
+def t_complex_symparam(data, path):
+    rec = _rec(data, 0)
+    k = rec["treekids"]
+    r = int(np.nonzero(k[:, 2] == 1)[0][0])
+    rec["symparams"][0, k[r, 0] - 1] = rec["symparams"][0, k[r, 0] - 1].astype(complex) * 1j
+    _save_training(path, data)
+    return "8-D vector", 0
+
+
 def t_nan_leaf(data, path):
     _rec(data, 5)["symshapes"][0, 0] = np.nan
     _save_training(path, data)
     return "non-finite", 5
 
 
-@pytest.mark.parametrize("corrupt", [t_no_data, t_not_struct, t_bad_child, t_two_parents, t_missing_symparam, t_nan_leaf],
+@pytest.mark.parametrize("corrupt", [t_no_data, t_not_struct, t_bad_child, t_two_parents, t_missing_symparam,
+                                     t_text_symparam, t_complex_symparam, t_nan_leaf],
                          ids=lambda c: c.__name__[2:])
 def test_corrupt_training_data_raises_typed_error(records, tmp_path, corrupt):
     path = tmp_path / "trainingData_chair.mat"
@@ -311,3 +330,13 @@ def test_non_mat_and_unknown_paths(tmp_path):
     bad.write_bytes(b"\x00" * 200)
     with pytest.raises(GrassFormatError, match="not a readable MATLAB"):
         load_dataset(bad)
+
+
+def test_a_broken_training_data_sibling_leaves_the_folder_readable(folder, records):
+    rec = _rec(records, 0)
+    k = rec["treekids"]
+    r = int(np.nonzero(k[:, 2] == 1)[0][0])
+    rec["symparams"][0, k[r, 0] - 1] = np.array(["abcdefgh"])
+    _save_training(folder / "trainingData_chair.mat", records)
+    ds = load_dataset(folder)  # the box/op/sym files are fine: they load, without flat parts
+    assert len(ds) == 300 and "parts not attached" in ds.metadata["parts_note"]

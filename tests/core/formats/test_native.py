@@ -80,6 +80,16 @@ def _schema(path):
     (lambda p: _rewrite(p, hier_boxes=np.array([0, 1, 2, 3, 4, 99])), "missing from its table"),
     (lambda p: _rewrite(p, hier_leaf_parts=np.array([0, 9, 0, 1, 2, -1], dtype=np.int64)), "part 9"),
     (lambda p: _rewrite(p, parts=np.zeros((4, 11))), "'parts'"),
+    (lambda p: _rewrite(p, schema=np.array(json.dumps({**_schema(p), "metadata": [1]}))), "metadata must be an object"),
+    (lambda p: _rewrite(p, schema=np.array(json.dumps(
+        {**_schema(p), "shapes": [{**_schema(p)["shapes"][0], "labels": 5}] + _schema(p)["shapes"][1:]}))),
+     "malformed labels"),
+    (lambda p: _rewrite(p, schema=np.array(json.dumps(
+        {**_schema(p), "shapes": [{**_schema(p)["shapes"][0], "category": [1]}] + _schema(p)["shapes"][1:]}))),
+     "malformed category"),
+    (lambda p: _rewrite(p, schema=np.array(json.dumps(
+        {**_schema(p), "shapes": [{**_schema(p)["shapes"][0], "metadata": "x"}] + _schema(p)["shapes"][1:]}))),
+     "malformed metadata"),
 ])
 def test_corrupt_native_files(tmp_path, corrupt, msg):
     path = save_dataset(_toy(), tmp_path / "toy.npz")
@@ -113,6 +123,20 @@ def test_unwritable_content_is_refused_before_writing(tmp_path):
     with pytest.raises(GrassWriteError, match="dtype"):
         save_dataset(ds, tmp_path / "x.npz")
     assert not list(tmp_path.iterdir())
+
+
+def test_a_shape_changed_into_what_loading_refuses_is_not_saved(tmp_path):
+    path = save_dataset(_toy(), tmp_path / "toy.npz")
+    before = path.read_bytes()
+    ds = _toy()
+    ds.shapes[0].parts[0, 0] = np.nan  # changed after the shape was made
+    with pytest.raises(GrassWriteError, match="non-finite"):
+        save_dataset(ds, path)
+    ds = _toy()
+    ds.shapes[0].hierarchies[0].leaves()[0].part = 99
+    with pytest.raises(GrassWriteError, match="part it does not have"):
+        save_dataset(ds, path)
+    assert path.read_bytes() == before and load_dataset(path).shapes[0].parts is not None
 
 
 def test_file_is_a_plain_zip_without_pickles(tmp_path):

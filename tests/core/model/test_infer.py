@@ -303,3 +303,50 @@ def test_refinement_locks_the_model_one_step_at_a_time_and_stops_on_request():
     with pytest.raises(Stop):
         studio.refined_codes(hs, steps=50, check=stop_after_three)
     assert len(calls) == 4 and not lock.held and not any(p.grad is not None for p in studio.model.parameters())
+
+
+def test_a_single_part_is_a_one_leaf_hierarchy_and_piles_of_contacts_are_refused(checkpoint):
+    from core.box import OrientedBox
+    from core.errors import HierarchyError
+    from core.model.infer import MAX_CONTACTS
+
+    from core.model.train import load_model
+
+    model, _ = load_model(checkpoint)
+    one = infer_hierarchy(model, [OrientedBox.axis_aligned([0, 0, 0], [1, 0.5, 0.2])], [], [])
+    assert not one.hierarchy.root.children and one.hierarchy.root.part == 0 and one.parts_of(one.hierarchy.root) == {0}
+    n = 60  # 60 coincident boxes: every pair touches, 1770 pairs
+    boxes = [OrientedBox.axis_aligned([0, 0, 0], [0.3, 0.3, 0.3]) for _ in range(n)]
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    assert len(pairs) > MAX_CONTACTS
+    with pytest.raises(HierarchyError, match="pairs of the 60 parts touch"):
+        infer_hierarchy(model, boxes, pairs, [])
+
+
+def test_inference_stops_when_asked():
+    from core.assets import DEFAULT_DATASET, DEFAULT_MODEL
+    from core.model.evaluate import layout_of
+    from core.model.train import load_model
+
+    class Stop(Exception):
+        pass
+
+    model, _ = load_model(DEFAULT_MODEL)
+    layout = layout_of(load_dataset(DEFAULT_DATASET, max_hierarchies=1)[0])
+    calls = []
+
+    def check():
+        calls.append(1)
+        if len(calls) == 3:
+            raise Stop()
+
+    with pytest.raises(Stop):
+        infer_hierarchy(model, *layout, check=check)
+    assert len(calls) == 3  # checked before each merge step
+
+
+def test_obj_vertices_need_three_coordinates(tmp_path):
+    p = tmp_path / "flat.obj"
+    p.write_text("v 0 0\nv 1 0\nv 0 1\nv 1 1\nv 0.5 2\nv 2 2\nf 1 2 3\n")  # 2-D points would regroup into 3-D ones
+    with pytest.raises(GrassFormatError, match="line 1: malformed 'v'"):
+        load_parts(p)

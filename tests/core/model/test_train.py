@@ -65,6 +65,19 @@ def test_bad_checkpoints_raise_typed_errors(tmp_path, chairs):
     torch.save(state, tmp_path / "mismatch.pt")
     with pytest.raises(CheckpointError, match="does not match"):
         load_model(tmp_path / "mismatch.pt")
+    state = load_checkpoint(tmp_path / "run" / "last.pt")
+    cfg = json.loads(state["config"])
+    cfg["loss"]["box_frame"] = "abc"
+    state["config"] = json.dumps(cfg)
+    torch.save(state, tmp_path / "frame.pt")
+    with pytest.raises(CheckpointError, match="does not match"):
+        load_model(tmp_path / "frame.pt")
+    # --resume from a last.pt another version wrote (here: without its scheduler): a typed error
+    state = load_checkpoint(tmp_path / "run" / "last.pt")
+    del state["scheduler"]
+    torch.save(state, tmp_path / "run" / "last.pt")
+    with pytest.raises(CheckpointError, match="cannot resume"):
+        train(chairs, _cfg(2), tmp_path / "run", resume=True, split=Split(list(range(20)), []), progress=False)
 
 
 def test_a_killed_write_never_leaves_a_half_checkpoint(tmp_path, monkeypatch):
