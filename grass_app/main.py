@@ -55,10 +55,6 @@ class MainWindow(QtWidgets.QMainWindow):
         self.session = Session(self)
         self._closing = False
         self.runner = TaskRunner(self, guard=self._safe)  # callbacks' errors become dialogs
-        # an exception in any slot not wrapped in _safe becomes a dialog too (then goes on to the
-        # hook before, which prints it, or under pytest-qt fails the test)
-        self._previous_excepthook = sys.excepthook
-        sys.excepthook = self._slot_exception
         self._pending_imports: list[Path] = []
         self._generation = {"model": 0, "dataset": 0}  # the newest request of each kind wins
         if path is not None:
@@ -109,6 +105,10 @@ class MainWindow(QtWidgets.QMainWindow):
         self.model_path = model_path
         self._model_started = False
         QtCore.QTimer.singleShot(3000, self._start_model)
+        # once the window is whole: an exception in any slot not wrapped in _safe becomes a dialog
+        # too (then goes on to the hook before, which prints it, or under pytest-qt fails the test)
+        self._previous_excepthook = sys.excepthook
+        sys.excepthook = self._slot_exception
 
     def _start_model(self) -> None:
         if not self._model_started and not self._closing:
@@ -204,6 +204,8 @@ class MainWindow(QtWidgets.QMainWindow):
                 text = str(value) if issubclass(etype, GrassError) else (
                     f"unexpected error: {etype.__name__}: {value}\n\n{''.join(traceback.format_exception(etype, value, tb))}")
                 self.show_error(text)
+        except Exception:  # the dialog itself failed: the hook before still reports the error
+            pass
         finally:
             self._previous_excepthook(etype, value, tb)
 
@@ -274,7 +276,8 @@ class MainWindow(QtWidgets.QMainWindow):
             for p in pending:
                 self.import_path(p)
 
-        # not stopped by Cancel (a second or two; the app needs its model), only by a newer request
+        # not stopped by Cancel (a second or two; the app needs its model); a newer request
+        # does not stop it either, it only makes its result be ignored
         self.runner.start(work, "Loading the model", on_done=done, on_error=self._on_failed, cancellable=False)
 
     def _ask_model(self) -> None:

@@ -302,6 +302,8 @@ class InterpolationPanel(QtWidgets.QWidget):
                 for old in folder.glob("frame_*.png"):  # frames of an earlier, longer strip
                     if old.stem[6:].isdigit() and int(old.stem[6:]) >= n:
                         old.unlink()
+            except GrassWriteError:
+                raise
             except OSError as e:
                 raise GrassWriteError(f"{folder}: the strip could not be written ({e.strerror or e})") from None
             finally:

@@ -329,8 +329,11 @@ class RetrievalTab(QtWidgets.QWidget):
         if row == self.codes.root_row(pos):
             self.matches, self.match_highlight = [], []
             self.match_list.clear()
-            self.match_label.setText("The selection is the whole shape: its nearest shapes are listed above. "
-                                     "Select a smaller subtree to find similar ones.")
+            whole = frozenset(parts) == self.codes.node_parts[row]
+            self.match_label.setText(("The selection is the whole shape" if whole else
+                                      "The inferred hierarchy's node nearest the selection is the whole shape")
+                                     + ": its nearest shapes are listed above. Select a smaller subtree to find "
+                                       "similar ones.")
             self.matched.emit()
             return
         leaf = int(self.codes.node_types[row]) == 0  # one part: matched with similar parts

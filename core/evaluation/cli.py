@@ -406,10 +406,14 @@ def _f3(x) -> str:
     return "-" if x is None else f"{x:.3f}"
 
 
-def _failed_json(*codes) -> dict:
+def _failed(codes) -> list[dict]:
+    return [] if codes is None else [{"index": int(i), "reason": r} for i, r in codes.failed]
+
+
+def _failed_json(codes) -> dict:
     """{"failed_shapes": the shapes whose hierarchy could not be inferred, left out of the figure
     ([{"index", "reason"}]; empty when none)}."""
-    return {"failed_shapes": [{"index": int(i), "reason": r} for c in codes if c is not None for i, r in c.failed]}
+    return {"failed_shapes": _failed(codes)}
 
 
 def _cmd_consistency(args, model_path) -> int:
@@ -452,7 +456,8 @@ def _cmd_consistency(args, model_path) -> int:
                             "note": "diagnostic, not C: the entropy of the order among the parts that do not tie "
                                     "(the formula's P renormalised); C counts a mix of ties and orders as "
                                     "inconsistency"},
-           **_failed_json(train_codes, test_codes)}
+           # indices into the data set, and for fresh held-out shapes into those
+           "failed_shapes": {"train": _failed(train_codes), "test": _failed(test_codes)}}
     if res_random is not None:
         res["random_hierarchies"] = res_random
     if res_rule is not None:

@@ -254,13 +254,15 @@ def select_indices(ds: DataSet, per_category: int | None = None, categories: lis
 
 # --- cache ------------------------------------------------------------------------------------
 def _code_version() -> str:
-    """Digest of the code that produces cached values (inference, encoding, hierarchies and this
-    module), so that changed code never serves stale results from a disk cache."""
+    """Digest of the code that produces cached values (inference, encoding, hierarchies, the
+    retrieval results and this module), so that changed code never serves stale results from a
+    disk cache."""
     from .. import hierarchy
     from ..model import grassae, infer, params, plan, prior, train
     from ..structure import synthesis  # the merge options inference searches
+    from . import d2, retrieval  # the cached retrieval results
 
-    mods = (infer, grassae, plan, params, prior, train, hierarchy, synthesis)
+    mods = (infer, grassae, plan, params, prior, train, hierarchy, synthesis, retrieval, d2)
     return "".join(file_digest(m.__file__) for m in mods) + file_digest(__file__)
 
 

@@ -116,12 +116,15 @@ def chamfer_matrix(a: list[np.ndarray], b: list[np.ndarray]) -> np.ndarray:
 def interpenetration(a: OrientedBox, b: OrientedBox) -> float:
     """Intersection over union of two solid boxes' volumes (the intersection estimated on a 5³
     lattice in the smaller box): 1 for coincident boxes, small for a leg sunk into a seat."""
+    if a.volume + b.volume <= 0:  # two flat boxes: the share of the smaller's area inside the other
+        area = lambda x: float(np.prod(np.sort(x.lengths)[1:]))  # noqa: E731
+        small, big = (a, b) if area(a) <= area(b) else (b, a)
+        pts = small.center + (_LATTICE * small.half_lengths) @ small.axes
+        scale = max(float(big.lengths.max()), 1e-12)
+        return float(big.contains(pts, tol=1e-9 * scale).mean())  # coincident: 1, side by side: 0
     small, big = (a, b) if a.volume <= b.volume else (b, a)
     pts = small.center + (_LATTICE * small.half_lengths) @ small.axes
-    inside = float(big.contains(pts, tol=0.0).mean())
-    if a.volume + b.volume <= 0:  # two flat boxes: the share of the one inside the other (1: coincident)
-        return inside
-    inter = inside * small.volume
+    inter = float(big.contains(pts, tol=0.0).mean()) * small.volume
     return inter / (a.volume + b.volume - inter)
 
 

@@ -63,7 +63,7 @@ class InferredHierarchy:
 SCORES = ("forest", "subtree")
 #: the most touching pairs of parts a layout may have for inference: the search scores every
 #: mergeable pair at every step, so its cost grows with parts × pairs (the default set's and the
-#: GRASS chairs' shapes have at most about a hundred; 1000 pairs of 50 coincident boxes take ~20 s)
+#: GRASS chairs' shapes have at most 58; the 780 pairs of 40 coincident boxes take about 7 s)
 MAX_CONTACTS = 1000
 PICKS = ("decode", "recon")
 

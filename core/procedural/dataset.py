@@ -110,14 +110,15 @@ def shape_meshes(shape: Shape):
     g = shape.metadata.get("generator")
     if not g:
         raise HierarchyError(f"{shape.name} has no generator parameters; its meshes are not stored")
+    version = g.get("version") if isinstance(g, dict) else None
+    if version != GENERATOR_VERSION:  # first: another version's record may have other fields
+        raise DatasetBuildError(f"{shape.name} was made by generator version {version}, "
+                                f"this GRASS Studio has {GENERATOR_VERSION}: regenerate the data set")
     try:
-        version, category, index, seed = int(g.get("version", -1)), g["category"], int(g["index"]), int(g["seed"])
-    except (AttributeError, KeyError, TypeError, ValueError) as e:
+        category, index, seed = g["category"], int(g["index"]), int(g["seed"])
+    except (KeyError, TypeError, ValueError) as e:
         raise DatasetBuildError(f"{shape.name}: its generator record is malformed ({type(e).__name__}: {e}); "
                                 "its boxes can be shown, its meshes not — regenerate the data set") from None
-    if version != GENERATOR_VERSION:
-        raise DatasetBuildError(f"{shape.name} was made by generator version {g.get('version')}, "
-                                f"this GRASS Studio has {GENERATOR_VERSION}: regenerate the data set")
     try:
         return generate(category, index, seed).meshes
     except ValueError as e:  # an unknown category or sub-class

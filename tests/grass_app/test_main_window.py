@@ -6,6 +6,7 @@ import pytest
 import trimesh
 from PySide6 import QtCore, QtGui, QtWidgets
 
+from core.errors import GrassWriteError
 from core.hierarchy import NodeType
 from core.procedural import generate
 from core.segmented import load_parts
@@ -152,15 +153,27 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
     frames = [np.asarray(Image.open(p).convert("RGB")) for p in paths[:-1]]
     assert frames[0].shape == (320, 320, 3) and (frames[0] < 250).any()
     assert not np.array_equal(frames[0], frames[-1])
-    # a cancelled export leaves the folder as it was: no new frames, no leftovers
+    # an export that fails part-way (here: the third frame cannot be drawn) leaves the folder as
+    # it was: no new frames among the old ones, no leftovers
+    import grass_app.panels as panels
+
     before = {p.name: p.read_bytes() for p in folder.iterdir()}
-    cancelled = []
-    w.interp.frames.setValue(40)
-    task = w.interp.export_strip(folder, on_done=lambda r: cancelled.append("done"))
-    task.cancel()
-    task.signals.cancelled.connect(lambda: cancelled.append("cancelled"))
-    qtbot.waitUntil(lambda: not w.runner.busy(), timeout=60_000)
-    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before and "done" not in cancelled
+    drawn, real = [], panels.paint_boxes
+
+    def third_fails(*a, **k):
+        drawn.append(1)
+        if len(drawn) == 3:
+            raise GrassWriteError("the disk is full")
+        return real(*a, **k)
+
+    monkeypatch.setattr(panels, "paint_boxes", third_fails)
+    outcome = []
+    w.interp.frames.setValue(6)
+    w.interp.export_strip(folder, on_done=lambda r: outcome.append("done"), on_error=outcome.append)
+    qtbot.waitUntil(lambda: bool(outcome), timeout=60_000)
+    assert "disk is full" in outcome[0] and len(drawn) == 3
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+    monkeypatch.setattr(panels, "paint_boxes", real)
     # a shorter strip replaces a longer one's frames
     w.interp.frames.setValue(3)
     w.interp.export_strip(folder)
@@ -342,14 +355,14 @@ def test_a_shape_without_hierarchy_gives_a_dialog_not_an_exception(window, qtbot
 
 
 @pytest.mark.qt_no_exception_capture  # pytest-qt's own hook would stand in front of the window's
-def test_an_exception_in_any_slot_becomes_a_dialog(window, qtbot):
+def test_an_exception_in_any_slot_becomes_a_dialog(window, qtbot, monkeypatch):
     """A slot outside the error guard that raises still gives a dialog (the window's exception
     hook, installed when the window is made), and then goes on to the hook before it."""
     import sys
 
     assert sys.excepthook == window._slot_exception
     before = []
-    window._previous_excepthook = lambda *exc: before.append(exc[0])
+    monkeypatch.setattr(window, "_previous_excepthook", lambda *exc: before.append(exc[0]))
     button = QtWidgets.QPushButton(window)
 
     def bad():

@@ -26,6 +26,7 @@ def test_consistency_json(capsys, small_data):
     nt = r["without_ties"]  # the diagnostic beside C: ties count against C but not against it
     assert 0 <= nt["train"] <= 1 and 0 <= nt["test"] <= 1 and "not C" in nt["note"]
     assert all(v["train"]["c_without_ties"] is None or v["train"]["c_without_ties"] >= 0 for v in r["per_category"].values())
+    assert r["failed_shapes"] == {"train": [], "test": []}
 
 
 def test_retrieval_json(capsys, small_data, tmp_path):

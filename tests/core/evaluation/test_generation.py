@@ -71,6 +71,13 @@ def test_connected_and_interpenetrating_structures():
     assert interpenetration(flat(0), flat(1)) == 0.0
     assert structure_ok([flat(0), flat(1)])[:2] == (True, True)
     assert interpenetration(flat(0), flat(0)) == 1.0
+    # a small flat panel lying on a big one: covered whichever comes first
+    big, small = OrientedBox.axis_aligned([0, 0, 0], [2.0, 2.0, 0.0]), OrientedBox.axis_aligned([0, 0, 0], [0.5, 0.5, 0.0])
+    assert interpenetration(big, small) == interpenetration(small, big) == 1.0
+    from scipy.spatial.transform import Rotation
+
+    r = Rotation.from_euler("xyz", [0.3, 0.7, 1.1]).as_matrix()  # coincident once turned: still 1
+    assert interpenetration(flat(0).transformed(r, np.zeros(3)), flat(0).transformed(r, np.zeros(3))) == 1.0
 
 
 def test_sampling_spread(ae_model):

@@ -71,8 +71,10 @@ def test_d2_is_a_normalised_scale_free_histogram():
 
 def test_retrieval_results_for_the_app_are_cached(ae_model, small_data, tmp_path):
     from core.assets import DEFAULT_MODEL
+    from core.evaluation.descriptors import clear_memory_cache
     from core.evaluation.retrieval import query_shape, retrieval_results
 
+    clear_memory_cache()  # every stage runs (an earlier test may have cached these codes)
     seen = []
     codes, res = retrieval_results(DEFAULT_MODEL, small_data, [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11],
                                    cache_dir=tmp_path, model=ae_model,
