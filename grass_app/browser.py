@@ -31,6 +31,7 @@ class Browser(QtWidgets.QWidget):
         self.session = session
         self.runner = runner
         self._thumb_task = None
+        self._prefetch_task = None
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)
         row = QtWidgets.QHBoxLayout()
@@ -195,8 +196,49 @@ class Browser(QtWidgets.QWidget):
         if kind == "dataset":
             if cur is None or cur.source != "dataset" or cur.index != i:
                 self.session.show_index(i)
+            self._prefetch(self.grid.row(item))
         elif cur is not self.session.imported[i]:
             self.session.set_current(self.session.imported[i])
+
+    PREFETCH = 2  # shapes on each side of the one shown whose meshes are built ahead, in a worker
+
+    def _prefetch(self, row: int) -> None:
+        """Build the part meshes and views of the neighbours in the grid (the next ones first) in
+        a low-priority worker, so that stepping through the shapes draws them without building
+        meshes on the GUI thread (15–25 ms a shape)."""
+        ds = self.session.dataset
+        rows = [row + d for k in range(1, self.PREFETCH + 1) for d in (k, -k)]
+        want = []
+        for r in rows:
+            it = self.grid.item(r) if 0 <= r < self.grid.count() else None
+            if it is None or it.isHidden():
+                continue
+            kind, i = key_of(it)
+            if kind == "dataset" and not self.session.cached(i) and ds[i].hierarchy is not None:
+                want.append(i)
+        if not want:
+            return
+
+        def work(ctx):
+            out = []
+            for i in want:
+                ctx.check()
+                try:
+                    s = shape_structure(ds[i], index=i)
+                    s.view  # noqa: B018 (built here, not at the first draw)
+                except GrassError:
+                    continue  # shown with its error when the user gets there
+                out.append((i, s))
+            return out
+
+        def done(out):
+            for i, s in out:
+                self.session.adopt(ds, i, s)
+
+        if self._prefetch_task is not None:
+            self._prefetch_task.cancel()
+        self._prefetch_task = self.runner.start(work, "Preparing the next shapes", on_done=done, priority=-1,
+                                                quiet=True)
 
     def _follow(self, s) -> None:
         """Keep the grid's selection on the shape shown (none for decoded or sampled ones)."""

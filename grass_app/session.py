@@ -85,6 +85,19 @@ class Session(QtCore.QObject):
             self._cache.popitem(last=False)
         return s
 
+    def cached(self, index: int) -> bool:
+        return index in self._cache
+
+    def adopt(self, ds: DataSet, index: int, s: Structure) -> None:
+        """Keep a structure built off the GUI thread (the browser's prefetch) for ``ds``'s shape
+        ``index``, unless that data set has been replaced meanwhile or the shape is cached."""
+        if ds is not self.dataset or index in self._cache:
+            return
+        self._cache[index] = s
+        self._cache.move_to_end(index, last=False)  # a guess: the first to go when room is needed
+        while len(self._cache) > self.CACHE:
+            self._cache.popitem(last=False)
+
     def show_index(self, index: int) -> None:
         if self.dataset is None or not 0 <= index < len(self.dataset):
             self.set_current(None)

@@ -50,8 +50,10 @@ class _Signals(QtCore.QObject):
 
 
 class Task(QtCore.QRunnable):
-    def __init__(self, fn: Callable[[TaskContext], Any], title: str = "", cancellable: bool = True):
+    def __init__(self, fn: Callable[[TaskContext], Any], title: str = "", cancellable: bool = True,
+                 quiet: bool = False):
         super().__init__()
+        self.quiet = quiet  # background work the user did not ask for: no progress bar, not "busy"
         self.cancellable = cancellable  # False: the Cancel button leaves it be (see TaskRunner.cancel_all)
         self.setAutoDelete(False)  # the runner keeps it until its signals have been delivered
         self.fn = fn
@@ -105,12 +107,14 @@ class TaskRunner(QtCore.QObject):
               on_error: Callable[[str], None] | None = None,
               on_cancel: Callable[[], None] | None = None,
               on_partial: Callable[[Any], None] | None = None, priority: int = 0,
-              cancellable: bool = True) -> Task:
+              cancellable: bool = True, quiet: bool = False) -> Task:
         """Run ``fn(ctx)`` in the pool; the callbacks run on the GUI thread (through ``guard``).
         Lower ``priority`` tasks (thumbnails: −1) wait behind the user's own requests.
         ``cancellable`` False: the Cancel button (:meth:`cancel_all`) does not stop it (what the
-        app cannot do without, e.g. loading its model); the task's own ``cancel()`` still does."""
-        task = Task(fn, title, cancellable)
+        app cannot do without, e.g. loading its model); the task's own ``cancel()`` still does.
+        ``quiet``: work ahead of the user (prefetching), shown by no progress bar and not counted
+        by :meth:`busy`; shutdown still waits for it."""
+        task = Task(fn, title, cancellable, quiet)
         g = self.guard
         if on_partial:
             task.signals.partial.connect(lambda r: g(lambda: on_partial(r)))
@@ -124,26 +128,33 @@ class TaskRunner(QtCore.QObject):
         task.signals.done.connect(lambda task=task: self._finish(task))
         self.running.append(task)
         self.changed.emit()
-        self.progress.emit(title, 0, 0)
+        if not quiet:
+            self.progress.emit(title, 0, 0)
         self.pool.start(task, priority)
         return task
 
+    def _shown(self) -> list[Task]:
+        return [t for t in self.running if not t.quiet]
+
     def _on_progress(self, task: Task, done: int, total: int, text: str) -> None:
-        if self.running and task is self.running[-1]:
+        shown = self._shown()
+        if shown and task is shown[-1]:
             self.progress.emit(f"{task.title}: {text}" if text and text not in task.title else task.title, done, total)
 
     def _finish(self, task: Task) -> None:
         if task in self.running:
             self.running.remove(task)
         self.changed.emit()
-        if self.running:
-            self.progress.emit(self.running[-1].title, 0, 0)
+        shown = self._shown()
+        if shown:
+            self.progress.emit(shown[-1].title, 0, 0)
 
     def busy(self) -> bool:
-        return bool(self.running)
+        """Whether work the user asked for is running (what the progress bar shows)."""
+        return bool(self._shown())
 
     def can_cancel(self) -> bool:
-        return any(t.cancellable for t in self.running)
+        return any(t.cancellable for t in self._shown())
 
     def cancel_all(self, everything: bool = False) -> None:
         """The Cancel button: stop the running tasks that may be stopped (``everything``: all)."""

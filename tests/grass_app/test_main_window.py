@@ -87,6 +87,17 @@ def test_browse_select_highlight_and_pick(default_window, qtbot):
     qtbot.waitUntil(lambda: w.browser.thumbnails_done() == 1000, timeout=120_000)
 
 
+def test_the_neighbours_of_the_shape_shown_are_built_ahead(default_window, qtbot):
+    w = default_window
+    w.browser.select_index(500)
+    ahead = [501, 502, 499, 498]
+    qtbot.waitUntil(lambda: all(w.session.cached(i) for i in ahead), timeout=30_000)
+    prepared = w.session.structure_at(501)
+    assert prepared.meshes is not None and len(prepared.meshes) == len(w.session.dataset[501].parts)
+    w.browser.select_index(501)  # drawn from what the worker built
+    assert w.session.current is prepared and w.viewports.parts.visible() == len(prepared.meshes)
+
+
 def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot, tmp_path, monkeypatch):
     w = default_window
     ds = w.session.dataset

@@ -56,6 +56,13 @@ def test_bad_checkpoints_raise_typed_errors(tmp_path, chairs):
     (tmp_path / "junk.pt").write_bytes(b"garbage")
     with pytest.raises(CheckpointError, match="not a readable checkpoint"):
         load_model(tmp_path / "junk.pt")
+    class Payload:  # a pickle that would run code when loaded is refused, not run
+        def __reduce__(self):
+            return (print, ("this ran on load",))
+
+    torch.save({"format": "grass-studio-ae", "model": {}, "x": Payload()}, tmp_path / "evil.pt")
+    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+        load_model(tmp_path / "evil.pt")
     torch.save({"hello": 1}, tmp_path / "other.pt")
     with pytest.raises(CheckpointError, match="not a GRASS Studio"):
         load_model(tmp_path / "other.pt")
