@@ -276,9 +276,18 @@ class MainWindow(QtWidgets.QMainWindow):
             for p in pending:
                 self.import_path(p)
 
+        def failed(message):
+            if gen != self._generation["model"]:
+                return
+            waiting = len(self._pending_imports)
+            if waiting:  # they stay queued for the next model that loads; say so
+                message += (f"\n\n{waiting} import{'s wait' if waiting > 1 else ' waits'} for a model: "
+                            "load one with File → Load model… (Ctrl+M).")
+            self._on_failed(message)
+
         # not stopped by Cancel (a second or two; the app needs its model); a newer request
         # does not stop it either, it only makes its result be ignored
-        self.runner.start(work, "Loading the model", on_done=done, on_error=self._on_failed, cancellable=False)
+        self.runner.start(work, "Loading the model", on_done=done, on_error=failed, cancellable=False)
 
     def _ask_model(self) -> None:
         path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Load model", self.last_folder(),

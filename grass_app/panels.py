@@ -192,7 +192,8 @@ class InterpolationPanel(QtWidgets.QWidget):
         self._fit_ends()
 
     def _fit_ends(self) -> None:
-        """Data-set end points start with the encoder's latent mean; fit their codes to their
+        """Data-set end points (and imported ones, after another model is loaded) start with the
+        encoder's latent mean; fit their codes to their
         shapes (Studio.refined_codes, a few hundred ms) in a worker, so that t = 0 and t = 1 decode
         close to A and B. When a fit lands while the slider is in use, the strip is decoded again
         at the same t."""
@@ -202,7 +203,7 @@ class InterpolationPanel(QtWidgets.QWidget):
             return
         for st in (s.a, s.b):
             key = (id(st), id(studio))
-            if st is None or st.source != "dataset" or st.code_fitted or key in self._fitting:
+            if st is None or st.source not in ("dataset", "imported") or st.code_fitted or key in self._fitting:
                 continue
             self._fitting.add(key)
 

@@ -363,6 +363,10 @@ class Viewports(QtWidgets.QWidget):
         x0, _, x1, _ = self.plotter.renderers[col].GetViewport()
         return np.ascontiguousarray(img[:, int(x0 * w): int(x1 * w)])
 
-    def close(self) -> None:
-        self.parts.clear()
-        self.plotter.close()
+    def close(self) -> bool:
+        """Release the render windows (once, however often the window closes), then close."""
+        if not getattr(self, "_released", False):
+            self._released = True
+            self.parts.clear()
+            self.plotter.close()
+        return super().close()

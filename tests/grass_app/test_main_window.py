@@ -255,6 +255,13 @@ def test_import_obj_then_export_glb_json_and_screenshots(window, qtbot, tmp_path
             arr = np.asarray(im.convert("RGB"))
         assert arr.shape[0] > 100 and (arr < 200).any()  # something is drawn on white
     assert Image.open(tmp_path / "shape.png").size[0] < Image.open(tmp_path / "both.png").size[0]
+    # as end point A it keeps a fitted code, also after another model is loaded (fitted anew)
+    w.session.set_a(s)
+    assert s.code_fitted
+    with qtbot.waitSignal(w.model_loaded, timeout=60_000):
+        w.load_model(None)
+    assert w.session.a is s
+    qtbot.waitUntil(lambda: s.code_fitted, timeout=60_000)
     # a real drop event of a data set file
     from core.assets import DEFAULT_DATASET
 
