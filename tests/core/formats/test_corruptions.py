@@ -275,31 +275,26 @@ def t_two_parents(data, path):
     return "already has a parent", 4
 
 
-def t_missing_symparam(data, path):
+def _set_first_symparam(data, path, value):
+    """Replace the symmetry parameters of tree 0's first SYM node (``value(old)``) and save."""
     rec = _rec(data, 0)
     k = rec["treekids"]
-    r = int(np.nonzero(k[:, 2] == 1)[0][0])
-    rec["symparams"][0, k[r, 0] - 1] = np.zeros((0, 0))
+    slot = k[int(np.nonzero(k[:, 2] == 1)[0][0]), 0] - 1
+    rec["symparams"][0, slot] = value(rec["symparams"][0, slot])
     _save_training(path, data)
     return "8-D vector", 0
+
+
+def t_missing_symparam(data, path):
+    return _set_first_symparam(data, path, lambda old: np.zeros((0, 0)))
 
 
 def t_text_symparam(data, path):
-    rec = _rec(data, 0)
-    k = rec["treekids"]
-    r = int(np.nonzero(k[:, 2] == 1)[0][0])
-    rec["symparams"][0, k[r, 0] - 1] = np.array(["abcdefgh"])  # text where 8 numbers belong
-    _save_training(path, data)
-    return "8-D vector", 0
+    return _set_first_symparam(data, path, lambda old: np.array(["abcdefgh"]))  # text where 8 numbers belong
 
 
 def t_complex_symparam(data, path):
-    rec = _rec(data, 0)
-    k = rec["treekids"]
-    r = int(np.nonzero(k[:, 2] == 1)[0][0])
-    rec["symparams"][0, k[r, 0] - 1] = rec["symparams"][0, k[r, 0] - 1].astype(complex) * 1j
-    _save_training(path, data)
-    return "8-D vector", 0
+    return _set_first_symparam(data, path, lambda old: old.astype(complex) * 1j)
 
 
 def t_nan_leaf(data, path):
@@ -333,10 +328,6 @@ def test_non_mat_and_unknown_paths(tmp_path):
 
 
 def test_a_broken_training_data_sibling_leaves_the_folder_readable(folder, records):
-    rec = _rec(records, 0)
-    k = rec["treekids"]
-    r = int(np.nonzero(k[:, 2] == 1)[0][0])
-    rec["symparams"][0, k[r, 0] - 1] = np.array(["abcdefgh"])
-    _save_training(folder / "trainingData_chair.mat", records)
+    t_text_symparam(records, folder / "trainingData_chair.mat")
     ds = load_dataset(folder)  # the box/op/sym files are fine: they load, without flat parts
     assert len(ds) == 300 and "parts not attached" in ds.metadata["parts_note"]
