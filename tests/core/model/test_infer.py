@@ -261,8 +261,6 @@ def test_refinement_locks_the_model_one_step_at_a_time_and_stops_on_request():
     that raises stops it between steps."""
     import threading
 
-    import torch
-
     from core.assets import DEFAULT_DATASET
     from core.studio import Studio
 
