@@ -34,6 +34,7 @@ def _parse_counts(text: str | None):
 
 def _cmd_dataset_make(args: argparse.Namespace) -> int:
     import time
+    from pathlib import Path
 
     from tqdm import tqdm
 
@@ -49,6 +50,8 @@ def _cmd_dataset_make(args: argparse.Namespace) -> int:
         bar.n = done
         bar.refresh()
 
+    if Path(args.out).is_dir():
+        raise GrassError(f"--out {args.out} is a folder: give the data set's file name, e.g. {Path(args.out) / 'shapes.npz'}")
     ds = make_dataset(cats, _parse_counts(args.per_category), args.hierarchies, args.seed,
                       workers=args.workers, progress=progress, split_images=args.split_images)
     bar.close()
@@ -116,6 +119,8 @@ def _model_path(arg: str | None):
 
 
 def _cmd_train_ae(args: argparse.Namespace) -> int:
+    import math
+
     import torch
 
     from .formats import load_dataset
@@ -124,6 +129,16 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
 
     if not 0.0 <= args.augment_tilts <= 1.0:
         raise GrassError(f"--augment-tilts is a probability in [0, 1], got {args.augment_tilts}")
+    bad = [f"{name} {value}" for name, value, ok in (
+        ("--epochs", args.epochs, args.epochs >= 1), ("--batch-size", args.batch_size, args.batch_size >= 1),
+        ("--lr", args.lr, math.isfinite(args.lr) and args.lr > 0),
+        ("--hierarchies-per-shape", args.hierarchies_per_shape, args.hierarchies_per_shape >= 0),
+        ("--feature-size", args.feature_size, args.feature_size >= 1),
+        ("--hidden-size", args.hidden_size, args.hidden_size >= 1),
+        ("--val-fraction", args.val_fraction, 0.0 <= args.val_fraction < 1.0)) if not ok]
+    if bad:
+        raise GrassError(f"out of range: {', '.join(bad)} (epochs, batch and code sizes at least 1, a learning "
+                         "rate > 0, hierarchies per shape 0 (all) or more, a validation fraction in [0, 1))")
     torch.set_num_threads(max(1, args.threads or torch.get_num_threads()))
     ds = load_dataset(args.data)
     from .model.config import LossWeights, ModelConfig
@@ -227,6 +242,12 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
         idx, which = _indices(args.indices, len(ds)), f"shapes {args.indices}"
     else:
         rec = recorded_split(mpath, ds)
+        if rec is None:
+            from .evaluation.cli import _records_other_data
+
+            if _records_other_data(mpath, ds):  # its training shapes are in another data set
+                raise GrassError(f"{mpath} was trained on another data set than {args.data} (or on more shapes "
+                                 "than it has); pass --data with that data set, or --indices to choose the shapes")
         idx, which = (rec[0], "the checkpoint's training shapes") if rec else (list(range(len(ds))), "all shapes")
     idx = [i for i in idx if ds[i].parts is not None]
     if not idx:

@@ -8,6 +8,7 @@ import numpy as np
 
 from ..box import boxes_from_array
 from ..dataset import DataSet, Shape
+from ..errors import GeometryError
 from ..structure.analyze import analyze_boxes
 from ..structure.symmetry_detect import DetectedSymmetry
 from .grassae import GrassAE
@@ -23,7 +24,18 @@ def layout_of(shape: Shape):
     boxes = boxes_from_array(shape.parts)
     meta = shape.metadata
     if "adjacency" in meta and "symmetries" in meta:
-        return boxes, [tuple(e) for e in meta["adjacency"]], [DetectedSymmetry.from_json(d) for d in meta["symmetries"]]
+        n = len(boxes)
+        try:
+            adj = [(int(a), int(b)) for a, b in meta["adjacency"]]
+        except (TypeError, ValueError) as e:
+            raise GeometryError(f"{shape.name}: malformed adjacency record ({e})") from None
+        if any(not (0 <= a < n and 0 <= b < n) for a, b in adj):
+            raise GeometryError(f"{shape.name}: an adjacency record names a part the shape does not have ({n} parts)")
+        try:
+            syms = [DetectedSymmetry.from_json(d, n) for d in meta["symmetries"]]
+        except GeometryError as e:
+            raise GeometryError(f"{shape.name}: {e}") from None
+        return boxes, adj, syms
     a = analyze_boxes(boxes)
     return boxes, a.adjacency, a.symmetries
 

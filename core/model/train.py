@@ -68,6 +68,16 @@ def load_model(path: str | Path) -> tuple[GrassAE, TrainConfig]:
     return model, cfg
 
 
+def _resume_changes(saved: TrainConfig, cfg: TrainConfig, saved_split, split) -> list[str]:
+    """The settings a resumed run would change (all but the epoch count), by name."""
+    a, b = json.loads(saved.to_json()), json.loads(cfg.to_json())
+    out = [k for k in sorted(set(a) | set(b)) if k != "epochs" and a.get(k) != b.get(k)]
+    if isinstance(saved_split, dict) and (saved_split.get("train") != split["train"]
+                                          or saved_split.get("validation") != split["validation"]):
+        out.append("the training / validation shapes")
+    return out
+
+
 @dataclass
 class Split:
     train: list[int]
@@ -159,12 +169,17 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
                                   "train into a new folder instead of --resume") from None
         if saved.model != cfg.model:
             raise CheckpointError(f"{last}: the run was made with another model config ({saved.model})")
+        changed = _resume_changes(saved, cfg, state.get("split"), split_record(ds, split))
+        if changed:
+            raise CheckpointError(f"{last}: --resume continues the run as it was started, but {', '.join(changed)} "
+                                  "changed; only --epochs may (train into a new folder to change the others)")
         try:
             model.load_state_dict(state["model"])
             opt.load_state_dict(state["optimizer"])
             sched.load_state_dict(state["scheduler"])
             torch.set_rng_state(state["rng"])
             start, history, best = int(state["epoch"]), list(state["history"]), state.get("best")
+            sched.step_size = step  # more (or fewer) epochs than the run began with: their decay schedule
         except (ValueError, TypeError, KeyError, RuntimeError) as e:
             raise CheckpointError(f"{last}: cannot resume from it ({type(e).__name__}: {e}); it was written by "
                                   "another version or is damaged — train into a new folder instead of --resume") from None

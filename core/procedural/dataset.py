@@ -126,4 +126,5 @@ def shape_meshes(shape: Shape):
 
 
 def detected_symmetries(shape: Shape) -> list[DetectedSymmetry]:
-    return [DetectedSymmetry.from_json(d) for d in shape.metadata.get("symmetries", [])]
+    n = None if shape.parts is None else len(shape.parts)
+    return [DetectedSymmetry.from_json(d, n) for d in shape.metadata.get("symmetries", [])]

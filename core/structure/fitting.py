@@ -94,6 +94,9 @@ def fit_box(mesh: trimesh.Trimesh) -> OrientedBox:
     """The canonical oriented box of a part mesh (see the module docstring)."""
     validate_mesh(mesh)
     verts = np.asarray(mesh.vertices, float)
+    used = np.unique(np.asarray(mesh.faces))
+    if len(used) < len(verts):  # a vertex no face uses is not part of the surface: it sizes no box
+        verts = verts[used]
     c, cov = _second_moment(mesh)
     w, vecs = np.linalg.eigh(cov)
     axes = vecs.T  # rows, ascending moments

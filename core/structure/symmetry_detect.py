@@ -84,9 +84,20 @@ class DetectedSymmetry:
                 "orbits": [list(o) for o in self.orbits]}
 
     @classmethod
-    def from_json(cls, d: dict) -> "DetectedSymmetry":
-        s = Symmetry(SymmetryKind(d["kind"]), np.array(d["direction"]), np.array(d["point"]), int(d["fold"]))
-        return cls(s, [tuple(int(x) for x in o) for o in d["orbits"]])
+    def from_json(cls, d: dict, parts: int | None = None) -> "DetectedSymmetry":
+        """The group as :meth:`to_json` wrote it; GeometryError for a malformed record (or, given
+        ``parts``, one whose orbits name parts the shape does not have)."""
+        try:
+            s = Symmetry(SymmetryKind(d["kind"]), np.asarray(d["direction"], float), np.asarray(d["point"], float),
+                         int(d["fold"]))
+            orbits = [tuple(int(x) for x in o) for o in d["orbits"]]
+        except GeometryError:
+            raise
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            raise GeometryError(f"malformed symmetry record ({type(e).__name__}: {e})") from None
+        if parts is not None and any(not 0 <= x < parts for o in orbits for x in o):
+            raise GeometryError(f"a symmetry orbit names a part the shape does not have ({parts} parts)")
+        return cls(s, orbits)
 
 
 class _Matcher:
@@ -230,10 +241,11 @@ def _reflections(m: _Matcher, classes, groups) -> list[DetectedSymmetry]:
                 continue
             used.update(pr)
             kept.append(pr)
-        if not kept:
-            continue
         r = reflection_matrix(nrm)
         t = point - r @ point
+        kept = [pr for pr in kept if m.maps(pr[0], pr[1], r, t)]  # each pair under the plane kept
+        if not kept:
+            continue
         selfsym = sum(1 for i in range(len(m.boxes)) if i not in used and m.maps(i, i, r, t))
         if len(kept) >= m.tol.min_support or (len(kept) >= 1 and selfsym >= 1):
             out.append(DetectedSymmetry(Symmetry.reflection(nrm, point), sorted(kept)))
@@ -316,6 +328,7 @@ def _circle(p0, p1, p2):
 def _translations(m: _Matcher, classes) -> list[DetectedSymmetry]:
     tol_c = m.tol.center * m.extent
     chains: list[tuple[np.ndarray, tuple[int, ...]]] = []
+    too_long: list[set] = []  # rows longer than a group can hold: neither they nor parts of them are groups
     for cls in classes:
         if len(cls) < 3:
             continue
@@ -329,13 +342,17 @@ def _translations(m: _Matcher, classes) -> list[DetectedSymmetry]:
                 if np.min(np.linalg.norm(x - (x[s_a] - step), axis=1)) <= tol_c:
                     continue
                 chain = [s_a]
-                while len(chain) <= MAX_FOLD:
-                    nxt = x[chain[-1]] + step
-                    d = np.linalg.norm(x - nxt, axis=1)
+                while len(chain) <= len(cls):  # the whole row (more than MAX_FOLD is refused below)
+                    # member k near x[s_a] + k·step: measured from the first, so that small
+                    # differences in the gaps cannot add up along the row
+                    d = np.linalg.norm(x - (x[s_a] + len(chain) * step), axis=1)
                     q = int(np.argmin(d))
                     if d[q] > tol_c:
                         break
                     chain.append(q)
+                if len(chain) > MAX_FOLD:
+                    too_long.append({cls[q] for q in chain})
+                    continue
                 if len(chain) < 3:
                     continue
                 members = tuple(cls[q] for q in chain)
@@ -347,7 +364,7 @@ def _translations(m: _Matcher, classes) -> list[DetectedSymmetry]:
     kept: list[tuple[np.ndarray, tuple[int, ...]]] = []
     for step, members in chains:
         ms = set(members)
-        if any(ms <= set(k[1]) for k in kept):
+        if any(ms <= set(k[1]) for k in kept) or any(ms <= t for t in too_long):
             continue
         kept.append((step, members))
     groups: list[DetectedSymmetry] = []

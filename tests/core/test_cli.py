@@ -52,3 +52,25 @@ def test_bad_paths_exit_non_zero_without_traceback(tmp_path):
         assert r.returncode != 0
         assert "Traceback" not in r.stderr and "error:" in r.stderr
         assert r.stdout == ""
+
+
+def test_training_settings_out_of_range_and_misplaced_outputs_exit_2(grass_chairs, tmp_path, capsys):
+    base = ["train", "ae", "--data", str(grass_chairs), "--indices", "0:8", "--out", str(tmp_path / "run")]
+    for extra, what in ((["--batch-size", "0"], "--batch-size 0"), (["--lr", "-1"], "--lr -1.0"),
+                        (["--epochs", "0"], "--epochs 0"), (["--val-fraction", "1.5"], "--val-fraction 1.5"),
+                        (["--feature-size", "0"], "--feature-size 0")):
+        assert main(base + extra) == 2
+        assert what in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()  # refused before anything was written
+    assert main(["dataset", "make", "--out", str(tmp_path), "--per-category", "1"]) == 2
+    assert "is a folder" in capsys.readouterr().err and not (tmp_path.parent / f"{tmp_path.name}.npz").exists()
+
+
+def test_a_prior_for_a_checkpoint_trained_on_other_data_is_refused(grass_chairs, tmp_path, capsys):
+    assert main(["train", "ae", "--data", str(grass_chairs), "--indices", "0:8", "--epochs", "1",
+                 "--out", str(tmp_path / "run"), "--quiet"]) == 0
+    capsys.readouterr()
+    # no --data: the default set, which this checkpoint's shapes are not in
+    assert main(["train", "prior", "--model", str(tmp_path / "run" / "last.pt"), "--quiet"]) == 2
+    assert "trained on another data set" in capsys.readouterr().err
+    assert not (tmp_path / "run" / "last.prior.npz").exists()

@@ -35,6 +35,12 @@ def test_checkpoint_layout_and_exact_resume(chairs, tmp_path):
     for k, v in full["model"].items():
         assert torch.allclose(v, resumed["model"][k], atol=1e-6), k
     assert [h["train_total"] for h in full["history"]] == pytest.approx([h["train_total"] for h in resumed["history"]])
+    # a resume that would change the run's settings or shapes is refused (only --epochs may change)
+    with pytest.raises(CheckpointError, match="lr, seed changed"):
+        train(chairs, TrainConfig(epochs=5, batch_size=16, seed=4, lr=0.5), tmp_path / "half", resume=True,
+              split=split, progress=False)
+    with pytest.raises(CheckpointError, match="training / validation shapes changed"):
+        train(chairs, _cfg(5), tmp_path / "half", resume=True, split=Split(list(range(30)), []), progress=False)
     state = load_checkpoint(tmp_path / "full" / "last.pt")
     assert {"epoch", "model", "optimizer", "config", "history"} <= set(state)
     assert json.loads((tmp_path / "full" / "config.json").read_text())["batch_size"] == 16

@@ -222,3 +222,67 @@ def test_reflective_pairs_of_real_chairs_are_recovered(grass_chairs):
         found += len(truth & _orbits(a, "reflection"))
     assert total > 100
     assert found / total >= 0.9
+
+
+@pytest.mark.parametrize("scale", [0.01, 0.3, 100.0])
+def test_a_shape_analyses_the_same_at_any_scale(scale):
+    g = generate("chair", 0, seed=3)
+    ref = analyze_meshes(g.meshes)
+    a = analyze_meshes([m.copy().apply_scale(scale) for m in g.meshes])
+    assert set(a.adjacency) == set(ref.adjacency)
+    for kind in ("reflection", "rotation", "translation"):
+        assert _orbits(a, kind) == _orbits(ref, kind), kind
+
+
+def test_translation_rows_neither_drift_nor_overflow():
+    from core.structure.symmetry_detect import MAX_FOLD
+    from core.structure.synthesis import validate_hierarchy
+
+    slat = P.box([0.05, 0.5, 0.05])
+    # gaps 0.2, then 0.204: each neighbour pair matches one step, the row as a whole does not
+    xs = np.concatenate([[0.0], 0.2 + 0.204 * np.arange(7)])
+    a = analyze_meshes([P.place(slat, None, [x - 0.7, 0, 0]) for x in xs])
+    for s in a.symmetries:
+        if s.kind == "translation":
+            for o in s.orbits:  # every member near first + k·step
+                c = np.array([a.boxes[i].center for i in o])
+                want = c[0] + np.arange(len(o))[:, None] * s.symmetry.direction
+                assert np.abs(c - want).max() < 0.01, o
+    for h in synthesize_hierarchies(a.boxes, a.adjacency, a.symmetries, 10, seed=0):
+        validate_hierarchy(h, a.boxes, 0.014)
+    # a row longer than a group can hold is not split into overlapping groups
+    n = MAX_FOLD + 8
+    row = analyze_meshes([P.place(P.box([0.01, 0.3, 0.01]), None, [0.035 * i - 0.7, 0, 0]) for i in range(n)])
+    assert not [s for s in row.symmetries if s.kind == "translation"]  # not one group of it, nor pieces
+    short = analyze_meshes([P.place(P.box([0.01, 0.3, 0.01]), None, [0.035 * i - 0.7, 0, 0]) for i in range(12)])
+    assert [(s.symmetry.fold, len(s.orbits)) for s in short.symmetries if s.kind == "translation"] == [(12, 1)]
+
+
+def test_reflection_pairs_hold_under_the_plane_reported():
+    # two mirrored pairs whose planes differ by 5°: each pair is a reflection of its own
+    cube = P.box([0.1, 0.1, 0.1])
+    meshes = [P.place(cube, None, [-0.4, 0.0, 0.0]), P.place(cube, None, [0.4, 0.0, 0.0])]
+    t = np.radians(5.0)
+    d = np.array([np.cos(t), np.sin(t), 0.0])
+    meshes += [P.place(cube, None, list(-0.4 * d + [0, 0, 0.5])), P.place(cube, None, list(0.4 * d + [0, 0, 0.5]))]
+    a = analyze_boxes([fit for fit in analyze_meshes(meshes).boxes])
+    for s in a.symmetries:
+        if s.kind == "reflection":
+            r, tr = s.symmetry.transforms()[1]
+            for i, j in s.orbits:  # every reported pair maps onto itself under the reported plane
+                assert np.linalg.norm(r @ a.boxes[i].center + tr - a.boxes[j].center) < 0.05 * 1.4
+
+
+def test_stray_vertices_size_no_box_and_bad_symmetry_records_are_typed():
+    from core.structure.fitting import fit_box
+    from core.structure.symmetry_detect import DetectedSymmetry
+
+    cube = P.box([0.2, 0.2, 0.2])
+    stray = trimesh.Trimesh(np.vstack([cube.vertices, [[1.3, 0, 0]]]), cube.faces, process=False)
+    assert np.allclose(sorted(fit_box(stray).lengths), [0.2, 0.2, 0.2])
+    good = {"kind": "reflection", "direction": [1, 0, 0], "point": [0, 0, 0], "fold": 2, "orbits": [[0, 1]]}
+    assert DetectedSymmetry.from_json(good, 2).orbits == [(0, 1)]
+    for bad in ({**good, "kind": "glide"}, {k: v for k, v in good.items() if k != "orbits"},
+                {**good, "fold": "two"}, {**good, "orbits": [[0, 5]]}):
+        with pytest.raises(GeometryError):
+            DetectedSymmetry.from_json(bad, 2)
