@@ -246,6 +246,7 @@ def _reflections(m: _Matcher, classes, groups) -> list[DetectedSymmetry]:
         kept = [pr for pr in kept if m.maps(pr[0], pr[1], r, t)]  # each pair under the plane kept
         if not kept:
             continue
+        used = {p for pr in kept for p in pr}
         selfsym = sum(1 for i in range(len(m.boxes)) if i not in used and m.maps(i, i, r, t))
         if len(kept) >= m.tol.min_support or (len(kept) >= 1 and selfsym >= 1):
             out.append(DetectedSymmetry(Symmetry.reflection(nrm, point), sorted(kept)))
