@@ -243,9 +243,9 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
     else:
         rec = recorded_split(mpath, ds)
         if rec is None:
-            from .evaluation.cli import _records_other_data
+            from .model.train import load_checkpoint, records_other_data
 
-            if _records_other_data(mpath, ds):  # its training shapes are in another data set
+            if records_other_data(load_checkpoint(mpath), ds):  # its training shapes are in another data set
                 raise GrassError(f"{mpath} was trained on another data set than {args.data} (or on more shapes "
                                  "than it has); pass --data with that data set, or --indices to choose the shapes")
         idx, which = (rec[0], "the checkpoint's training shapes") if rec else (list(range(len(ds))), "all shapes")

@@ -68,10 +68,13 @@ class Structure:
         return self.meshes is not None
 
 
-def shape_structure(shape: Shape, index: int | None = None, meshes: bool = True) -> Structure:
-    """A data-set shape as a Structure without a code: its primary hierarchy, and its part
-    meshes when the shape can rebuild them (procedural shapes)."""
-    if shape.hierarchy is None:
+def shape_structure(shape: Shape, index: int | None = None, meshes: bool = True,
+                    hierarchy: Hierarchy | None = None) -> Structure:
+    """A data-set shape as a Structure without a code: its primary hierarchy (or ``hierarchy``,
+    e.g. one inferred for a shape stored as flat parts alone), and its part meshes when the shape
+    can rebuild them (procedural shapes)."""
+    hierarchy = shape.hierarchy if hierarchy is None else hierarchy
+    if hierarchy is None:
         raise HierarchyError(f"{shape.name} has no hierarchy to show or encode")
     m, note = None, "the data set stores no part meshes"
     if meshes and shape.metadata.get("generator"):
@@ -81,7 +84,7 @@ def shape_structure(shape: Shape, index: int | None = None, meshes: bool = True)
             m, note = shape_meshes(shape), ""
         except GrassError as e:  # e.g. made by another generator version: show its boxes
             note = str(e)
-    return Structure(shape.name, shape.hierarchy, "dataset", meshes=m, parts=shape.parts,
+    return Structure(shape.name, hierarchy, "dataset", meshes=m, parts=shape.parts,
                      labels=shape.labels, category=shape.category, subclass=shape.subclass, index=index,
                      note=note)
 

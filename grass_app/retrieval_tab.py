@@ -120,14 +120,12 @@ class RetrievalTab(QtWidgets.QWidget):
     def _structure(self, index: int):
         """Data-set shape ``index`` as drawn in the galleries: its stored hierarchy's boxes, or, for
         a shape stored as flat parts alone, those of the hierarchy inferred when indexing."""
-        from core.studio import Structure, shape_structure
+        from core.studio import shape_structure
 
         shape = self.session.dataset[index]
-        if shape.hierarchy is not None or self.codes is None:
-            return shape_structure(shape, index=index, meshes=False)  # boxes only: fast
-        h = self.codes.hierarchies[self.codes.position(index)]
-        return Structure(shape.name, h, "dataset", parts=shape.parts, labels=shape.labels, category=shape.category,
-                         subclass=shape.subclass, index=index, note="the inferred hierarchy")
+        inferred = None if shape.hierarchy is not None or self.codes is None else \
+            self.codes.hierarchies[self.codes.position(index)]
+        return shape_structure(shape, index=index, meshes=False, hierarchy=inferred)  # boxes only: fast
 
     def _thumb(self, index: int, highlight=None, background=(255, 255, 255)):
         st = self._structure(index)

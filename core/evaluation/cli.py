@@ -362,11 +362,9 @@ def recorded_split(model_path, ds=None):
 
 def _records_other_data(model_path, ds) -> bool:
     """True when the checkpoint records a split over a different data set than ``ds``."""
-    from ..model.train import load_checkpoint
+    from ..model.train import load_checkpoint, records_other_data
 
-    rec = load_checkpoint(model_path).get("split")
-    data = rec.get("data") if isinstance(rec, dict) else None
-    return isinstance(data, dict) and (data.get("shapes") != len(ds) or data.get("name") != ds.name)
+    return records_other_data(load_checkpoint(model_path), ds)
 
 
 def _split_note(cfg, ds, args, mpath=None):

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -70,7 +70,7 @@ def load_model(path: str | Path) -> tuple[GrassAE, TrainConfig]:
 
 def _resume_changes(saved: TrainConfig, cfg: TrainConfig, saved_split, split) -> list[str]:
     """The settings a resumed run would change (all but the epoch count), by name."""
-    a, b = json.loads(saved.to_json()), json.loads(cfg.to_json())
+    a, b = asdict(saved), asdict(cfg)
     out = [k for k in sorted(set(a) | set(b)) if k != "epochs" and a.get(k) != b.get(k)]
     if isinstance(saved_split, dict) and (saved_split.get("train") != split["train"]
                                           or saved_split.get("validation") != split["validation"]):
@@ -97,10 +97,17 @@ def recorded_split(state: dict, ds: DataSet) -> Split | None:
     rec = state.get("split")
     if not isinstance(rec, dict) or "train" not in rec or "validation" not in rec:
         return None
-    data = rec.get("data")
-    if isinstance(data, dict) and (data.get("shapes") != len(ds) or data.get("name") != ds.name):
+    if records_other_data(state, ds):
         return None  # (a record without "data" predates it: trusted as it is)
     return Split([int(i) for i in rec["train"]], [int(i) for i in rec["validation"]])
+
+
+def records_other_data(state: dict, ds: DataSet) -> bool:
+    """True when a checkpoint records its run's split over a data set other than ``ds`` (another
+    name or shape count), so that its shape indices mean nothing in ``ds``."""
+    rec = state.get("split")
+    data = rec.get("data") if isinstance(rec, dict) else None
+    return isinstance(data, dict) and (data.get("shapes") != len(ds) or data.get("name") != ds.name)
 
 
 def split_shapes(ds: DataSet, fraction: float, seed: int, group: int = 1) -> Split:

@@ -116,3 +116,17 @@ def test_interpolation_checks_its_end_points(studio):
     many = studio.sample(40, seed=3)  # decoded in chunks, same as one batch
     one = studio.decode(np.array([s.code for s in many]))
     assert all(a.hierarchy.equals(b.hierarchy, atol=1e-5) for a, b in zip(many, one))
+
+
+def test_a_shape_without_a_stored_hierarchy_is_shown_with_one_given(ds):
+    import copy
+
+    from core.errors import HierarchyError
+
+    bare = copy.copy(ds[0])
+    bare.hierarchies = []
+    with pytest.raises(HierarchyError, match="no hierarchy"):
+        shape_structure(bare, meshes=False)
+    h = ds[0].hierarchies[-1]  # e.g. one inferred when indexing
+    st = shape_structure(bare, index=0, meshes=False, hierarchy=h)
+    assert st.hierarchy is h and sorted(st.view.box_part.tolist()) == list(range(len(bare.parts)))
