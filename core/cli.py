@@ -125,7 +125,7 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
 
     from .formats import load_dataset
     from .model.config import TrainConfig
-    from .model.train import Split, train
+    from .model.train import Split, split_shapes, train
 
     if not 0.0 <= args.augment_tilts <= 1.0:
         raise GrassError(f"--augment-tilts is a probability in [0, 1], got {args.augment_tilts}")
@@ -139,6 +139,15 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
     if bad:
         raise GrassError(f"out of range: {', '.join(bad)} (epochs, batch and code sizes at least 1, a learning "
                          "rate > 0, hierarchies per shape 0 (all) or more, a validation fraction in [0, 1))")
+    clash = [text for text, wrong in (
+        ("--val-indices names the validation shapes itself: leave out --val-fraction",
+         args.val_indices and args.val_fraction > 0),
+        ("--val-indices names the validation shapes itself: leave out --val-rest", args.val_indices and args.val_rest),
+        ("--val-rest validates on the shapes --indices leaves out: give --indices", args.val_rest and not args.indices),
+        ("--extra-categories selects from --extra-data: give --extra-data", args.extra_categories and not args.extra_data),
+    ) if wrong]
+    if clash:
+        raise GrassError("; ".join(clash))
     torch.set_num_threads(max(1, args.threads or torch.get_num_threads()))
     ds = load_dataset(args.data)
     from .model.config import LossWeights, ModelConfig
@@ -152,16 +161,12 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
                       augment_turns=args.augment_turns, augment_tilts=args.augment_tilts)
     split = None
     if args.val_group > 1 and not args.indices:
-        from .model.train import split_shapes
-
         split = split_shapes(ds, args.val_fraction, args.seed, group=args.val_group)
     if args.indices:
         idx = _indices(args.indices, len(ds))
         rest = [i for i in range(len(ds)) if i not in set(idx)]
         split = Split(idx, rest if args.val_rest else [])
         if args.val_fraction > 0 and not args.val_rest:  # validate on whole groups of the selection
-            from .model.train import split_shapes
-
             sub = split_shapes(_Sized(len(idx)), args.val_fraction, args.seed, group=args.val_group)
             split = Split([idx[i] for i in sub.train], [idx[i] for i in sub.validation])
     if args.val_indices:
@@ -170,16 +175,24 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
             split = Split([i for i in range(len(ds)) if i not in set(val)], val)
         else:
             split = Split([i for i in split.train if i not in set(val)], val)
+    primary = None
     if args.extra_data:  # more training shapes, e.g. the default data set's chairs beside real chairs
         extra = load_dataset(args.extra_data)
-        cats = set(args.extra_categories.split(",")) if args.extra_categories else None
+        cats = {c.strip() for c in args.extra_categories.split(",") if c.strip()} if args.extra_categories else None
         add = [s for s in extra.shapes if cats is None or s.category in cats]
+        if not add:
+            have = sorted({str(s.category) for s in extra.shapes})
+            raise GrassError(f"{args.extra_data}: no shape of the categories {sorted(cats or [])} to add "
+                             f"(its categories: {', '.join(have) or 'none'})")
         if split is None:
-            split = Split(list(range(len(ds))), [])
+            split = split_shapes(ds, args.val_fraction, args.seed) if args.val_fraction > 0 \
+                else Split(list(range(len(ds))), [])
+        primary = len(ds)  # the checkpoint records its split over --data's shapes; the added ones apart
         split = Split(split.train + list(range(len(ds), len(ds) + len(add))), split.validation)
         ds.shapes = ds.shapes + add
     state = train(ds, cfg, args.out, resume=args.resume, split=split,
-                  log=lambda m: print(m, file=sys.stderr), progress=not args.quiet, init=args.init)
+                  log=lambda m: print(m, file=sys.stderr), progress=not args.quiet, init=args.init,
+                  primary=primary)
     print(f"trained {state['epoch']} epochs; checkpoint {args.out}/last.pt", file=sys.stderr)
     _warn_stale_priors(args.out)
     return 0

@@ -1,8 +1,8 @@
 """Training the autoencoder: ``grass train ae``.
 
-One checkpoint dict per epoch, ``{"epoch", "model", "optimizer", "config", "rng", "history",
-"best"}``, written to a temporary file and renamed (``last.pt``; ``best.pt`` when the validation
-loss improves), with the config also saved as ``config.json``. Resuming restores the model,
+One checkpoint dict per epoch, ``{"format", "format_version", "epoch", "model", "optimizer",
+"scheduler", "config", "rng", "history", "best", "split"}``, written to a temporary file and
+renamed (``last.pt``; ``best.pt`` when the validation loss improves), with the config also saved as ``config.json``. Resuming restores the model,
 optimizer, RNG state and history, so a resumed run continues exactly as an uninterrupted one.
 Under ``torchrun`` training is data-parallel (DistributedDataParallel, gloo on CPU); rank 0
 writes checkpoints and logs.
@@ -28,6 +28,9 @@ from .grassae import GrassAE
 from .plan import TreePlan, collate, plan_tree
 
 CHECKPOINT_FORMAT = "grass-studio-ae"
+#: The layout of the checkpoint dict this version writes; a checkpoint without ``format_version``
+#: (all written before it was recorded, the shipped ``assets/ae.pt`` among them) is version 1.
+CHECKPOINT_VERSION = 1
 
 
 class CheckpointError(GrassError):
@@ -51,6 +54,12 @@ def load_checkpoint(path: str | Path) -> dict:
         raise CheckpointError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from None
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT or "model" not in state:
         raise CheckpointError(f"{path}: not a GRASS Studio autoencoder checkpoint")
+    version = state.get("format_version", 1)
+    if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+        raise CheckpointError(f"{path}: damaged checkpoint (format version {version!r})")
+    if version > CHECKPOINT_VERSION:
+        raise CheckpointError(f"{path}: written by a newer GRASS Studio (checkpoint format {version}; this version "
+                              f"reads up to {CHECKPOINT_VERSION}): update GRASS Studio to use it")
     return state
 
 
@@ -68,12 +77,13 @@ def load_model(path: str | Path) -> tuple[GrassAE, TrainConfig]:
     return model, cfg
 
 
-def _resume_changes(saved: TrainConfig, cfg: TrainConfig, saved_split, split) -> list[str]:
-    """The settings a resumed run would change (all but the epoch count), by name."""
+def _resume_changes(saved: TrainConfig, cfg: TrainConfig, saved_split, splits: list[dict]) -> list[str]:
+    """The settings a resumed run would change (all but the epoch count), by name. ``splits``: the
+    split records the resumed run may match (one per record layout this version has written)."""
     a, b = asdict(saved), asdict(cfg)
     out = [k for k in sorted(set(a) | set(b)) if k != "epochs" and a.get(k) != b.get(k)]
-    if isinstance(saved_split, dict) and (saved_split.get("train") != split["train"]
-                                          or saved_split.get("validation") != split["validation"]):
+    keys = ("train", "validation", "extra_train")
+    if isinstance(saved_split, dict) and not any(all(saved_split.get(k) == s.get(k) for k in keys) for s in splits):
         out.append("the training / validation shapes")
     return out
 
@@ -84,11 +94,19 @@ class Split:
     validation: list[int]
 
 
-def split_record(ds: DataSet, split: Split) -> dict:
+def split_record(ds: DataSet, split: Split, primary: int | None = None) -> dict:
     """What a checkpoint records of its run's split: the shape indices and which data set they
-    index (name and shape count), so that evaluation can hold out exactly those shapes."""
-    return {"train": [int(i) for i in split.train], "validation": [int(i) for i in split.validation],
-            "data": {"name": ds.name, "shapes": len(ds)}}
+    index (name and shape count), so that evaluation can hold out exactly those shapes.
+    ``primary``: only ``ds[:primary]`` is the data set named, the rest were added to training from
+    another one (``--extra-data``); the record then indexes the named data set alone and counts
+    the added shapes apart (``extra_train``), so that the run reads as trained on it."""
+    n = len(ds) if primary is None else int(primary)
+    rec = {"train": [int(i) for i in split.train if i < n],
+           "validation": [int(i) for i in split.validation if i < n],
+           "data": {"name": ds.name, "shapes": n}}
+    if n < len(ds):
+        rec["extra_train"] = sum(1 for i in split.train if i >= n)
+    return rec
 
 
 def recorded_split(state: dict, ds: DataSet) -> Split | None:
@@ -146,10 +164,12 @@ def _dist() -> tuple[int, int]:
 
 def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = False,
           split: Split | None = None, log: Callable[[str], None] | None = None,
-          progress: bool = True, init: str | Path | None = None) -> dict:
+          progress: bool = True, init: str | Path | None = None, primary: int | None = None) -> dict:
     """Train; returns the final checkpoint state. ``split`` defaults to a validation fraction of
     ``cfg.validation_fraction`` by shape. ``init``: a checkpoint whose model weights (only) start
-    a fresh run — pre-training on one data set, fine-tuning on another; ignored when resuming."""
+    a fresh run — pre-training on one data set, fine-tuning on another; ignored when resuming.
+    ``primary``: ``ds[primary:]`` are shapes added to training from another data set (see
+    :func:`split_record`)."""
     out = Path(out_dir)
     rank, world = _dist()
     torch.manual_seed(cfg.seed)
@@ -176,7 +196,9 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
                                   "train into a new folder instead of --resume") from None
         if saved.model != cfg.model:
             raise CheckpointError(f"{last}: the run was made with another model config ({saved.model})")
-        changed = _resume_changes(saved, cfg, state.get("split"), split_record(ds, split))
+        # (runs with added shapes recorded them among the named data set's before `primary` existed)
+        changed = _resume_changes(saved, cfg, state.get("split"),
+                                  [split_record(ds, split, primary), split_record(ds, split)])
         if changed:
             raise CheckpointError(f"{last}: --resume continues the run as it was started, but {', '.join(changed)} "
                                   "changed; only --epochs may (train into a new folder to change the others)")
@@ -232,10 +254,10 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
         improved = "val_total" in rec and (best is None or rec["val_total"] < best)
         if improved:
             best = rec["val_total"]
-        state = {"format": CHECKPOINT_FORMAT, "epoch": epoch + 1, "model": model.state_dict(),
+        state = {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "epoch": epoch + 1, "model": model.state_dict(),
                  "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "config": cfg.to_json(),
                  "rng": torch.get_rng_state(), "history": history, "best": best,
-                 "split": split_record(ds, split)}
+                 "split": split_record(ds, split, primary)}
         if rank == 0:
             save_checkpoint(out / "last.pt", state)
             if improved:

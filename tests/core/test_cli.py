@@ -74,3 +74,67 @@ def test_a_prior_for_a_checkpoint_trained_on_other_data_is_refused(grass_chairs,
     assert main(["train", "prior", "--model", str(tmp_path / "run" / "last.pt"), "--quiet"]) == 2
     assert "trained on another data set" in capsys.readouterr().err
     assert not (tmp_path / "run" / "last.prior.npz").exists()
+
+
+def _small_default_set(tmp_path, per_category=2):
+    from core.assets import DEFAULT_DATASET
+    from core.dataset import DataSet
+
+    ds = load_dataset(DEFAULT_DATASET)
+    seen: dict[str, int] = {}
+    keep = []
+    for s in ds.shapes:
+        if seen.get(s.category, 0) < per_category:
+            seen[s.category] = seen.get(s.category, 0) + 1
+            keep.append(s)
+    return save_dataset(DataSet(keep, name="small default"), tmp_path / "small.npz")
+
+
+def test_extra_training_shapes_are_recorded_apart_from_the_data_sets_split(grass_chairs, tmp_path, capsys):
+    from core.model.train import load_checkpoint, recorded_split, records_other_data
+
+    extra = _small_default_set(tmp_path)
+    run = tmp_path / "run"
+    head = ["train", "ae", "--data", str(grass_chairs), "--indices", "0:6", "--extra-data", str(extra),
+            "--quiet", "--threads", "1"]
+    base = head + ["--extra-categories", "chair", "--out", str(run)]
+    assert main(base + ["--epochs", "1"]) == 0
+    state = load_checkpoint(run / "last.pt")
+    chairs = load_dataset(grass_chairs)
+    # the record indexes the real chairs (300 shapes), not the 302 the run trained over
+    assert state["split"]["data"]["shapes"] == 300 and state["split"]["extra_train"] == 2
+    assert not records_other_data(state, chairs)
+    assert recorded_split(state, chairs).train == list(range(6))
+    assert main(base + ["--epochs", "2", "--resume"]) == 0  # the same run, its record unchanged
+    assert load_checkpoint(run / "last.pt")["epoch"] == 2
+    capsys.readouterr()
+    # another selection of added shapes is another run
+    assert main(head + ["--extra-categories", "chair,bike", "--out", str(run), "--epochs", "3", "--resume"]) == 2
+    assert "training / validation shapes" in capsys.readouterr().err
+    # a category the extra set does not have adds nothing: refused, naming what it has
+    assert main(head + ["--extra-categories", "sofa", "--out", str(tmp_path / "none"), "--epochs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "no shape of the categories ['sofa']" in err and "airplane" in err
+    assert not (tmp_path / "none").exists()
+
+
+def test_extra_data_keeps_the_validation_fraction(grass_chairs, tmp_path):
+    from core.model.train import load_checkpoint
+
+    extra = _small_default_set(tmp_path, per_category=1)
+    assert main(["train", "ae", "--data", str(grass_chairs), "--val-fraction", "0.02", "--extra-data", str(extra),
+                 "--epochs", "1", "--out", str(tmp_path / "run"), "--quiet", "--threads", "1",
+                 "--hierarchies-per-shape", "1", "--batch-size", "128"]) == 0
+    rec = load_checkpoint(tmp_path / "run" / "last.pt")["split"]
+    assert len(rec["validation"]) == 6 and len(rec["train"]) == 294 and rec["extra_train"] == 5
+
+
+def test_conflicting_validation_settings_exit_2(grass_chairs, tmp_path, capsys):
+    base = ["train", "ae", "--data", str(grass_chairs), "--out", str(tmp_path / "run"), "--epochs", "1"]
+    for extra, what in ((["--val-indices", "0:5", "--val-fraction", "0.1"], "leave out --val-fraction"),
+                        (["--indices", "0:8", "--val-rest", "--val-indices", "8:10"], "leave out --val-rest"),
+                        (["--val-rest"], "give --indices"),
+                        (["--extra-categories", "chair"], "give --extra-data")):
+        assert main(base + extra) == 2
+        assert what in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()

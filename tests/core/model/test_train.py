@@ -43,6 +43,7 @@ def test_checkpoint_layout_and_exact_resume(chairs, tmp_path):
         train(chairs, _cfg(5), tmp_path / "half", resume=True, split=Split(list(range(30)), []), progress=False)
     state = load_checkpoint(tmp_path / "full" / "last.pt")
     assert {"epoch", "model", "optimizer", "config", "history"} <= set(state)
+    assert state["format_version"] == 1
     assert json.loads((tmp_path / "full" / "config.json").read_text())["batch_size"] == 16
     assert (tmp_path / "full" / "best.pt").is_file()
     model, cfg = load_model(tmp_path / "full" / "last.pt")
@@ -150,3 +151,21 @@ def test_augment_tilts_on_the_command_line(tmp_path, grass_chairs, capsys):
     assert main(base + ["--out", str(tmp_path / "ok"), "--augment-tilts", "0.5"]) == 0
     cfg = json.loads(load_checkpoint(tmp_path / "ok" / "last.pt")["config"])
     assert cfg["augment_tilts"] == 0.5 and cfg["augment_turns"] is False
+
+
+def test_checkpoint_format_versions(tmp_path):
+    from core.assets import DEFAULT_MODEL
+    from core.model.train import CHECKPOINT_VERSION
+
+    shipped = load_checkpoint(DEFAULT_MODEL)  # written before versions were recorded: version 1
+    assert "format_version" not in shipped
+    newer = dict(shipped, format_version=CHECKPOINT_VERSION + 1)
+    save_checkpoint(tmp_path / "newer.pt", newer)
+    with pytest.raises(CheckpointError, match=r"newer GRASS Studio \(checkpoint format 2; this version reads up to 1\)"):
+        load_model(tmp_path / "newer.pt")
+    save_checkpoint(tmp_path / "bad.pt", dict(shipped, format_version="1"))
+    with pytest.raises(CheckpointError, match="damaged checkpoint"):
+        load_checkpoint(tmp_path / "bad.pt")
+    save_checkpoint(tmp_path / "same.pt", dict(shipped, format_version=CHECKPOINT_VERSION))
+    model, _ = load_model(tmp_path / "same.pt")
+    assert model is not None
