@@ -306,6 +306,33 @@ def cache_key(model_path: str | Path, data_path: str | Path, indices: list[int] 
     return h.hexdigest()[:20]
 
 
+class _CacheUnpickler(pickle.Unpickler):
+    """Reads a cache file, refusing any global but numpy arrays, plain containers and GRASS
+    Studio's own classes (classes only, never its functions): a cache folder handed on by someone
+    else can then rebuild data but not run code."""
+
+    _BUILTINS = frozenset({"set", "frozenset", "dict", "list", "tuple", "int", "float", "complex", "str", "bytes",
+                           "bytearray", "bool", "slice", "range", "object"})
+    _NUMPY = frozenset({("numpy", "ndarray"), ("numpy", "dtype"), ("numpy.core.multiarray", "_reconstruct"),
+                        ("numpy._core.multiarray", "_reconstruct"), ("numpy.core.multiarray", "scalar"),
+                        ("numpy._core.multiarray", "scalar"), ("numpy.core.numeric", "_frombuffer"),
+                        ("numpy._core.numeric", "_frombuffer")})
+
+    def find_class(self, module: str, name: str):
+        if module == "builtins" and name in self._BUILTINS or (module, name) in self._NUMPY:
+            return super().find_class(module, name)
+        if module.startswith("numpy.dtypes") or module == "core" or module.startswith("core."):
+            obj = super().find_class(module, name)
+            if isinstance(obj, type):
+                return obj
+        raise pickle.UnpicklingError(f"a cache file may not hold {module}.{name}")
+
+
+def _read_cache(path: Path):
+    with open(path, "rb") as f:
+        return _CacheUnpickler(f).load()
+
+
 _memory: dict[str, object] = {}
 _lock = threading.Lock()
 _key_locks: dict[str, threading.Lock] = {}
@@ -326,9 +353,8 @@ def cached(key: str, compute: Callable[[], object], cache_dir: str | Path | None
         path = Path(cache_dir) / f"{key}.pkl" if cache_dir else None
         if path is not None and path.is_file():
             try:
-                with open(path, "rb") as f:
-                    value = pickle.load(f)
-            except Exception:  # a stale or truncated cache file is recomputed
+                value = _read_cache(path)
+            except Exception:  # a stale, truncated or foreign cache file is recomputed (and replaced)
                 value = None
         if value is None:
             value = compute()

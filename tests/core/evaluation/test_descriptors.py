@@ -51,6 +51,27 @@ def test_cache_in_memory_and_on_disk(ae_model, small, small_data, tmp_path):
     assert D.cache_key(DEFAULT_MODEL, small_data, idx) != D.cache_key(DEFAULT_MODEL, small_data, [0])
 
 
+class _RunsCode:
+    def __reduce__(self):
+        import os
+
+        return (os.system, ("echo pwned > pwned.txt",))
+
+
+def test_a_cache_file_that_would_run_code_is_recomputed_not_loaded(tmp_path, monkeypatch):
+    import pickle
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "k1.pkl").write_bytes(pickle.dumps({"x": _RunsCode()}))
+    (tmp_path / "k2.pkl").write_bytes(pickle.dumps(D.cache_key))  # a core function, not a class: refused too
+    for key in ("k1", "k2"):
+        assert D.cached(key, lambda: {"ok": np.arange(3)}, tmp_path)["ok"].tolist() == [0, 1, 2]
+    assert not (tmp_path / "pwned.txt").exists()
+    D.clear_memory_cache()
+    assert D.cached("k1", lambda: None, tmp_path)["ok"].tolist() == [0, 1, 2]  # the file was replaced
+    D.clear_memory_cache()
+
+
 def test_a_cache_that_cannot_be_written_keeps_the_result(tmp_path):
     blocked = tmp_path / "a-file"  # the cache folder's path is taken by a file: no folder can be made
     blocked.write_text("")

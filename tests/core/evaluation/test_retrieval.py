@@ -88,6 +88,12 @@ def test_retrieval_results_for_the_app_are_cached(ae_model, small_data, tmp_path
         last = [(d, t) for s, d, t in seen if s == stage][-1]
         assert last[0] == last[1] == 12
     assert retrieval_results(DEFAULT_MODEL, small_data, [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11])[1] is res
+    clear_memory_cache()  # read back from the cache files: nothing is computed again
+    seen.clear()
+    again = retrieval_results(DEFAULT_MODEL, small_data, [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11], cache_dir=tmp_path,
+                              model=ae_model, progress=lambda d, t, stage: seen.append(stage))[1]
+    assert seen == [] and again is not res
+    assert again["mean"].to_json() == res["mean"].to_json()
     n = query_shape(codes, 0, k=3)
     assert len(n.positions) == 3 and 0 not in n.positions.tolist()
     assert np.all(np.diff(n.distances) >= 0)
