@@ -100,7 +100,9 @@ def make_dataset(categories: Iterable[str] | None = None, per_category: int | di
             if progress:
                 progress(len(shapes), len(jobs))
     meta = {"generator_version": GENERATOR_VERSION, "seed": int(seed), "hierarchies_per_shape": int(hierarchies),
-            "counts": counts, "kind": "procedural", "split_images": bool(split_images)}
+            "counts": counts, "kind": "procedural"}
+    if split_images:  # recorded only when set, so the default build's metadata stays as shipped
+        meta["split_images"] = True
     return DataSet(shapes=shapes, name="grass-studio-default" if counts == DEFAULT_COUNTS else "procedural",
                    metadata=meta)
 

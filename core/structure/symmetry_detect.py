@@ -44,7 +44,9 @@ class Tolerance:
     length: float = 0.03
     angle: float = 6.0
     mesh: float = 0.006
-    min_support: int = 2  # a mirror plane must map ≥ this many pairs, or one pair and a self-symmetric part
+    # a mirror plane must map ≥ this many pairs, or one pair and a self-symmetric part, or one pair
+    # that is the whole shape (two mirrored parts and nothing else)
+    min_support: int = 2
 
     @classmethod
     def loose(cls) -> "Tolerance":
@@ -248,7 +250,8 @@ def _reflections(m: _Matcher, classes, groups) -> list[DetectedSymmetry]:
             continue
         used = {p for pr in kept for p in pr}
         selfsym = sum(1 for i in range(len(m.boxes)) if i not in used and m.maps(i, i, r, t))
-        if len(kept) >= m.tol.min_support or (len(kept) >= 1 and selfsym >= 1):
+        whole = len(used) + selfsym == len(m.boxes)  # the plane maps the whole shape onto itself
+        if len(kept) >= m.tol.min_support or (len(kept) >= 1 and (selfsym >= 1 or whole)):
             out.append(DetectedSymmetry(Symmetry.reflection(nrm, point), sorted(kept)))
     return out
 

@@ -125,7 +125,7 @@ def test_make_with_split_images_mirrors_more_assemblies(tmp_path):
     assert r.returncode == 0, r.stderr
     split = load_dataset(out)
     plain = make_dataset(["chair"], 10, hierarchies=6, workers=1)
-    assert split.metadata["split_images"] is True and plain.metadata["split_images"] is False
+    assert split.metadata["split_images"] is True and "split_images" not in plain.metadata
 
     def over_assemblies(ds):
         return sum(n.type.name == "SYM" and n.child.type.name == "ADJ"

@@ -286,3 +286,18 @@ def test_stray_vertices_size_no_box_and_bad_symmetry_records_are_typed():
                 {**good, "fold": "two"}, {**good, "orbits": [[0, 5]]}):
         with pytest.raises(GeometryError):
             DetectedSymmetry.from_json(bad, 2)
+
+
+def test_two_mirrored_parts_alone_are_a_reflection():
+    wedge = P.frustum(0.05, 0.02, 0.4)
+    left = P.place(wedge, None, [-0.3, 0.0, 0.0])
+    right = P.place(wedge, None, [0.3, 0.0, 0.0])
+    a = analyze_meshes([left, right])
+    assert [(s.kind, [tuple(o) for o in s.orbits]) for s in a.symmetries] == [("reflection", [(0, 1)])]
+    assert abs(abs(a.symmetries[0].symmetry.direction[0]) - 1.0) < 1e-6
+    hs = synthesize_hierarchies(a.boxes, a.adjacency, a.symmetries, 2)
+    assert hs[0].root.type is NodeType.SYM
+    # one mirrored pair beside a part the plane does not map is no symmetry of the shape: not reported
+    other = P.place(P.box([0.1, 0.2, 0.3]), None, [0.5, 0.6, 0.0])
+    b = analyze_meshes([left, right, other])
+    assert not [s for s in b.symmetries if s.kind == "reflection"]
