@@ -405,7 +405,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("path")
     p.add_argument("--index", type=int, required=True)
     p.add_argument("--out", required=True)
-    p.add_argument("--size", type=int, nargs=2, default=(900, 420), metavar=("W", "H"))
+    p.add_argument("--size", type=int, nargs=2, default=(900, 420), metavar=("W", "H"),
+                   help="picture size in pixels (default 900 420)")
     p.set_defaults(func=_cmd_dataset_render)
     p = dsub.add_parser("check", help="measure the structure analysis against the generator's ground truth")
     p.add_argument("path")
@@ -448,9 +449,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init", help="start from this checkpoint's model weights (fine-tuning; not a resume)")
     p.add_argument("--extra-data", help="another data set whose shapes are all added to training")
     p.add_argument("--extra-categories", help="with --extra-data: only these categories (comma-separated)")
-    p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's, the CPU count)")
     p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_train_ae)
 
     p = tsub.add_parser("prior", help="the node prior of the §7 evaluations' hierarchy search (co-inference "
@@ -473,8 +474,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--symmetric", action=argparse.BooleanOptionalAction, default=None,
                    help="co-infer with the symmetry-preserving search (default: as the evaluations search, on); "
                         "a prior is for the search it was built with")
-    p.add_argument("--threads", type=int, default=2)
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_train_prior)
 
     p = sub.add_parser("infer", help="infer the hierarchy of a segmented mesh or a JSON box layout")
