@@ -6,33 +6,48 @@ temporary file behind.
 from __future__ import annotations
 
 import os
+import shutil
 import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
 
 from .errors import GrassWriteError
 
 _UMASK = os.umask(0)  # read once: os.umask is process-wide, not safe to flip from many threads
 os.umask(_UMASK)
-from contextlib import contextmanager
-from pathlib import Path
-from typing import Iterator
 
 
 @contextmanager
 def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     """Yield a temporary path (ending in ``suffix``, for writers that go by the extension) to
-    write; on success it replaces ``path`` (mode 0644 less umask). A refusal of the file system
-    (read-only folder, disk full, …) becomes :class:`~core.errors.GrassWriteError`."""
+    write; on success it is flushed to disk and replaces ``path``. A file replaced keeps its
+    permissions (a new one gets 0644 less umask); a symbolic link is written through, to the file
+    it names. A refusal of the file system (read-only folder, disk full, …) becomes
+    :class:`~core.errors.GrassWriteError`."""
     path = Path(path)
+    if path.is_symlink():
+        path = Path(os.path.realpath(path))
+    try:
+        mode = path.stat().st_mode & 0o7777 if path.is_file() else 0o644 & ~_UMASK
+    except OSError:
+        mode = 0o644 & ~_UMASK
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+        # the temporary name stays within the 255 bytes a file name may have
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:150]}.", suffix=suffix[:40], dir=path.parent)
     except OSError as e:
         raise GrassWriteError(f"{path}: cannot write here ({e.strerror or e})") from None
     os.close(fd)
     tmp = Path(tmp)
     try:
         yield tmp
-        os.chmod(tmp, 0o644 & ~_UMASK)
+        os.chmod(tmp, mode)
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)  # the data is on disk before the name points at it
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
     except GrassWriteError:
         raise
@@ -45,3 +60,62 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
 def atomic_write_text(path: str | Path, text: str) -> None:
     with atomic_path(path) as tmp:
         tmp.write_text(text)
+
+
+def _sync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+@contextmanager
+def atomic_paths(paths: list[str | Path], suffixes: list[str] | None = None) -> Iterator[list[Path]]:
+    """Several files replaced together: yield one temporary path per target (ending in its
+    suffix) to write; on success each replaces its target. If a write fails, no target changes;
+    if a rename fails part-way, the targets already replaced get their old files back (or are
+    removed when they had none), so the set is all old or all new."""
+    suffixes = suffixes or [".tmp"] * len(paths)
+    targets = [Path(os.path.realpath(p)) if Path(p).is_symlink() else Path(p) for p in paths]
+    temps: list[Path] = []
+    backups: list[Path] = []
+    try:
+        for path, suffix in zip(targets, suffixes):
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:150]}.", suffix=suffix[:40], dir=path.parent)
+            except OSError as e:
+                raise GrassWriteError(f"{path}: cannot write here ({e.strerror or e})") from None
+            os.close(fd)
+            temps.append(Path(tmp))
+        yield list(temps)
+        done: list[tuple[Path, Path | None]] = []
+        try:
+            for path, tmp in zip(targets, temps):
+                os.chmod(tmp, path.stat().st_mode & 0o7777 if path.is_file() else 0o644 & ~_UMASK)
+                _sync(tmp)
+            for path, tmp in zip(targets, temps):
+                backup = None
+                if path.is_file():
+                    fd, b = tempfile.mkstemp(prefix=f".{path.name[:150]}.", suffix=".old", dir=path.parent)
+                    os.close(fd)
+                    backup = Path(b)
+                    backups.append(backup)
+                    shutil.copy2(path, backup)
+                os.replace(tmp, path)
+                done.append((path, backup))
+        except OSError as e:
+            for path, backup in reversed(done):  # undo: the old files back
+                try:
+                    if backup is not None:
+                        os.replace(backup, path)
+                    else:
+                        path.unlink(missing_ok=True)
+                except OSError:
+                    pass
+            raise GrassWriteError(f"{targets[len(done)] if len(done) < len(targets) else targets[-1]}: "
+                                  f"could not be written ({e.strerror or e}); the files are as they were") from None
+    finally:
+        for t in temps + backups:
+            t.unlink(missing_ok=True)

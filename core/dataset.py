@@ -33,14 +33,25 @@ class Shape:
         self.validate()
 
     def validate(self) -> None:
-        """GeometryError unless parts are finite (P, 12) boxes with one label each (also what
-        saving checks again: a shape changed after it was made must still load)."""
+        """GeometryError unless the name is text, category and sub-class text or None, and parts
+        are valid (P, 12) boxes (finite, lengths ≥ 0, two independent axes) with one label each
+        (also what saving checks again: a shape changed after it was made must still load)."""
+        if not isinstance(self.name, str):
+            raise GeometryError(f"a shape's name must be text, got {type(self.name).__name__} {self.name!r}")
+        for what in ("category", "subclass"):
+            v = getattr(self, what)
+            if v is not None and not isinstance(v, str):
+                raise GeometryError(f"shape {self.name!r}: its {what} must be text or None, got {v!r}")
         if self.parts is not None:
             p = np.asarray(self.parts, dtype=float)
             if p.ndim != 2 or p.shape[1] != 12:
                 raise GeometryError(f"shape {self.name!r}: parts must have shape (P, 12), got {p.shape}")
             if not np.all(np.isfinite(p)):
                 raise GeometryError(f"shape {self.name!r}: parts have non-finite values")
+            try:
+                boxes_from_array(p)
+            except GeometryError as e:
+                raise GeometryError(f"shape {self.name!r}: part {e}") from None
             self.parts = p
         if self.labels is not None:
             self.labels = [str(x) for x in self.labels]

@@ -11,6 +11,7 @@ import numpy as np
 
 from .atomic import atomic_path
 from .box import BOX_QUADS, OrientedBox
+from .errors import GrassError
 
 #: tab10, the palette parts and boxes share across the project.
 PALETTE = np.array([
@@ -18,6 +19,7 @@ PALETTE = np.array([
     [140, 86, 75], [227, 119, 194], [127, 127, 127], [188, 189, 34], [23, 190, 207],
 ]) / 255.0
 
+MIN_SIZE, MAX_SIZE = 16, 8192  # pixels each way (VTK aborts the process on a negative size)
 VIEW = (1.0, 0.8, 1.6)  # 3/4 view from the front-left-top, +y up
 
 
@@ -50,6 +52,15 @@ def render_shape(out: str | Path, meshes=None, boxes: list[OrientedBox] | None =
     panels = [p for p in (("mesh", meshes), ("box", boxes)) if p[1] is not None]
     if not panels:
         raise ValueError("nothing to draw")
+    try:
+        w, h = (int(v) for v in size)
+    except (TypeError, ValueError):
+        raise GrassError(f"the picture size must be two whole numbers of pixels, got {size!r}") from None
+    if not (MIN_SIZE <= w <= MAX_SIZE and MIN_SIZE <= h <= MAX_SIZE):
+        raise GrassError(f"the picture size must be {MIN_SIZE} to {MAX_SIZE} pixels each way, got {w} × {h}")
+    if Path(out).suffix.lower() != ".png":
+        raise GrassError(f"{out}: pictures are written as PNG; name the file .png")
+    size = (w, h)
     pl = pv.Plotter(off_screen=True, window_size=list(size), shape=(1, len(panels)), border=False)
     try:
         for k, (kind, items) in enumerate(panels):

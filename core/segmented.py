@@ -20,10 +20,18 @@ from .errors import GeometryError, GrassFormatError
 MESH_SUFFIXES = {".obj", ".glb", ".gltf", ".ply", ".stl", ".off"}
 
 
+#: coordinates beyond this are refused: squared in the box fitting, they overflow float64
+MAX_COORDINATE = 1e12
+
+
 def load_boxes_json(path: str | Path) -> list[OrientedBox]:
     path = Path(path)
+    if not path.is_file():  # (a folder, a pipe that would block, a missing file)
+        raise GrassFormatError("file not found" if not path.exists() else "not a regular file", path)
     try:
         data = json.loads(path.read_text())
+    except RecursionError:
+        raise GrassFormatError("not a box layout (JSON nested too deeply)", path) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise GrassFormatError(f"not a readable JSON file ({e})", path) from None
     boxes = data.get("boxes") if isinstance(data, dict) else None
@@ -32,15 +40,21 @@ def load_boxes_json(path: str | Path) -> list[OrientedBox]:
     out = []
     for i, b in enumerate(boxes):
         try:
-            out.append(OrientedBox.from_vector(np.asarray(b, dtype=float)))
-        except (GeometryError, ValueError, TypeError) as e:
+            v = np.asarray(b, dtype=float)
+            if v.shape == (12,) and np.all(np.isfinite(v)) and np.abs(v).max() > MAX_COORDINATE:
+                raise GeometryError(f"values beyond ±{MAX_COORDINATE:g}: scale the layout down")
+            out.append(OrientedBox.from_vector(v))
+        except (GeometryError, ValueError, TypeError, OverflowError) as e:
             raise GrassFormatError(f"box {i}: {e}", path) from None
     return out
 
 
 def _read_obj_groups(path: Path) -> list[tuple[str, trimesh.Trimesh]]:
     verts: list[list[float]] = []
-    groups: list[tuple[str, list[list[int]]]] = [("", [])]
+    # faces by group name, in the order the groups first get a face: in OBJ a group named again
+    # (g a … g b … g a) goes on, so its faces are one part; faces before any o / g are "default"
+    groups: dict[str, list[list[int]]] = {}
+    current = "default"
     with open(path, "r", errors="replace") as f:
         for lineno, line in enumerate(f, 1):
             parts = line.split()
@@ -53,23 +67,20 @@ def _read_obj_groups(path: Path) -> list[tuple[str, trimesh.Trimesh]]:
                         raise ValueError("a vertex needs three coordinates")
                     verts.append([float(x) for x in parts[1:4]])
                 elif tag in ("o", "g"):
-                    name = " ".join(parts[1:]) or f"part{len(groups)}"
-                    if groups[-1][1] or groups[-1][0] == "":
-                        groups.append((name, []))
-                    else:
-                        groups[-1] = (name, groups[-1][1])
+                    current = " ".join(parts[1:]) or f"part{len(groups)}"
                 elif tag == "f":
                     idx = []
                     for tok in parts[1:]:
                         k = int(tok.split("/")[0])
                         idx.append(k - 1 if k > 0 else len(verts) + k)
+                    faces = groups.setdefault(current, [])
                     for j in range(1, len(idx) - 1):  # fan-triangulate polygons
-                        groups[-1][1].append([idx[0], idx[j], idx[j + 1]])
+                        faces.append([idx[0], idx[j], idx[j + 1]])
             except (ValueError, IndexError):
                 raise GrassFormatError(f"line {lineno}: malformed '{tag}' statement", path) from None
     v = np.asarray(verts, dtype=float).reshape(-1, 3)
     out = []
-    for name, faces in groups:
+    for name, faces in groups.items():
         if not faces:
             continue
         fa = np.asarray(faces, dtype=np.int64)
@@ -78,6 +89,25 @@ def _read_obj_groups(path: Path) -> list[tuple[str, trimesh.Trimesh]]:
         used, inv = np.unique(fa, return_inverse=True)
         out.append((name, trimesh.Trimesh(v[used], inv.reshape(-1, 3), process=False)))
     return out
+
+
+def _gltf_node_order(path: Path) -> dict[str, int]:
+    """{node name: its index in the file's ``nodes``} of a GLB / glTF file, so that parts come in
+    the file's order; {} when the JSON cannot be read (then trimesh's order stands)."""
+    try:
+        if path.suffix.lower() == ".glb":
+            with open(path, "rb") as f:
+                head = f.read(20)
+                size = int.from_bytes(head[12:16], "little")
+                if head[:4] != b"glTF" or head[16:20] != b"JSON" or size > 64 << 20:
+                    return {}
+                doc = json.loads(f.read(size))
+        else:
+            doc = json.loads(path.read_text())
+        nodes = doc.get("nodes", []) if isinstance(doc, dict) else []
+        return {n["name"]: i for i, n in enumerate(nodes) if isinstance(n, dict) and isinstance(n.get("name"), str)}
+    except (OSError, ValueError, RecursionError, UnicodeDecodeError):
+        return {}
 
 
 def load_parts(path: str | Path) -> tuple[list[trimesh.Trimesh], list[str]]:
@@ -100,7 +130,10 @@ def load_parts(path: str | Path) -> tuple[list[trimesh.Trimesh], list[str]]:
             raise GrassFormatError(f"not a readable {suffix[1:].upper()} file ({type(e).__name__}: {e})", path) from None
         if isinstance(loaded, trimesh.Scene):
             meshes, names = [], []
-            for node in loaded.graph.nodes_geometry:
+            rank = _gltf_node_order(path) if suffix in (".glb", ".gltf") else {}
+            nodes = list(loaded.graph.nodes_geometry)  # (trimesh's order: not the file's)
+            nodes = sorted(nodes, key=lambda n: (rank.get(n, len(rank)), nodes.index(n)))
+            for node in nodes:
                 transform, geom = loaded.graph[node]
                 g = loaded.geometry.get(geom)
                 if isinstance(g, trimesh.Trimesh) and len(g.faces):
@@ -116,6 +149,10 @@ def load_parts(path: str | Path) -> tuple[list[trimesh.Trimesh], list[str]]:
             raise GrassFormatError("the file holds no triangle mesh", path)
     if not meshes or sum(len(m.faces) for m in meshes) == 0:
         raise GrassFormatError("the file holds no triangles", path)
+    for m in meshes:
+        f = np.asarray(m.faces)
+        if len(f) and (f.min() < 0 or f.max() >= len(m.vertices)):
+            raise GrassFormatError("a face refers to a vertex that does not exist", path)
     whole = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0].copy()
     whole.merge_vertices()  # STL stores each triangle's own corners: weld them before splitting
     comps = whole.split(only_watertight=False)

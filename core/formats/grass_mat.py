@@ -15,15 +15,14 @@ tree and the problem; writers go through a temporary file and a rename, all four
 """
 from __future__ import annotations
 
-from contextlib import ExitStack
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 import scipy.io as sio
 
-from ..atomic import atomic_path
-from ..box import OrientedBox
+from ..atomic import atomic_paths
+from ..box import OrientedBox, boxes_from_array
 from ..errors import GeometryError, GrassFormatError, GrassWriteError, HierarchyError
 from ..hierarchy import AdjNode, BoxNode, Hierarchy, Node, SymNode, subtree_center
 from ..symmetry import Symmetry
@@ -152,18 +151,21 @@ def write_grass_folder(
         syms[:, sym_pad * i: sym_pad * i + len(s)] = s.T
         weights[0, i] = len(b) / box_pad
     folder = Path(path)
-    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:  # a file where the folder (or one above it) should be, a read-only place
+        raise GrassWriteError(f"{folder}: cannot make the GRASS folder here ({e.strerror or e})") from None
     atomic_savemats(folder, {BOX_FILE: {"boxes": boxes}, OP_FILE: {"ops": ops},
                              SYM_FILE: {"syms": syms}, WEIGHT_FILE: {"weights": weights}})
 
 
 def atomic_savemats(folder: Path, files: dict[str, dict[str, np.ndarray]]) -> None:
-    """Save several .mat files into ``folder``: all to temporary files first, then the renames,
-    so that a failure while writing leaves every target untouched."""
-    with ExitStack() as stack:
-        for name, variables in files.items():
-            tmp = stack.enter_context(atomic_path(folder / name))
-            sio.savemat(tmp, variables, do_compression=True, oned_as="column")
+    """Save several .mat files into ``folder`` together (:func:`~core.atomic.atomic_paths`): a
+    failure while writing or renaming leaves every target as it was."""
+    names = list(files)
+    with atomic_paths([folder / n for n in names], [".mat"] * len(names)) as temps:
+        for name, tmp in zip(names, temps):
+            sio.savemat(tmp, files[name], do_compression=True, oned_as="column")
 
 
 # --- trainingData_*.mat -------------------------------------------------------------------------
@@ -225,6 +227,10 @@ def _numeric(x, name: str, rows: int | None = None, cols: int | None = None) -> 
 
 def _training_record(rec) -> tuple[np.ndarray, Hierarchy]:
     parts = _numeric(rec["boxes"], "boxes", rows=12).T
+    try:
+        boxes_from_array(parts)  # valid boxes (lengths ≥ 0, independent axes), not just numbers
+    except GeometryError as e:
+        raise GeometryError(f"field 'boxes': {e}") from None
     leaves = _numeric(rec["symshapes"], "symshapes", rows=12).T
     kids = _numeric(rec["treekids"], "treekids", cols=3)
     params = rec["symparams"]

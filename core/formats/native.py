@@ -55,7 +55,7 @@ def is_native(path: str | Path) -> bool:
 def save_dataset(ds: DataSet, path: str | Path) -> Path:
     """Write ``ds`` to ``path`` (``.npz`` is appended if missing); returns the path written."""
     path = Path(path)
-    if path.suffix != ".npz":
+    if path.suffix.lower() != ".npz":
         path = path.with_name(path.name + ".npz")
     shapes_meta, parts, parts_count = [], [], []
     hs, ops, boxes, syms, leaf_parts, oc, bc, sc = [], [], [], [], [], [], [], []
@@ -147,6 +147,8 @@ def load_native(path: str | Path, max_hierarchies: int | None = None) -> DataSet
         schema = json.loads(str(arrays["schema"][()]))
     except (ValueError, TypeError) as e:
         raise GrassFormatError(f"schema is not valid JSON ({e})", path) from None
+    except RecursionError:
+        raise GrassFormatError("schema is not a data set's (JSON nested too deeply)", path) from None
     if not isinstance(schema, dict) or schema.get("format") != FORMAT:
         raise GrassFormatError(f"not a {FORMAT} file", path)
     version = schema.get("version")

@@ -78,6 +78,10 @@ def make_dataset(categories: Iterable[str] | None = None, per_category: int | di
     if per_category is None:
         counts = {c: DEFAULT_COUNTS[c] for c in cats}
     elif isinstance(per_category, dict):
+        unknown = sorted(set(per_category) - set(cats))
+        if unknown:
+            raise DatasetBuildError(f"counts given for {', '.join(map(repr, unknown))}, which is not among the "
+                                    f"categories built ({', '.join(cats)})")
         counts = {c: int(per_category.get(c, DEFAULT_COUNTS[c])) for c in cats}
     else:
         counts = {c: int(per_category) for c in cats}

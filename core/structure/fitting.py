@@ -31,6 +31,8 @@ def validate_mesh(mesh: trimesh.Trimesh, what: str = "part") -> None:
         raise GeometryError(f"{what}: empty mesh (needs vertices and triangles)")
     if not np.all(np.isfinite(v)):
         raise GeometryError(f"{what}: mesh has non-finite (NaN or inf) vertices")
+    if np.abs(v).max() > 1e12:  # squared in the moments, such coordinates overflow float64
+        raise GeometryError(f"{what}: vertex coordinates beyond ±1e12; scale the model down")
     if f.min() < 0 or f.max() >= len(v):
         raise GeometryError(f"{what}: mesh faces refer to missing vertices")
     ext = np.ptp(v, axis=0)

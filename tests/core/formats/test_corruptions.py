@@ -303,8 +303,21 @@ def t_nan_leaf(data, path):
     return "non-finite", 5
 
 
+def t_negative_part_length(data, path):
+    _rec(data, 2)["boxes"][3, 1] = -5.0  # part 1's first length
+    _save_training(path, data)
+    return "box 1: box lengths must be ≥ 0", 2
+
+
+def t_zero_part_axis(data, path):
+    _rec(data, 6)["boxes"][6:9, 0] = 0.0  # part 0's first axis
+    _save_training(path, data)
+    return "box 0: first box axis is zero", 6
+
+
 @pytest.mark.parametrize("corrupt", [t_no_data, t_not_struct, t_bad_child, t_two_parents, t_missing_symparam,
-                                     t_text_symparam, t_complex_symparam, t_nan_leaf],
+                                     t_text_symparam, t_complex_symparam, t_nan_leaf, t_negative_part_length,
+                                     t_zero_part_axis],
                          ids=lambda c: c.__name__[2:])
 def test_corrupt_training_data_raises_typed_error(records, tmp_path, corrupt):
     path = tmp_path / "trainingData_chair.mat"

@@ -1,0 +1,179 @@
+"""Reading users' files and writing ours: malformed inputs give typed errors, writes are whole."""
+import json
+import os
+import stat
+
+import numpy as np
+import pytest
+import trimesh
+
+from core.atomic import atomic_paths, atomic_write_text
+from core.cli import main
+from core.dataset import DataSet, Shape
+from core.errors import GeometryError, GrassError, GrassFormatError, GrassWriteError
+from core.formats import load_dataset, read_grass_folder, save_dataset, write_grass_folder
+from core.segmented import load_boxes_json, load_parts
+
+CUBE = trimesh.creation.box([0.1, 0.1, 0.1])
+
+
+def _box(x):
+    return [x, 0, 0, 0.1, 0.1, 0.1, 1, 0, 0, 0, 1, 0]
+
+
+def test_malformed_json_layouts_are_typed_errors(tmp_path):
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100000 + "]" * 100000)
+    with pytest.raises(GrassFormatError, match="nested too deeply"):
+        load_boxes_json(deep)
+    big = tmp_path / "big.json"
+    big.write_text(json.dumps({"boxes": [[10 ** 400] + _box(0)[1:]]}))
+    with pytest.raises(GrassFormatError, match="box 0"):
+        load_boxes_json(big)
+    huge = tmp_path / "huge.json"
+    huge.write_text(json.dumps({"boxes": [_box(1e300), _box(-1e300)]}))
+    with pytest.raises(GrassFormatError, match="scale the layout down"):
+        load_boxes_json(huge)
+    fifo = tmp_path / "pipe.json"
+    os.mkfifo(fifo)
+    with pytest.raises(GrassFormatError, match="not a regular file"):  # no blocking read of a pipe
+        load_boxes_json(fifo)
+    with pytest.raises(GrassFormatError, match="file not found"):
+        load_boxes_json(tmp_path / "missing.json")
+
+
+def test_malformed_meshes_are_typed_errors(tmp_path):
+    ply = tmp_path / "bad.ply"
+    ply.write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                   "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n")
+    with pytest.raises(GrassFormatError, match="vertex that does not exist"):
+        load_parts(ply)
+    a, b = CUBE.copy(), CUBE.copy()
+    b.apply_translation([0.3, 0, 0])
+    big = tmp_path / "huge.obj"
+    with open(big, "w") as f:
+        for i, m in enumerate((a, b)):
+            f.write(f"g p{i}\n")
+            f.writelines(f"v {x * 1e300} {y * 1e300} {z * 1e300}\n" for x, y, z in m.vertices)
+            f.writelines(f"f {p + 1 + 8 * i} {q + 1 + 8 * i} {r + 1 + 8 * i}\n" for p, q, r in m.faces)
+    assert main(["infer", str(big)]) == 2  # a typed error, not LinAlgError
+
+
+def test_obj_groups_named_again_are_one_part_and_glb_parts_keep_the_file_order(tmp_path):
+    obj = tmp_path / "g.obj"
+    lines = []
+    for k, name in enumerate(("a", "b", "a")):
+        m = CUBE.copy()
+        m.apply_translation([0.5 * k, 0, 0])
+        lines.append(f"g {name}")
+        lines += [f"v {x} {y} {z}" for x, y, z in m.vertices]
+        lines += [f"f {p + 1 + 8 * k} {q + 1 + 8 * k} {r + 1 + 8 * k}" for p, q, r in m.faces]
+    obj.write_text("\n".join(lines) + "\n")
+    meshes, names = load_parts(obj)
+    assert names == ["a", "b"] and [len(m.faces) for m in meshes] == [24, 12]
+    scene = trimesh.Scene()
+    for i, n in enumerate("edcba"):  # names out of alphabetical order, to tell file order from sorting
+        m = CUBE.copy()
+        m.apply_translation([0.5 * i, 0, 0])
+        scene.add_geometry(m, node_name=f"{n}_{i}", geom_name=f"g{i}")
+    glb = tmp_path / "s.glb"
+    scene.export(glb)
+    meshes, names = load_parts(glb)
+    assert names == ["e_0", "d_1", "c_2", "b_3", "a_4"]
+    assert [round(float(m.bounds[0][0]), 2) for m in meshes] == [-0.05, 0.45, 0.95, 1.45, 1.95]
+
+
+def test_writes_keep_permissions_follow_links_and_fit_long_names(tmp_path):
+    private = tmp_path / "private.json"
+    private.write_text("{}")
+    private.chmod(0o600)
+    atomic_write_text(private, '{"a": 1}')
+    assert stat.S_IMODE(private.stat().st_mode) == 0o600 and private.read_text() == '{"a": 1}'
+    real = tmp_path / "real.json"
+    real.write_text("old")
+    link = tmp_path / "link.json"
+    link.symlink_to(real)
+    atomic_write_text(link, "new")
+    assert link.is_symlink() and real.read_text() == "new"
+    long = tmp_path / ("n" * 240 + ".json")
+    atomic_write_text(long, "x")
+    assert long.read_text() == "x" and sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        ["private.json", "real.json", "link.json", long.name])
+
+
+def test_a_set_of_files_is_replaced_all_or_nothing(tmp_path, monkeypatch):
+    names = ["a.txt", "b.txt", "c.txt"]
+    for n in names:
+        (tmp_path / n).write_text("old")
+    real_replace, calls = os.replace, []
+
+    def third_rename_fails(src, dst):
+        calls.append(dst)
+        if len(calls) == 3:
+            raise OSError(28, "No space left on device")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", third_rename_fails)
+    with pytest.raises(GrassWriteError, match="the files are as they were"):
+        with atomic_paths([tmp_path / n for n in names]) as temps:
+            for t in temps:
+                t.write_text("new")
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert [(tmp_path / n).read_text() for n in names] == ["old"] * 3
+    assert sorted(p.name for p in tmp_path.iterdir()) == names  # no temporary or backup file left
+
+
+def test_grass_folder_rewrite_is_all_or_nothing(chair_trees, tmp_path, monkeypatch):
+    write_grass_folder(chair_trees[:10], tmp_path / "f")
+    before = {p.name: p.read_bytes() for p in (tmp_path / "f").iterdir()}
+    real_replace, calls = os.replace, []
+
+    def third_rename_fails(src, dst):
+        calls.append(dst)
+        if len(calls) == 3:
+            raise OSError(5, "Input/output error")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", third_rename_fails)
+    with pytest.raises(GrassWriteError):
+        write_grass_folder(chair_trees[:20], tmp_path / "f")
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert {p.name: p.read_bytes() for p in (tmp_path / "f").iterdir()} == before
+    assert len(read_grass_folder(tmp_path / "f")) == 10
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    for where in (blocker, blocker / "sub"):
+        with pytest.raises(GrassWriteError, match="cannot make the GRASS folder"):
+            write_grass_folder(chair_trees[:2], where)
+
+
+def test_saving_refuses_shapes_that_loading_would(tmp_path):
+    good = Shape(name="ok", parts=np.array([_box(0)], float))
+    path = save_dataset(DataSet([good]), tmp_path / "d.npz")
+    before = path.read_bytes()
+    for attr, value, what in (("name", None, "name must be text"), ("category", 3, "category must be text")):
+        bad = Shape(name="bad", parts=np.array([_box(0)], float))
+        setattr(bad, attr, value)
+        with pytest.raises(GrassWriteError, match=what):
+            save_dataset(DataSet([bad]), path)
+        assert path.read_bytes() == before
+    with pytest.raises(GeometryError, match="part box 0: box lengths must be ≥ 0"):
+        Shape(name="neg", parts=np.array([_box(0)[:3] + [-1, 1, 1] + _box(0)[6:]], float))
+    assert save_dataset(DataSet([good]), tmp_path / "upper.NPZ").name == "upper.NPZ"
+    assert len(load_dataset(tmp_path / "upper.NPZ")) == 1
+
+
+def test_render_and_make_refuse_bad_settings(tmp_path, capsys):
+    data = save_dataset(DataSet([Shape(name="s", parts=np.array([_box(0), _box(0.2)], float))]), tmp_path / "s.npz")
+    for args, what in ((["--size", "-5", "-5"], "16 to 8192 pixels"), (["--size", "0", "0"], "16 to 8192 pixels")):
+        assert main(["dataset", "render", str(data), "--index", "0", "--out", str(tmp_path / "r.png")] + args) == 2
+        assert what in capsys.readouterr().err
+    assert main(["dataset", "render", str(data), "--index", "0", "--out", str(tmp_path / "r.xyz")]) == 2
+    assert "name the file .png" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.npz"]  # nothing written, no temporary left
+    assert main(["dataset", "make", "--out", str(tmp_path / "m.npz"), "--per-category", "chiar=1", "--quiet"]) == 2
+    assert "'chiar'" in capsys.readouterr().err and not (tmp_path / "m.npz").exists()
+
+
+def test_errors_are_grass_errors():
+    assert issubclass(GrassWriteError, GrassError) and issubclass(GrassFormatError, GrassError)
