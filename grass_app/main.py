@@ -486,10 +486,11 @@ class MainWindow(QtWidgets.QMainWindow):
         if not self.session.can_interpolate():
             self.show_error("set A and B first (Explore ▸ Set A / Set B)")
             return
-        folder = QtWidgets.QFileDialog.getExistingDirectory(self, "Folder for the strip frames", self.last_folder())
+        folder = QtWidgets.QFileDialog.getExistingDirectory(
+            self, "Folder for the strip (a new subfolder is made in it)", self.last_folder())
         if folder:
             self.interp.export_strip(folder, on_done=lambda ps: self.statusBar().showMessage(
-                f"wrote {len(ps) - 1} frames and {ps[-1].name}", 5000), on_error=self.show_error)
+                f"wrote {len(ps) - 1} frames and {ps[-1].name} in {ps[-1].parent}", 8000), on_error=self.show_error)
 
     # --- life cycle --------------------------------------------------------------------------
     def closeEvent(self, event) -> None:

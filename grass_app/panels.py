@@ -259,7 +259,10 @@ class InterpolationPanel(QtWidgets.QWidget):
         self.slider.setValue(v)
 
     def export_strip(self, folder: str | Path, on_done=None, on_error=None):
-        """Write N frames (PNG) and an animated GIF of the strip A → B, in a worker."""
+        """Write N frames (PNG) and an animated GIF of the strip A → B, in a worker, into a new
+        subfolder of ``folder`` (``strip``, else ``strip-2``, ``strip-3``, …): nothing already in
+        ``folder`` is touched. The subfolder is filled under a hidden name and renamed when
+        complete, so a cancel or an error leaves no part of it."""
         s = self.session
         za, zb = s.code_of(s.a), s.code_of(s.b)
         n = self.frames.value()
@@ -267,7 +270,6 @@ class InterpolationPanel(QtWidgets.QWidget):
         folder = Path(folder)
 
         def work(ctx):
-            import os
             import shutil
             import tempfile
 
@@ -276,7 +278,7 @@ class InterpolationPanel(QtWidgets.QWidget):
             from core.errors import GrassWriteError
 
             structs = studio.interpolate(za, zb, np.linspace(0.0, 1.0, n))
-            try:  # everything is written beside, then moved in: a cancel or an error leaves the folder as it was
+            try:
                 folder.mkdir(parents=True, exist_ok=True)
                 stage = Path(tempfile.mkdtemp(prefix=".strip-", dir=folder))
             except OSError as e:
@@ -298,18 +300,26 @@ class InterpolationPanel(QtWidgets.QWidget):
                     for f in frames:
                         f.close()
                 ctx.check()
-                for f in names + ["strip.gif"]:
-                    os.replace(stage / f, folder / f)
-                for old in folder.glob("frame_*.png"):  # frames of an earlier, longer strip
-                    if old.stem[6:].isdigit() and int(old.stem[6:]) >= n:
-                        old.unlink()
+                stage.chmod(0o755)  # (mkdtemp makes it private)
+                for k in range(1, 10_000):
+                    target = folder / ("strip" if k == 1 else f"strip-{k}")
+                    if target.exists():
+                        continue
+                    try:
+                        stage.rename(target)  # fails, rather than replaces, if the name was taken meanwhile
+                        break
+                    except OSError:
+                        if not target.exists():
+                            raise
+                else:
+                    raise GrassWriteError(f"{folder}: no free strip folder name left")
             except GrassWriteError:
                 raise
             except OSError as e:
                 raise GrassWriteError(f"{folder}: the strip could not be written ({e.strerror or e})") from None
             finally:
                 shutil.rmtree(stage, ignore_errors=True)
-            return [folder / f for f in names] + [folder / "strip.gif"]
+            return [target / f for f in names] + [target / "strip.gif"]
 
         return self.runner.start(work, "Exporting the strip", on_done=on_done, on_error=on_error)
 

@@ -197,6 +197,27 @@ class _Forest:
     score: float  # Σ of the trees' summed reconstruction errors
 
 
+def _checked_layout(n: int, adjacency, symmetries) -> tuple[list[tuple[int, int]], list[DetectedSymmetry]]:
+    """The adjacency as int pairs and the symmetries, HierarchyError when either names a part
+    the layout does not have or an orbit does not fit its group (a reflection pairs two parts; a
+    k-fold group's orbit has at most k members, each part once)."""
+    try:
+        pairs = [(int(a), int(b)) for a, b in adjacency]
+    except (TypeError, ValueError, OverflowError):
+        raise HierarchyError("adjacency must be pairs of part indices") from None
+    bad = [p for p in pairs if not (0 <= p[0] < n and 0 <= p[1] < n)]
+    if bad:
+        raise HierarchyError(f"adjacency pair {bad[0]} names a part the layout does not have ({n} parts)")
+    for s in symmetries:
+        k = s.symmetry.fold
+        for o in s.orbits:
+            if any(not isinstance(x, (int, np.integer)) or not 0 <= int(x) < n for x in o):
+                raise HierarchyError(f"a {s.kind} orbit {tuple(o)} names a part the layout does not have ({n} parts)")
+            if len(set(o)) != len(o) or len(o) < 2 or len(o) > k or (s.kind == "reflection" and len(o) != 2):
+                raise HierarchyError(f"a {s.kind} of order {k} cannot have the orbit {tuple(o)}")
+    return pairs, list(symmetries)
+
+
 def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
                     symmetries: list[DetectedSymmetry], score: str = "forest", beam: int = 8,
                     lookahead: bool = False, pick: str = "decode", singletons: str = "model",
@@ -241,10 +262,14 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     if pick not in PICKS:
         raise ValueError(f"pick must be one of {PICKS}, got {pick!r}")
     forest = score == "forest"
-    beam = max(1, int(beam)) if forest else 1
+    try:
+        beam = max(1, int(beam)) if forest else 1
+    except (TypeError, ValueError, OverflowError):
+        raise HierarchyError(f"beam must be a whole number ≥ 1, got {beam!r}") from None
     n = len(boxes)
     if n == 0:
         raise HierarchyError("no parts to infer a hierarchy for")
+    adjacency, symmetries = _checked_layout(n, adjacency, symmetries)
     if len(components(n, adjacency, symmetries)) > 1:
         raise DisconnectedShapeError("parts are not one component under adjacency ∪ symmetry; "
                                      "no hierarchy joins them")
@@ -253,6 +278,10 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
         raise HierarchyError(f"{pairs} pairs of the {n} parts touch (at most {MAX_CONTACTS}): the search over them "
                              "would take minutes. Merge duplicate or overlapping parts first")
     adj = adjacency_sets(n, adjacency)
+    # what a forest stranded by its earlier merges may still join: parts in contact, or members
+    # of one symmetry orbit (components() above joined the parts by both)
+    links = adjacency_sets(n, list(adjacency) + [(o[k], o[k + 1]) for s in symmetries for o in s.orbits
+                                                 for k in range(len(o) - 1)])
     orbits = _Orbits(symmetries) if symmetric else None
 
     def allowed(its, adj_opts, sym_opts, maps):
@@ -307,9 +336,9 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
             if not firsts:
                 maps = []  # a stranded symmetry: finish by adjacency (components() says it is connected)
                 adj_opts, _ = merge_options(st.items, adj, maps, split_images=True)
+                if not adj_opts:  # a member whose group an earlier merge broke: join it to its images
+                    adj_opts, _ = merge_options(st.items, links, maps, split_images=True)
                 firsts = [("adj", o) for o in adj_opts]
-                if not firsts:
-                    raise HierarchyError("hierarchy inference got stuck: no mergeable parts left")
             for kind, opt in firsts:
                 f = len(firsts_made)
                 new, drop = merged(st.items, opt, kind)
@@ -332,6 +361,8 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
                         owner.append(f)
                         second.append(True)
                         minus.append(gone + sum(total[id(rest[k].node)] for k in drop2 if k != last))
+        if not cand_trees:  # (cannot happen for a connected layout; kept from looping or a cryptic error)
+            raise HierarchyError("hierarchy inference got stuck: no mergeable parts left")
         batch = collate([plans[id(t)] for t in cand_trees])
         if prior is None:
             errs = model.recon_errors(batch)

@@ -149,13 +149,16 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
     # the strip: N PNG frames and a GIF; the button asks for a folder (the file dialog is the
     # one thing answered for the test), then exports in a worker
     w.interp.frames.setValue(5)
-    folder = tmp_path / "strip"
+    folder = tmp_path / "strips"
+    folder.mkdir()
+    mine = {f"frame_{i:03d}.png": b"the user's own file" for i in range(8)}  # names a strip would use
+    for name, data in mine.items():
+        (folder / name).write_bytes(data)
     monkeypatch.setattr(QtWidgets.QFileDialog, "getExistingDirectory", lambda *a, **k: str(folder))
     assert w.interp.export_btn.isEnabled()
     w.interp.export_btn.click()
-    qtbot.waitUntil(lambda: (folder / "strip.gif").exists() and not w.runner.busy(), timeout=60_000)
-    got = [sorted(folder.glob("frame_*.png")) + [folder / "strip.gif"]]
-    paths = got[0]
+    qtbot.waitUntil(lambda: (folder / "strip" / "strip.gif").exists() and not w.runner.busy(), timeout=60_000)
+    paths = sorted((folder / "strip").glob("frame_*.png")) + [folder / "strip" / "strip.gif"]
     assert [p.name for p in paths] == [f"frame_{i:03d}.png" for i in range(5)] + ["strip.gif"]
     from PIL import Image
 
@@ -185,11 +188,15 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
     assert "disk is full" in outcome[0] and len(drawn) == 3
     assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
     monkeypatch.setattr(panels, "paint_boxes", real)
-    # a shorter strip replaces a longer one's frames
+    # another strip goes into a folder of its own; nothing of the user's, nor the first strip, is touched
     w.interp.frames.setValue(3)
     w.interp.export_strip(folder)
     qtbot.waitUntil(lambda: not w.runner.busy(), timeout=60_000)
-    assert sorted(p.name for p in folder.iterdir()) == ["frame_000.png", "frame_001.png", "frame_002.png", "strip.gif"]
+    assert sorted(p.name for p in (folder / "strip-2").iterdir()) == ["frame_000.png", "frame_001.png",
+                                                                      "frame_002.png", "strip.gif"]
+    assert {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()} == mine
+    assert len(list((folder / "strip").iterdir())) == 6 and sorted(p.name for p in folder.iterdir() if p.is_dir()) \
+        == ["strip", "strip-2"]
 
 
 def test_sampling_twice_with_one_seed_gives_the_same_structures(default_window, qtbot):

@@ -348,3 +348,43 @@ def test_obj_vertices_need_three_coordinates(tmp_path):
     p.write_text("v 0 0\nv 1 0\nv 0 1\nv 1 1\nv 0.5 2\nv 2 2\nf 1 2 3\n")  # 2-D points would regroup into 3-D ones
     with pytest.raises(GrassFormatError, match="line 1: malformed 'v'"):
         load_parts(p)
+
+
+def test_a_member_stranded_by_an_earlier_merge_is_joined_to_its_image():
+    """Part 0 touches 1, and 2 is 0's mirror image touching nothing: a search that assembles 0
+    with 1 first strands 2; every search setting must still finish, joining 2 by its symmetry."""
+    from core.assets import DEFAULT_MODEL
+    from core.box import OrientedBox
+    from core.model.train import load_model
+    from core.structure.symmetry_detect import DetectedSymmetry
+    from core.symmetry import Symmetry
+
+    model, _ = load_model(DEFAULT_MODEL)
+    boxes = [OrientedBox.axis_aligned([x, 0, 0], [0.3, 0.3, 0.3]) for x in (-0.6, 0.0, 0.6)]
+    syms = [DetectedSymmetry(Symmetry.reflection([1, 0, 0], [0, 0, 0]), [(0, 2)])]
+    for kw in ({"beam": 1}, {"beam": 8}, {"score": "subtree"}, {"singletons": "zero"}, {"symmetric": True}):
+        inf = infer_hierarchy(model, boxes, [(0, 1)], syms, **kw)
+        assert inf.parts_of(inf.hierarchy.root) == frozenset({0, 1, 2}), kw
+        assert sorted(b.center[0] for b in inf.hierarchy.expanded_boxes()) == pytest.approx([-0.6, 0.0, 0.6]), kw
+
+
+def test_layouts_naming_missing_parts_or_impossible_orbits_are_typed_errors():
+    from core.assets import DEFAULT_MODEL
+    from core.box import OrientedBox
+    from core.errors import HierarchyError
+    from core.model.train import load_model
+    from core.structure.symmetry_detect import DetectedSymmetry
+    from core.symmetry import Symmetry
+
+    model, _ = load_model(DEFAULT_MODEL)
+    boxes = [OrientedBox.axis_aligned([x, 0, 0], [0.3, 0.3, 0.3]) for x in (-0.3, 0.0, 0.3)]
+    refl = Symmetry.reflection([1, 0, 0], [0, 0, 0])
+    chain = [(0, 1), (1, 2)]
+    for adjacency, syms, what in (([(1, 5)], [], "adjacency pair (1, 5)"), ([(1, -1)], [], "adjacency pair (1, -1)"),
+                                  (chain, [DetectedSymmetry(refl, [(0, 7)])], "orbit (0, 7) names a part"),
+                                  (chain, [DetectedSymmetry(refl, [(0, -1)])], "orbit (0, -1) names a part"),
+                                  (chain, [DetectedSymmetry(refl, [(0, 1, 2)])], "cannot have the orbit (0, 1, 2)")):
+        with pytest.raises(HierarchyError, match=what.replace("(", r"\(").replace(")", r"\)")):
+            infer_hierarchy(model, boxes, adjacency, syms)
+    with pytest.raises(HierarchyError, match="beam must be a whole number"):
+        infer_hierarchy(model, boxes, chain, [], beam=float("nan"))
