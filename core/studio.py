@@ -89,6 +89,26 @@ def shape_structure(shape: Shape, index: int | None = None, meshes: bool = True,
                      note=note)
 
 
+class _StepLocked:
+    """The model seen through its lock: each method call (one batched step) holds the lock for
+    itself alone; attributes read through."""
+
+    def __init__(self, model, lock: threading.Lock):
+        self._model, self._lock = model, lock
+
+    def __getattr__(self, name):
+        attr = getattr(self._model, name)
+        if not callable(attr):
+            return attr
+        lock = self._lock
+
+        def locked(*args, **kwargs):
+            with lock:
+                return attr(*args, **kwargs)
+
+        return locked
+
+
 class Studio:
     """A loaded autoencoder and the operations the app needs. Thread-safe: model calls are
     serialised by a lock, so workers and the GUI thread may share one Studio."""
@@ -144,6 +164,8 @@ class Studio:
 
         if not hierarchies:
             return np.zeros((0, self.feature_size), np.float32)
+        if steps is not None and not (isinstance(steps, (int, np.integer)) and 0 <= steps <= 100_000):
+            raise GrassError(f"refinement steps must be a whole number from 0 to 100000, got {steps!r}")
         settings = RefineSettings(steps=self.REFINE_STEPS if steps is None else int(steps))
         return refine_codes(self.model, hierarchies, settings, self.loss_weights, lock=self._lock, check=check)
 
@@ -162,11 +184,19 @@ class Studio:
         """Free-decode codes (B, n) (or one (n,)) into structures; CodeError for bad codes.
         Large batches decode in chunks, releasing the model between them, so that the GUI
         thread's live decodes (the slider) never wait long behind a worker's batch."""
-        codes = np.asarray(codes, np.float32)
+        try:
+            raw = np.asarray(codes)
+            if raw.dtype.kind not in "fiu":
+                raise ValueError(f"numbers expected, got {raw.dtype}")
+            codes = raw.astype(np.float32)
+        except (TypeError, ValueError) as e:  # ragged, text, complex
+            raise _code_error()(f"codes must be an array of real numbers ({e})") from None
         if codes.ndim == 1:
             codes = codes[None]
         if codes.ndim != 2 or codes.shape[1] != self.feature_size:
             raise _code_error()(f"codes must have shape (B, {self.feature_size}), got {codes.shape}")
+        if names is not None and len(names) != len(codes):
+            raise GrassError(f"{len(names)} names for {len(codes)} codes")
         hs = []
         for i in range(0, len(codes), self.CHUNK):
             with self._lock:
@@ -176,7 +206,13 @@ class Studio:
 
     def interpolate(self, za: np.ndarray, zb: np.ndarray, ts) -> list[Structure]:
         """Structures decoded from (1 − t)·z_A + t·z_B for each t (one batch)."""
-        ts = np.atleast_1d(np.asarray(ts, np.float32))
+        try:
+            ts = np.atleast_1d(np.asarray(ts, np.float64))
+        except (TypeError, ValueError):
+            raise GrassError(f"interpolation steps must be numbers, got {ts!r}") from None
+        if ts.ndim != 1 or not np.all(np.isfinite(ts)):
+            raise GrassError("interpolation steps t must be a list of finite numbers")
+        ts = ts.astype(np.float32)
         za, zb = np.asarray(za, np.float32), np.asarray(zb, np.float32)
         n = (self.feature_size,)
         if za.shape != n or zb.shape != n:
@@ -185,15 +221,20 @@ class Studio:
         codes = (1 - ts)[:, None] * za[None] + ts[:, None] * zb[None]
         return self.decode(codes, names=[f"t = {t:.2f}" for t in ts])
 
+    MAX_SAMPLES = 100_000  # per call
+    MAX_SPREAD = 1e6  # far beyond any useful spread, and within float32 once drawn
+
     def sample(self, count: int, seed: int, spread: float = 1.0) -> list[Structure]:
         """``count`` structures drawn from the generative distribution: z ~ N(0, spread² I),
         deterministic in ``seed``."""
-        if count < 1:
-            raise GrassError("sample count must be at least 1")
-        if int(seed) < 0:
-            raise GrassError(f"the seed must be ≥ 0, got {seed}")
-        if not np.isfinite(spread) or spread < 0:
-            raise GrassError(f"spread must be a finite number ≥ 0, got {spread}")
+        whole = (int, np.integer)
+        if not isinstance(count, whole) or isinstance(count, bool) or not 1 <= count <= self.MAX_SAMPLES:
+            raise GrassError(f"sample count must be a whole number from 1 to {self.MAX_SAMPLES}, got {count!r}")
+        if not isinstance(seed, whole) or isinstance(seed, bool) or seed < 0:
+            raise GrassError(f"the seed must be a whole number ≥ 0, got {seed!r}")
+        if not isinstance(spread, (int, float, np.integer, np.floating)) or not np.isfinite(spread) \
+                or not 0 <= spread <= self.MAX_SPREAD:
+            raise GrassError(f"spread must be a number from 0 to {self.MAX_SPREAD:g}, got {spread!r}")
         rng = np.random.default_rng(int(seed))
         z = (rng.standard_normal((int(count), self.feature_size)) * float(spread)).astype(np.float32)
         return self.decode(z, names=[f"sample {seed}:{i}" for i in range(count)], source="sample")
@@ -226,8 +267,10 @@ class Studio:
             a = analyze_meshes(meshes)
         check()
         say(2, 4, "inferring the hierarchy")
-        with self._lock:
-            inferred = infer_hierarchy(self.model, a.boxes, a.adjacency, a.symmetries, check=check)
+        # the model is locked for one batch of the search at a time (milliseconds), not for the
+        # whole search (seconds for many parts), so the GUI thread's live decodes do not wait
+        inferred = infer_hierarchy(_StepLocked(self.model, self._lock), a.boxes, a.adjacency, a.symmetries,
+                                   check=check)
         check()
         say(3, 4, "fitting the code")
         code = self.refined_codes([inferred.hierarchy], check=check)[0]

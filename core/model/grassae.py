@@ -21,7 +21,7 @@ from torch.nn import functional as F
 from ..errors import GrassError
 from ..hierarchy import AdjNode, BoxNode, Hierarchy, SymNode
 from .config import LossWeights, ModelConfig
-from .params import param_to_box, param_to_symmetry
+from .params import decoded_fold, param_to_box, param_to_symmetry
 from .plan import ADJ, BOX, SYM, Batch
 
 
@@ -63,6 +63,11 @@ def symmetry_score_error(pred: torch.Tensor, target: torch.Tensor) -> torch.Tens
     d2[translation, 4:7] = 0.0
     return d2.sum(1)
 
+
+#: free decoding: the most boxes a decoded tree may expand to (nested symmetry groups multiply
+#: boxes, not nodes: 96 nodes with folds up to 12 could make tens of thousands); the default data
+#: set's shapes have at most a few dozen
+MAX_EXPANDED_BOXES = 1024
 
 class CodeError(GrassError, ValueError):
     """A code cannot be decoded (non-finite values or wrong size)."""
@@ -221,6 +226,11 @@ class GrassAE(nn.Module):
         kids: list[tuple] = [()] * bsz
         payload: list = [None] * bsz
         count = np.ones(bsz, np.int64)
+        # expanded boxes: a node stands for ``mult`` boxes at least (the product of its SYM
+        # ancestors' folds); ``floor`` per tree sums that over its open and finished nodes, and no
+        # split may take it past MAX_EXPANDED_BOXES (nested groups multiply the boxes, not the nodes)
+        mult = np.ones(bsz, np.int64)
+        floor = np.ones(bsz, np.int64)
         depth = 0
         while len(f_node):
             logits = self.node_cls(frontier)
@@ -228,17 +238,32 @@ class GrassAE(nn.Module):
             if depth >= c.max_depth - 1:
                 t[:] = BOX
             add = np.where(t == ADJ, 2, np.where(t == SYM, 1, 0))
-            for q in np.nonzero(add)[0]:  # node budget per tree, in frontier order
-                if count[f_tree[q]] + add[q] > c.max_nodes:
+            for q in np.nonzero(add)[0]:  # node and box budgets per tree, in frontier order
+                more = mult[q] if t[q] == ADJ else 0
+                if count[f_tree[q]] + add[q] > c.max_nodes or floor[f_tree[q]] + more > MAX_EXPANDED_BOXES:
                     t[q], add[q] = BOX, 0
                 else:
                     count[f_tree[q]] += add[q]
+                    floor[f_tree[q]] += more
+            sym_child = sym_params = None
+            if (t == SYM).any():  # a group whose fold would overrun the box budget is a box instead
+                sym_child, sym_params = self.split_sym(self.sym_dec(frontier[t == SYM]))
+                sym_params = sym_params.numpy().astype(float)
+                keep = np.ones(len(sym_params), bool)
+                for j, q in enumerate(np.nonzero(t == SYM)[0]):
+                    more = (decoded_fold(sym_params[j]) - 1) * mult[q]
+                    if floor[f_tree[q]] + more > MAX_EXPANDED_BOXES:
+                        t[q], keep[j] = BOX, False
+                        count[f_tree[q]] -= 1
+                    else:
+                        floor[f_tree[q]] += more
+                sym_child, sym_params = sym_child[torch.from_numpy(keep)], sym_params[keep]
             is_box, is_adj, is_sym = t == BOX, t == ADJ, t == SYM
             if is_box.any():
                 bp = self.box_dec(frontier[is_box]).numpy().astype(float)
                 for q, v in zip(np.nonzero(is_box)[0], bp):
                     kinds[f_node[q]], payload[f_node[q]] = BOX, v
-            new_codes, new_tree, new_node = [], [], []
+            new_codes, new_tree, new_node, new_mult = [], [], [], []
             if is_adj.any():
                 out = self.adj_dec(frontier[is_adj])
                 for q, (l_code, r_code) in zip(np.nonzero(is_adj)[0], zip(out[:, : self.n], out[:, self.n:])):
@@ -248,20 +273,20 @@ class GrassAE(nn.Module):
                     new_codes += [l_code, r_code]
                     new_tree += [f_tree[q], f_tree[q]]
                     new_node += [li, ri]
+                    new_mult += [mult[q], mult[q]]
             if is_sym.any():
-                child, params = self.split_sym(self.sym_dec(frontier[is_sym]))
-                params = params.numpy().astype(float)
-                for q, cc, p in zip(np.nonzero(is_sym)[0], child, params):
+                for q, cc, p in zip(np.nonzero(is_sym)[0], sym_child, sym_params):
                     ci = len(kinds)
                     kinds.append(None), kids.append(()), payload.append(None)
                     kinds[f_node[q]], kids[f_node[q]], payload[f_node[q]] = SYM, (ci,), p
                     new_codes.append(cc)
                     new_tree.append(f_tree[q])
                     new_node.append(ci)
+                    new_mult.append(mult[q] * decoded_fold(p))
             if not new_codes:
                 break
             frontier = torch.stack(new_codes)
-            f_tree, f_node = np.array(new_tree), np.array(new_node)
+            f_tree, f_node, mult = np.array(new_tree), np.array(new_node), np.array(new_mult, np.int64)
             depth += 1
         return [Hierarchy(_build(r, kinds, kids, payload)) for r in range(bsz)]
 

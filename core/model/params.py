@@ -49,13 +49,25 @@ def symmetry_to_param(s: Symmetry) -> np.ndarray:
     return out
 
 
+def decoded_fold(p) -> int:
+    """The number of members the group decoded from ``p`` (8,) has (2 for a reflection; 2 for
+    parameters that are not finite, which :func:`param_to_symmetry` refuses anyway)."""
+    p = np.asarray(p, dtype=float)
+    if p.shape != (8,) or not np.all(np.isfinite(p)):
+        return 2
+    if _KINDS[int(np.argmin(np.abs(_CODES - p[0])))] is SymmetryKind.REFLECTION:
+        return 2
+    inv_k = p[7]
+    return int(np.clip(round(1.0 / inv_k), 2, MAX_DECODED_FOLD)) if inv_k > 1.0 / (MAX_DECODED_FOLD + 0.5) \
+        else MAX_DECODED_FOLD
+
+
 def param_to_symmetry(p) -> Symmetry:
     p = np.asarray(p, dtype=float)
     if p.shape != (8,) or not np.all(np.isfinite(p)):
         raise GeometryError("symmetry parameters must be 8 finite numbers")
     kind = _KINDS[int(np.argmin(np.abs(_CODES - p[0])))]
-    inv_k = p[7]
-    k = int(np.clip(round(1.0 / inv_k), 2, MAX_DECODED_FOLD)) if inv_k > 1.0 / (MAX_DECODED_FOLD + 0.5) else MAX_DECODED_FOLD
+    k = decoded_fold(p)
     d = p[1:4]
     if kind is SymmetryKind.TRANSLATION:
         step = d if np.linalg.norm(d) > 1e-6 else p[4:7] / max(k - 1, 1)

@@ -68,11 +68,23 @@ def load_model(path: str | Path) -> tuple[GrassAE, TrainConfig]:
     state = load_checkpoint(path)
     try:
         cfg = TrainConfig.from_dict(json.loads(state["config"]))
+        m = cfg.model
+        limits = (("max_depth", m.max_depth, 2, 1000), ("max_nodes", m.max_nodes, 1, 100_000),
+                  ("feature_size", m.feature_size, 1, 100_000), ("hidden_size", m.hidden_size, 1, 100_000))
+        bad = [f"{k} {v!r}" for k, v, lo, hi in limits if not isinstance(v, int) or not lo <= v <= hi]
+        if bad:
+            raise CheckpointError(f"{path}: damaged checkpoint: its model config has {', '.join(bad)}")
         model = GrassAE(cfg.model)
         model.load_state_dict(state["model"])
         model.score_box_frame = float(cfg.loss.box_frame)
+    except CheckpointError:
+        raise
     except (ValueError, TypeError, KeyError, RuntimeError) as e:
         raise CheckpointError(f"{path}: checkpoint does not match this model ({e})") from None
+    broken = [k for k, v in model.state_dict().items() if v.is_floating_point() and not torch.isfinite(v).all()]
+    if broken:
+        raise CheckpointError(f"{path}: damaged checkpoint: {', '.join(broken[:3])}"
+                              f"{' …' if len(broken) > 3 else ''} hold NaN or infinite weights")
     model.eval()
     return model, cfg
 

@@ -113,6 +113,22 @@ def test_interpolation_checks_its_end_points(studio):
         studio.decode(np.zeros((2, studio.feature_size + 1)))
     with pytest.raises(GrassError, match="seed"):
         studio.sample(2, seed=-1)
+    for args, what in (((2.5, 1), "count"), (("3", 1), "count"), ((2, float("nan")), "seed"),
+                       ((2, 1, "1"), "spread"), ((2 ** 40, 1), "count"), ((2, 1, 1e39), "spread")):
+        with pytest.raises(GrassError, match=what):
+            studio.sample(*args)
+    for ts in ([[0.1, 0.2]], [float("nan")], ["x"]):
+        with pytest.raises(GrassError, match="interpolation steps"):
+            studio.interpolate(z, z, ts)
+    for codes in ([[0.0] * 3, [0.0]], np.array(["a"] * studio.feature_size), np.zeros(studio.feature_size) * 1j):
+        with pytest.raises(CodeError, match="real numbers"):
+            studio.decode(codes)
+    with pytest.raises(GrassError, match="1 names for 3 codes"):
+        studio.decode(np.zeros((3, studio.feature_size)), names=["a"])
+    h = studio.sample(1, seed=2)[0].hierarchy
+    for steps in (float("nan"), float("inf"), -5, 2.5):
+        with pytest.raises(GrassError, match="refinement steps"):
+            studio.refined_codes([h], steps=steps)
     many = studio.sample(40, seed=3)  # decoded in chunks, same as one batch
     one = studio.decode(np.array([s.code for s in many]))
     assert all(a.hierarchy.equals(b.hierarchy, atol=1e-5) for a, b in zip(many, one))
@@ -130,3 +146,35 @@ def test_a_shape_without_a_stored_hierarchy_is_shown_with_one_given(ds):
     h = ds[0].hierarchies[-1]  # e.g. one inferred when indexing
     st = shape_structure(bare, index=0, meshes=False, hierarchy=h)
     assert st.hierarchy is h and sorted(st.view.box_part.tolist()) == list(range(len(bare.parts)))
+
+
+def test_an_import_locks_the_model_for_one_search_step_at_a_time(studio, tmp_path):
+    """The hierarchy search of an import (seconds for many parts) must not hold the model lock
+    throughout, or the GUI thread's live decodes wait for all of it: between its steps (where
+    ``check`` is called) the lock is free, and every model call inside it is made under it."""
+    import json
+
+    from core.procedural import generate
+    from core.structure.fitting import fit_box
+
+    g = generate("chair", 2, 3)
+    p = tmp_path / "boxes.json"
+    p.write_text(json.dumps({"boxes": [fit_box(m).to_vector().tolist() for m in g.meshes]}))
+    stages, held = [], []
+    studio.import_file(p, progress=lambda d, t, msg: stages.append(msg),
+                       check=lambda: held.append((stages[-1], studio._lock.locked())))
+    during = [h for stage, h in held if stage == "inferring the hierarchy"]
+    assert len(during) >= 5 and not any(during)
+    calls = []
+    real = studio.model.recon_errors
+
+    def spy(*a, **k):
+        calls.append(studio._lock.locked())
+        return real(*a, **k)
+
+    studio.model.recon_errors = spy
+    try:
+        studio.import_file(p)
+    finally:
+        del studio.model.recon_errors
+    assert calls and all(calls)

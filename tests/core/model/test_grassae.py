@@ -98,3 +98,25 @@ def test_training_reduces_the_loss(trees):
         loss.backward()
         opt.step()
     assert float(model.loss(b, w, sample=False)["total"].detach()) < 0.5 * first
+
+
+def test_free_decoding_caps_the_expanded_boxes(monkeypatch):
+    """Nested symmetry groups multiply boxes, not nodes: the decode keeps every tree within
+    MAX_EXPANDED_BOXES by making a split that would overrun it a box."""
+    import core.model.grassae as G
+    from core.assets import DEFAULT_MODEL
+    from core.model.train import load_model
+
+    model, _ = load_model(DEFAULT_MODEL)
+    z = np.random.default_rng(4).normal(size=(300, model.n)) * 5.0  # wide: many nested groups
+    free = [len(h.expand()) for h in model.decode(z)]
+    assert max(free) > 40  # some trees do expand to many boxes
+    monkeypatch.setattr(G, "MAX_EXPANDED_BOXES", 40)
+    capped = model.decode(z)
+    sizes = [len(h.expand()) for h in capped]
+    assert max(sizes) <= 40 and min(sizes) >= 1
+    # trees within the budget decode exactly as before
+    monkeypatch.setattr(G, "MAX_EXPANDED_BOXES", 10 ** 9)
+    again = model.decode(z)
+    small = [k for k, n in enumerate(free) if n <= 20]
+    assert small and all(capped[k].equals(again[k], atol=1e-6) for k in small)

@@ -169,3 +169,21 @@ def test_checkpoint_format_versions(tmp_path):
     save_checkpoint(tmp_path / "same.pt", dict(shipped, format_version=CHECKPOINT_VERSION))
     model, _ = load_model(tmp_path / "same.pt")
     assert model is not None
+
+
+def test_damaged_weights_and_configs_are_refused_by_name(tmp_path):
+    from core.assets import DEFAULT_MODEL
+
+    shipped = load_checkpoint(DEFAULT_MODEL)
+    model = dict(shipped["model"])
+    key = next(k for k in model if k.endswith("bias"))
+    model[key] = model[key].clone()
+    model[key][0] = float("nan")
+    save_checkpoint(tmp_path / "nan.pt", dict(shipped, model=model))
+    with pytest.raises(CheckpointError, match=f"damaged checkpoint: {key} hold NaN"):
+        load_model(tmp_path / "nan.pt")
+    cfg = json.loads(shipped["config"])
+    cfg["model"]["max_nodes"] = -5
+    save_checkpoint(tmp_path / "cfg.pt", dict(shipped, config=json.dumps(cfg)))
+    with pytest.raises(CheckpointError, match="max_nodes -5"):
+        load_model(tmp_path / "cfg.pt")
