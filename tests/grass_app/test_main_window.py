@@ -171,7 +171,10 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
     # it was: no new frames among the old ones, no leftovers
     import grass_app.panels as panels
 
-    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    def everything():
+        return {str(p.relative_to(folder)): p.read_bytes() if p.is_file() else None for p in folder.rglob("*")}
+
+    before = everything()
     drawn, real = [], panels.paint_boxes
 
     def third_fails(*a, **k):
@@ -186,7 +189,7 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
     w.interp.export_strip(folder, on_done=lambda r: outcome.append("done"), on_error=outcome.append)
     qtbot.waitUntil(lambda: bool(outcome), timeout=60_000)
     assert "disk is full" in outcome[0] and len(drawn) == 3
-    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+    assert everything() == before
     monkeypatch.setattr(panels, "paint_boxes", real)
     # another strip goes into a folder of its own; nothing of the user's, nor the first strip, is touched
     w.interp.frames.setValue(3)
