@@ -57,6 +57,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.runner = TaskRunner(self, guard=self._safe)  # callbacks' errors become dialogs
         self._pending_imports: list[Path] = []
         self._generation = {"model": 0, "dataset": 0}  # the newest request of each kind wins
+        self._model_failed: set[int] = set()  # model requests that failed: they replace no earlier one
         if path is not None:
             self.open_path(path)  # its result arrives through the event loop, after __init__
         self.error_dialog: QtWidgets.QMessageBox | None = None
@@ -93,7 +94,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.cancel_btn = QtWidgets.QToolButton(self)
         self.cancel_btn.setText("Cancel")
         self.cancel_btn.hide()
-        self.cancel_btn.clicked.connect(lambda: self.runner.cancel_all())
+        self.cancel_btn.clicked.connect(lambda: self.runner.cancel_current())
         self.statusBar().addPermanentWidget(self.progress)
         self.statusBar().addPermanentWidget(self.cancel_btn)
         self.runner.changed.connect(self._on_tasks)
@@ -139,23 +140,44 @@ class MainWindow(QtWidgets.QMainWindow):
         self._action(f, "&Import segmented mesh…", self._ask_import, "Ctrl+I")
         self._action(f, "Load &model…", self._ask_model, "Ctrl+M")
         f.addSeparator()
-        self._action(f, "&Export shape…", self._ask_export, "Ctrl+E")
-        self._action(f, "Export shape as &boxes…", lambda: self._ask_export(what="boxes"), "Ctrl+Alt+E")
-        self._action(f, "Export &hierarchy (JSON)…", self._ask_export_json, "Ctrl+Shift+E")
-        self._action(f, "&Screenshot of the shape view…", lambda: self._ask_screenshot("shape"), "Ctrl+Shift+S")
-        self._action(f, "Screenshot of the hie&rarchy view…", lambda: self._ask_screenshot("hierarchy"), "Ctrl+Shift+H")
-        self._action(f, "Export interpolation s&trip…", self._ask_strip, "Ctrl+Shift+T")
+        shown = [self._action(f, "&Export shape…", self._ask_export, "Ctrl+E"),
+                 self._action(f, "Export shape as &boxes…", lambda: self._ask_export(what="boxes"), "Ctrl+Alt+E"),
+                 self._action(f, "Export &hierarchy (JSON)…", self._ask_export_json, "Ctrl+Shift+E"),
+                 self._action(f, "&Screenshot of the shape view…", lambda: self._ask_screenshot("shape"),
+                              "Ctrl+Shift+S"),
+                 self._action(f, "Screenshot of the hie&rarchy view…", lambda: self._ask_screenshot("hierarchy"),
+                              "Ctrl+Shift+H")]
+        ends = [self._action(f, "Export interpolation s&trip…", self._ask_strip, "Ctrl+Shift+T")]
         f.addSeparator()
         self._action(f, "&Quit", self.close, QtGui.QKeySequence.StandardKey.Quit)
         v = self.menuBar().addMenu("&View")
         self._action(v, "&Reset camera", self.viewports.reset_camera, "Ctrl+0")
         self._action(v, "&Fit to view", self.viewports.fit, "Ctrl+F")
         g = self.menuBar().addMenu("&Explore")
-        self._action(g, "Set &A ← current", self.session.set_a, "Ctrl+1")
-        self._action(g, "Set &B ← current", self.session.set_b, "Ctrl+2")
-        self._action(g, "&Play / pause", lambda: self.interp.play(not self.interp.play_btn.isChecked()), "Ctrl+P")
-        self._action(g, "&Sample", self.sampling.sample, "Ctrl+G")
+        coded = [self._action(g, "Set &A ← current", self.session.set_a, "Ctrl+1"),
+                 self._action(g, "Set &B ← current", self.session.set_b, "Ctrl+2")]
+        ends.append(self._action(g, "&Play / pause", lambda: self.interp.play(not self.interp.play_btn.isChecked()),
+                                 "Ctrl+P"))
+        model = [self._action(g, "&Sample", self.sampling.sample, "Ctrl+G")]
+        # what each needs: a shape on screen; one with a model to code it; A and B; the model
+        self._needs = {"shown": shown, "coded": coded, "ends": ends, "model": model}
+        for sig in (self.session.model_changed, self.session.current_changed, self.session.ab_changed,
+                    self.session.dataset_changed):
+            sig.connect(lambda *_: self._update_actions())
+        self._update_actions()
         self._refresh_recent()
+
+    def _update_actions(self) -> None:
+        """Menu and keyboard actions are enabled only when they can work (a disabled action
+        says so by itself; an enabled one that did nothing would not)."""
+        if not hasattr(self, "_needs"):
+            return
+        s = self.session
+        ok = {"shown": s.current is not None, "coded": s.current is not None and s.studio is not None,
+              "ends": s.can_interpolate(), "model": s.studio is not None}
+        for need, actions in self._needs.items():
+            for act in actions:
+                act.setEnabled(ok[need])
 
     def _restore(self) -> None:
         size = self.settings.value("window/size")
@@ -220,8 +242,13 @@ class MainWindow(QtWidgets.QMainWindow):
             self.show_error(f"unexpected error: {type(e).__name__}: {e}\n\n{traceback.format_exc()}")
 
     def show_error(self, message: str) -> None:
-        if self.error_dialog is not None:
-            self.error_dialog.close()
+        if self.error_dialog is not None and self.error_dialog.isVisible():
+            # another error while one is shown (several bad files dropped at once): add it, so
+            # that none is lost behind the next
+            self.error_dialog.setText(f"{self.error_dialog.text()}\n\n{message}")
+            self.statusBar().showMessage(message.splitlines()[0][:120], 8000)
+            self.error_shown.emit(message)
+            return
         box = QtWidgets.QMessageBox(QtWidgets.QMessageBox.Icon.Warning, "GRASS Studio", message,
                                     QtWidgets.QMessageBox.StandardButton.Ok, self)
         box.setAttribute(QtCore.Qt.WidgetAttribute.WA_DeleteOnClose)
@@ -238,6 +265,8 @@ class MainWindow(QtWidgets.QMainWindow):
         busy = self.runner.busy()
         self.progress.setVisible(busy)
         self.cancel_btn.setVisible(self.runner.can_cancel())
+        title = self.runner.current_title()
+        self.cancel_btn.setToolTip(f"Cancel: {title}" if title else "")
         if not busy and self.statusBar().currentMessage() == getattr(self, "_progress_text", None):
             self.statusBar().clearMessage()
 
@@ -267,8 +296,8 @@ class MainWindow(QtWidgets.QMainWindow):
             return Studio.load(path)
 
         def done(studio):
-            if gen != self._generation["model"]:
-                return  # a later request replaced this one
+            if any(g not in self._model_failed for g in range(gen + 1, self._generation["model"] + 1)):
+                return  # a later request replaced this one (one that failed does not)
             self.session.set_studio(studio)
             self.statusBar().showMessage(f"model {studio.path.name} loaded", 4000)
             self.model_loaded.emit(studio)
@@ -277,6 +306,7 @@ class MainWindow(QtWidgets.QMainWindow):
                 self.import_path(p)
 
         def failed(message):
+            self._model_failed.add(gen)
             if gen != self._generation["model"]:
                 return
             waiting = len(self._pending_imports)
@@ -317,6 +347,8 @@ class MainWindow(QtWidgets.QMainWindow):
 
             ctx.progress(0, 0, path.name)
             ds = load_dataset(path, max_hierarchies=1)  # the app shows the primary hierarchy
+            if not len(ds):
+                raise GrassError(f"{path}: the data set holds no shapes; the one open stays")
             # import here, off the GUI thread, what showing the first shape needs (trimesh, the
             # generators): the GUI thread then only builds and draws
             import core.procedural.dataset  # noqa: F401
@@ -408,6 +440,11 @@ class MainWindow(QtWidgets.QMainWindow):
         if not path.suffix and "*." in chosen:  # the user typed a bare name: use the chosen filter's
             ext = chosen.split("*.")[1].split(")")[0].split()[0]  # "GLB (*.glb)" → "glb"
             path = path.with_suffix("." + ext)
+            if path.exists():  # the dialog asked about the bare name, not this one: ask now
+                yes, no = QtWidgets.QMessageBox.StandardButton.Yes, QtWidgets.QMessageBox.StandardButton.No
+                if QtWidgets.QMessageBox.question(self, title, f"{path.name} already exists. Replace it?",
+                                                  yes | no, no) != yes:
+                    return None
         self._remember(path, recent=False)
         return path
 
@@ -442,8 +479,9 @@ class MainWindow(QtWidgets.QMainWindow):
             if on_done:
                 on_done(p)
 
+        # one short write, not stopped by Cancel: a late cancel would say "cancelled" of a file written
         return self.runner.start(lambda ctx: export_meshes(path, meshes, names), f"Exporting {path.name}",
-                                 on_done=done, on_error=self.show_error)
+                                 on_done=done, on_error=self.show_error, cancellable=False)
 
     def _ask_export_json(self) -> None:
         s = self.session.current
@@ -475,8 +513,10 @@ class MainWindow(QtWidgets.QMainWindow):
 
         from core.atomic import atomic_path
 
-        img = self.viewports.screenshot(which)
         path = Path(path)
+        if path.suffix.lower() != ".png":
+            raise GrassError(f"{path.name}: screenshots are written as PNG; name the file .png")
+        img = self.viewports.screenshot(which)
         with atomic_path(path, suffix=".png") as tmp:
             Image.fromarray(img).save(tmp, format="PNG")
         self.statusBar().showMessage(f"wrote {path}", 5000)

@@ -353,6 +353,9 @@ class SamplingPanel(QtWidgets.QWidget):
         self.sample_btn.setEnabled(False)
         self.to_a = QtWidgets.QPushButton("→ A")
         self.to_b = QtWidgets.QPushButton("→ B")
+        for b in (self.to_a, self.to_b):
+            b.setEnabled(False)  # until a sample is picked
+            b.setToolTip("make the picked sample end point " + b.text()[-1] + " of the interpolation")
         for w in (self.seed, self.spread, self.count, self.sample_btn, self.to_a, self.to_b):
             row.addWidget(w)
         row.addStretch(1)
@@ -367,6 +370,8 @@ class SamplingPanel(QtWidgets.QWidget):
         layout.addWidget(self.gallery)
         self.sample_btn.clicked.connect(self.sample)
         self.gallery.currentRowChanged.connect(self._on_pick)
+        self.gallery.currentRowChanged.connect(lambda row: [b.setEnabled(0 <= row < len(self.session.samples))
+                                                            for b in (self.to_a, self.to_b)])
         self.gallery.itemClicked.connect(lambda it: self._on_pick(self.gallery.row(it)))
         self.to_a.clicked.connect(lambda: self._send(session.set_a))
         self.to_b.clicked.connect(lambda: self._send(session.set_b))

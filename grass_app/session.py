@@ -66,9 +66,14 @@ class Session(QtCore.QObject):
             self.set_current(None)
 
     def set_dataset(self, ds: DataSet) -> None:
+        """A new data set: its shapes replace the old ones'; an end point A or B that was one of
+        them goes, a sample or an imported shape stays (it is no shape of either data set)."""
         self.dataset = ds
         self._cache.clear()
-        self.a = self.b = None
+        if self.a is not None and self.a.source == "dataset":
+            self.a = None
+        if self.b is not None and self.b.source == "dataset":
+            self.b = None
         self.ab_changed.emit()
         self.dataset_changed.emit()
         self.set_current(None)

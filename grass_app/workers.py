@@ -54,7 +54,7 @@ class Task(QtCore.QRunnable):
                  quiet: bool = False):
         super().__init__()
         self.quiet = quiet  # background work the user did not ask for: no progress bar, not "busy"
-        self.cancellable = cancellable  # False: the Cancel button leaves it be (see TaskRunner.cancel_all)
+        self.cancellable = cancellable  # False: the Cancel button leaves it be (see TaskRunner.cancel_current)
         self.setAutoDelete(False)  # the runner keeps it until its signals have been delivered
         self.fn = fn
         self.title = title
@@ -110,7 +110,7 @@ class TaskRunner(QtCore.QObject):
               cancellable: bool = True, quiet: bool = False) -> Task:
         """Run ``fn(ctx)`` in the pool; the callbacks run on the GUI thread (through ``guard``).
         Lower ``priority`` tasks (thumbnails: −1) wait behind the user's own requests.
-        ``cancellable`` False: the Cancel button (:meth:`cancel_all`) does not stop it (what the
+        ``cancellable`` False: the Cancel button (:meth:`cancel_current`) does not stop it (what the
         app cannot do without, e.g. loading its model); the task's own ``cancel()`` still does.
         ``quiet``: work ahead of the user (prefetching), shown by no progress bar and not counted
         by :meth:`busy`; shutdown still waits for it."""
@@ -156,8 +156,24 @@ class TaskRunner(QtCore.QObject):
     def can_cancel(self) -> bool:
         return any(t.cancellable for t in self._shown())
 
+    def cancel_current(self) -> Task | None:
+        """The Cancel button: stop the newest task the progress bar shows that may be stopped;
+        the others (earlier requests, background work) go on. Returns the task, or None."""
+        for t in reversed(self._shown()):
+            if t.cancellable and not t._cancel.is_set():
+                t.cancel()
+                return t
+        return None
+
+    def current_title(self) -> str | None:
+        """The title of the task :meth:`cancel_current` would stop."""
+        for t in reversed(self._shown()):
+            if t.cancellable and not t._cancel.is_set():
+                return t.title
+        return None
+
     def cancel_all(self, everything: bool = False) -> None:
-        """The Cancel button: stop the running tasks that may be stopped (``everything``: all)."""
+        """Stop every running task that may be stopped (``everything``: all, as at shutdown)."""
         for t in list(self.running):
             if everything or t.cancellable:
                 t.cancel()
