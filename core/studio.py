@@ -54,6 +54,7 @@ class Structure:
     index: int | None = None  # the data-set index, for data-set shapes
     note: str = ""  # why there are no meshes, when that is not obvious
     code_fitted: bool = False  # the code was fitted to the structure (Studio.refined_codes), not just encoded
+    scale: float = 1.0  # an import in another unit: the factor it was scaled by to the model's size
     _view: StructureView | None = field(default=None, repr=False)
 
     @property
@@ -244,10 +245,12 @@ class Studio:
                     check: Callable[[], None] | None = None) -> Structure:
         """A segmented mesh (OBJ / GLB / PLY / STL / OFF) or a JSON box layout → fitted boxes,
         adjacency and symmetry → inferred hierarchy → root code (refined, see
-        :meth:`refined_codes`). Raises GrassFormatError for an
+        :meth:`refined_codes`). A layout more than twice as large or small as the model's shapes
+        (another unit) is centred and scaled to their size first (``Structure.scale``). Raises
+        GrassFormatError for an
         unreadable file, GeometryError / HierarchyError when the parts cannot be structured."""
         from .box import boxes_to_array
-        from .model.infer import infer_hierarchy
+        from .model.infer import infer_hierarchy, model_scale, scaled_box
         from .segmented import load_boxes_json, load_parts
         from .structure.analyze import analyze_boxes, analyze_meshes
 
@@ -257,14 +260,25 @@ class Studio:
         say(0, 4, "reading parts")
         meshes, labels = None, None
         if path.suffix.lower() == ".json":
-            a = analyze_boxes(load_boxes_json(path))
+            boxes = load_boxes_json(path)
+            k, c = model_scale(np.concatenate([b.corners() for b in boxes]))
+            if k != 1.0:
+                boxes = [scaled_box(b, k, c) for b in boxes]
+            a = analyze_boxes(boxes)
         else:
             meshes, names = load_parts(path)
             if not all(n.startswith("component") for n in names):
                 labels = names  # OBJ groups / GLB nodes name the parts
+            k, c = model_scale(np.concatenate([np.asarray(m.vertices) for m in meshes]))
+            if k != 1.0:
+                for m in meshes:
+                    m.apply_translation(-c)
+                    m.apply_scale(k)
             check()
             say(1, 4, f"fitting {len(meshes)} parts")
             a = analyze_meshes(meshes)
+        # (another unit, millimetres or inches, is shown, coded and interpolated at the model's
+        # size: ``scale`` says by how much it was scaled)
         check()
         say(2, 4, "inferring the hierarchy")
         # the model is locked for one batch of the search at a time (milliseconds), not for the
@@ -276,4 +290,4 @@ class Studio:
         code = self.refined_codes([inferred.hierarchy], check=check)[0]
         say(4, 4, "done")
         return Structure(path.stem, inferred.hierarchy, "imported", code=code, meshes=meshes,
-                         parts=boxes_to_array(a.boxes), labels=labels, code_fitted=True)
+                         parts=boxes_to_array(a.boxes), labels=labels, code_fitted=True, scale=k)

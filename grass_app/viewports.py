@@ -197,15 +197,16 @@ class Viewports(QtWidgets.QWidget):
             self._note(1, "")
             self.plotter.render()
             return
+        title = s.name if s.scale == 1.0 else f"{s.name}\nscaled ×{s.scale:.3g} to the model's size"
         if s.has_geometry:
             self.solid_boxes.hide()
             self.parts.set_meshes(s.meshes)
-            self._note(0, s.name)
+            self._note(0, title)
         else:
             self.parts.clear()
             why = ("decoded structure: boxes shown as solid parts (no part geometry yet)"
                    if s.source in ("decoded", "sample") else f"{s.note or 'no part meshes'}: boxes shown as solid parts")
-            self._note(0, f"{s.name}\n{why}")
+            self._note(0, f"{title}\n{why}")
         v = s.view
         self._note(1, f"hierarchy: {len(v.nodes)} nodes, {len(v)} boxes, depth {v.max_depth()}")
         self.refresh_colors(render=False)

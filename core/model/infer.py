@@ -26,13 +26,14 @@ import numpy as np
 
 from ..box import OrientedBox
 from ..errors import HierarchyError
-from ..hierarchy import AdjNode, BoxNode, Hierarchy, SymNode
+from ..hierarchy import AdjNode, BoxNode, Hierarchy, NodeType, SymNode
 from ..structure.symmetry_detect import DetectedSymmetry
 from ..structure.synthesis import DisconnectedShapeError, adjacency_sets, components, merge_options
 from .grassae import GrassAE
 from .params import symmetry_to_param
 from .plan import ADJ, BOX, SYM, TreePlan, collate, plan_tree
 from .prior import NodePrior
+from ..symmetry import Symmetry, SymmetryKind
 
 
 @dataclass
@@ -197,6 +198,55 @@ class _Forest:
     score: float  # Σ of the trees' summed reconstruction errors
 
 
+#: the size of the shapes the shipped model was trained on: the default data set's are centred
+#: with longest extent 1.4. A layout more than RESCALE_RATIO times larger or smaller (another
+#: unit: millimetres, inches) is searched at this size, since the model's errors mean nothing at
+#: a hundred times its scale.
+MODEL_EXTENT = 1.4
+RESCALE_RATIO = 2.0
+
+
+def model_scale(points: np.ndarray) -> tuple[float, np.ndarray]:
+    """(k, c): a layout whose boxes' corners (or meshes' vertices) are ``points`` (N, 3), moved
+    by −c and scaled by k, is at the model's size; (1, 0) when within RESCALE_RATIO of it."""
+    points = np.asarray(points, float).reshape(-1, 3)
+    lo, hi = points.min(0), points.max(0)
+    extent = float((hi - lo).max())
+    if extent <= 0 or 1.0 / RESCALE_RATIO <= extent / MODEL_EXTENT <= RESCALE_RATIO:
+        return 1.0, np.zeros(3)
+    return MODEL_EXTENT / extent, 0.5 * (lo + hi)
+
+
+def scaled_box(b: OrientedBox, k: float, c: np.ndarray) -> OrientedBox:
+    return OrientedBox((b.center - c) * k, b.lengths * k, b.axes)
+
+
+def scaled_symmetry(s: Symmetry, k: float, c: np.ndarray) -> Symmetry:
+    if s.kind is SymmetryKind.TRANSLATION:
+        return Symmetry.translation(s.direction * k, s.fold)
+    if s.kind is SymmetryKind.REFLECTION:
+        return Symmetry.reflection(s.direction, (s.point - c) * k)
+    return Symmetry.rotation(s.direction, (s.point - c) * k, s.fold)
+
+
+def _rebuilt(inf: "InferredHierarchy", boxes: list[OrientedBox], symmetry_of: dict) -> "InferredHierarchy":
+    """The inferred tree with its leaves' boxes and its groups' symmetries replaced (by part, by
+    the id of the symmetry searched with): the search's result back in the input's units."""
+    parts: dict[int, frozenset] = {}
+
+    def rebuild(n):
+        if n.type is NodeType.BOX:
+            new = BoxNode(boxes[n.part], part=n.part)
+        elif n.type is NodeType.ADJ:
+            new = AdjNode(rebuild(n.left), rebuild(n.right))
+        else:
+            new = SymNode(rebuild(n.child), symmetry_of[id(n.symmetry)])
+        parts[id(new)] = inf.node_parts[id(n)]
+        return new
+
+    return InferredHierarchy(Hierarchy(rebuild(inf.hierarchy.root)), parts, inf.score)
+
+
 def _checked_layout(n: int, adjacency, symmetries) -> tuple[list[tuple[int, int]], list[DetectedSymmetry]]:
     """The adjacency as int pairs and the symmetries, HierarchyError when either names a part
     the layout does not have or an orbit does not fit its group (a reflection pairs two parts; a
@@ -270,6 +320,14 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     if n == 0:
         raise HierarchyError("no parts to infer a hierarchy for")
     adjacency, symmetries = _checked_layout(n, adjacency, symmetries)
+    k, c = model_scale(np.concatenate([b.corners() for b in boxes]))
+    if k != 1.0:  # search at the model's size, answer in the input's
+        scaled = [DetectedSymmetry(scaled_symmetry(d.symmetry, k, c), list(d.orbits)) for d in symmetries]
+        back = {id(a.symmetry): d.symmetry for a, d in zip(scaled, symmetries)}
+        inf = infer_hierarchy(model, [scaled_box(b, k, c) for b in boxes], adjacency, scaled, score=score, beam=beam,
+                              lookahead=lookahead, pick=pick, singletons=singletons, prior=prior,
+                              symmetric=symmetric, check=check)
+        return _rebuilt(inf, list(boxes), back)
     if len(components(n, adjacency, symmetries)) > 1:
         raise DisconnectedShapeError("parts are not one component under adjacency ∪ symmetry; "
                                      "no hierarchy joins them")

@@ -178,3 +178,27 @@ def test_an_import_locks_the_model_for_one_search_step_at_a_time(studio, tmp_pat
     finally:
         del studio.model.recon_errors
     assert calls and all(calls)
+
+
+def test_an_import_in_millimetres_is_scaled_to_the_models_size(studio, tmp_path):
+    import json
+
+    from core.procedural import generate
+    from core.structure.fitting import fit_box
+
+    from core.box import OrientedBox
+
+    g = generate("chair", 2, 3)
+    boxes = [fit_box(m) for m in g.meshes]
+    pts = np.concatenate([b.corners() for b in boxes])
+    k, c = 1.4 / np.ptp(pts, axis=0).max(), 0.5 * (pts.min(0) + pts.max(0))  # exactly the model's size
+    vectors = [OrientedBox((b.center - c) * k, b.lengths * k, b.axes).to_vector() for b in boxes]
+    p1, p2 = tmp_path / "m.json", tmp_path / "mm.json"
+    p1.write_text(json.dumps({"boxes": [v.tolist() for v in vectors]}))
+    mm = [np.concatenate([v[:3] * 1000 + [500, 0, 0], v[3:6] * 1000, v[6:]]) for v in vectors]
+    p2.write_text(json.dumps({"boxes": [v.tolist() for v in mm]}))
+    a, b = studio.import_file(p1), studio.import_file(p2)
+    assert a.scale == 1.0 and 0.5e-3 < b.scale < 2e-3  # the chair as it is; the millimetres scaled
+    extent = lambda s: float(np.ptp(np.concatenate([x.corners() for x in s.view.boxes]), axis=0).max())  # noqa: E731
+    assert extent(b) == pytest.approx(1.4, rel=1e-6) and extent(a) == pytest.approx(extent(b) / b.scale / 1000)
+    assert [n.type for n in b.hierarchy.post_order()] == [n.type for n in a.hierarchy.post_order()]

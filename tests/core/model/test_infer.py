@@ -388,3 +388,28 @@ def test_layouts_naming_missing_parts_or_impossible_orbits_are_typed_errors():
             infer_hierarchy(model, boxes, adjacency, syms)
     with pytest.raises(HierarchyError, match="beam must be a whole number"):
         infer_hierarchy(model, boxes, chain, [], beam=float("nan"))
+
+
+def test_a_layout_in_another_unit_is_searched_at_the_models_size_and_answered_in_its_own():
+    from core.assets import DEFAULT_DATASET, DEFAULT_MODEL
+    from core.model.evaluate import layout_of
+    from core.model.infer import model_scale, scaled_box, scaled_symmetry
+    from core.model.train import load_model
+    from core.structure.symmetry_detect import DetectedSymmetry
+
+    model, _ = load_model(DEFAULT_MODEL)
+    ds = load_dataset(DEFAULT_DATASET)
+    for i in (0, 510, 905):
+        boxes, adj, syms = layout_of(ds[i])
+        assert model_scale(np.concatenate([b.corners() for b in boxes]))[0] == 1.0  # the data set's size
+        here = infer_hierarchy(model, boxes, adj, syms, symmetric=True)
+        k, c = 100.0, np.array([3.0, -2.0, 1.0])  # millimetres, off-centre
+        mm = [scaled_box(b, k, -c / k) for b in boxes]
+        mm_syms = [DetectedSymmetry(scaled_symmetry(d.symmetry, k, -c / k), list(d.orbits)) for d in syms]
+        there = infer_hierarchy(model, mm, adj, mm_syms, symmetric=True)
+        assert [n.type for n in there.hierarchy.post_order()] == [n.type for n in here.hierarchy.post_order()]
+        want = sorted(tuple(np.round(b.center * k + c, 4)) for b in here.hierarchy.expanded_boxes())
+        got = sorted(tuple(np.round(b.center, 4)) for b in there.hierarchy.expanded_boxes())
+        assert np.allclose(got, want, atol=1e-3)  # the answer is in the input's units
+        leaf_parts = [n.part for n in there.hierarchy.leaves()]
+        assert all(there.hierarchy.leaves()[j].box is mm[p] for j, p in enumerate(leaf_parts))
