@@ -56,6 +56,8 @@ def export_meshes(path: str | Path, meshes, names: list[str] | None = None) -> P
     if fmt in ("glb", "obj"):
         scene = trimesh.Scene()
         for name, m in zip(names, meshes):
+            if fmt == "obj":  # geometry only: a material or texture would be a separate file, left dangling
+                m = trimesh.Trimesh(np.asarray(m.vertices), np.asarray(m.faces), process=False)
             scene.add_geometry(m, node_name=name, geom_name=name)
         data = scene.export(file_type=fmt)
     else:

@@ -65,7 +65,10 @@ def _read_obj_groups(path: Path) -> list[tuple[str, trimesh.Trimesh]]:
                 if tag == "v":
                     if len(parts) < 4:  # x y z [w | r g b]: fewer than three coordinates is no vertex
                         raise ValueError("a vertex needs three coordinates")
-                    verts.append([float(x) for x in parts[1:4]])
+                    v = [float(x) for x in parts[1:4]]
+                    if not all(np.isfinite(v)):
+                        raise GrassFormatError(f"line {lineno}: a vertex coordinate is not a finite number", path)
+                    verts.append(v)
                 elif tag in ("o", "g"):
                     current = " ".join(parts[1:]) or f"part{len(groups)}"
                 elif tag == "f":
@@ -114,7 +117,7 @@ def load_parts(path: str | Path) -> tuple[list[trimesh.Trimesh], list[str]]:
     """Part meshes and their names from a segmented mesh file (see the module docstring)."""
     path = Path(path)
     if not path.is_file():
-        raise GrassFormatError("file not found", path)
+        raise GrassFormatError("file not found" if not path.exists() else "not a regular file (a folder?)", path)
     suffix = path.suffix.lower()
     if suffix not in MESH_SUFFIXES:
         raise GrassFormatError(f"unsupported mesh format {suffix!r} (use {', '.join(sorted(MESH_SUFFIXES))})", path)

@@ -178,7 +178,9 @@ def read_training_data(path: str | Path) -> list[tuple[np.ndarray, Hierarchy]]:
     mat = _loadmat(path, squeeze_me=False, struct_as_record=True)
     if "data" not in mat:
         found = sorted(k for k in mat if not k.startswith("__"))
-        raise GrassFormatError(f"missing variable 'data' (found: {', '.join(found) or 'none'})", path)
+        hint = (f"; {path.name} is one file of a GRASS folder: open the folder that holds {BOX_FILE}, {OP_FILE} "
+                f"and {SYM_FILE}" if path.name in (BOX_FILE, OP_FILE, SYM_FILE, WEIGHT_FILE) else "")
+        raise GrassFormatError(f"missing variable 'data' (found: {', '.join(found) or 'none'}){hint}", path)
     records = _struct_records(mat["data"], path)
     out = []
     for i, rec in enumerate(records):

@@ -96,7 +96,7 @@ class NodePrior:
     def _squared_distances(self, codes: np.ndarray):
         codes = np.asarray(codes, dtype=np.float32)
         if codes.ndim != 2 or codes.shape[1] != self.code_size:
-            raise PriorError(f"codes of size {codes.shape[-1]} do not match the prior's {self.code_size}")
+            raise PriorError(f"codes of shape {codes.shape} do not match the prior's (M, {self.code_size})")
         if self._index is None:  # brute force in torch (the search's own thread pool), once per search step
             self._index = _bank_index(self.codes)
         return _squared_distances(codes, *self._index)
@@ -106,10 +106,13 @@ class NodePrior:
         ``exclude`` (lo, hi): under the bank less its rows lo:hi (at least one row must be left)."""
         import torch
 
-        logits = -self._squared_distances(codes) / (2.0 * self.bandwidth ** 2)
         n = len(self.codes)
         if exclude is not None:
-            lo, hi = exclude
+            lo, hi = (int(x) for x in exclude)
+            if not 0 <= lo <= hi <= n or hi - lo >= n:
+                raise PriorError(f"cannot leave out rows {lo}:{hi} of a bank of {n} codes (at least one must stay)")
+        logits = -self._squared_distances(codes) / (2.0 * self.bandwidth ** 2)
+        if exclude is not None:
             logits[:, lo:hi] = -np.inf
             n -= hi - lo
         log_mean = torch.logsumexp(logits, dim=1) - np.log(n)

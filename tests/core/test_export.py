@@ -25,8 +25,8 @@ def test_meshes_round_trip(tmp_path, suffix):
     path = export_meshes(tmp_path / f"shape{suffix}", boxes_as_meshes(boxes), part_names(3, ["seat", "leg", "leg"]))
     meshes, names = load_parts(path)
     assert len(meshes) == 3  # nodes / groups, or connected components for PLY and STL
-    if suffix == ".glb":
-        assert sorted(names) == ["leg_1", "leg_2", "seat_0"]
+    if suffix in (".glb", ".obj"):
+        assert names == ["seat_0", "leg_1", "leg_2"]  # in the parts' order
     vol = sorted(round(abs(m.volume), 6) for m in meshes)
     assert vol == sorted(round(b.volume, 6) for b in boxes)
     assert [p.name for p in tmp_path.iterdir()] == [f"shape{suffix}"]  # no temp file left
@@ -76,3 +76,17 @@ def test_unwritable_target_is_a_typed_error(tmp_path):
             export_hierarchy_json(target.with_suffix(".json"), _h())
     finally:
         os.chmod(ro, 0o700)
+
+
+def test_an_obj_export_of_textured_parts_refers_to_no_missing_file(tmp_path):
+    from PIL import Image
+
+    m = trimesh.creation.box([0.2, 0.2, 0.2])
+    uv = np.random.default_rng(0).random((len(m.vertices), 2))
+    m.visual = trimesh.visual.TextureVisuals(uv=uv, image=Image.new("RGB", (4, 4), "red"))
+    other = m.copy()
+    other.apply_translation([0.5, 0, 0])
+    path = export_meshes(tmp_path / "tex.obj", [m, other], ["a", "b"])
+    assert "mtllib" not in path.read_text() and [p.name for p in tmp_path.iterdir()] == ["tex.obj"]
+    meshes, names = load_parts(path)
+    assert names == ["a", "b"] and [len(x.faces) for x in meshes] == [12, 12]

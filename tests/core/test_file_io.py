@@ -177,3 +177,16 @@ def test_render_and_make_refuse_bad_settings(tmp_path, capsys):
 
 def test_errors_are_grass_errors():
     assert issubclass(GrassWriteError, GrassError) and issubclass(GrassFormatError, GrassError)
+
+
+def test_messages_say_what_to_do(tmp_path, grass_chairs):
+    with pytest.raises(GrassFormatError, match="one file of a GRASS folder: open the folder"):
+        load_dataset(grass_chairs / "box_data.mat")
+    folder = tmp_path / "x.obj"
+    folder.mkdir()
+    with pytest.raises(GrassFormatError, match="not a regular file"):
+        load_parts(folder)
+    nan = tmp_path / "nan.obj"
+    nan.write_text("v 0 0 0\nv 1 0 nan\nv 0 1 0\nf 1 2 3\n")
+    with pytest.raises(GrassFormatError, match="line 2: a vertex coordinate is not a finite number"):
+        load_parts(nan)

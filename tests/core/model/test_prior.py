@@ -321,3 +321,16 @@ def test_training_over_a_checkpoint_warns_about_its_stale_prior(tmp_path, capsys
     _warn_stale_priors(tmp_path)
     err = capsys.readouterr().err
     assert "warning" in err and "grass train prior --model" in err and (tmp_path / "last.prior.npz").is_file()
+
+
+def test_leaving_rows_out_of_the_bank_checks_the_range():
+    from core.model.prior import NodePrior, PriorError
+
+    bank = NodePrior(np.random.default_rng(0).normal(size=(5, 4)), bandwidth=1.0)
+    q = np.zeros((2, 4))
+    assert np.all(np.isfinite(bank.nll(q, exclude=(1, 3))))
+    for bad in ((0, 5), (4, 9), (3, 1), (-1, 2)):
+        with pytest.raises(PriorError, match="cannot leave out rows"):
+            bank.nll(q, exclude=bad)
+    with pytest.raises(PriorError, match=r"shape \(4,\)"):
+        bank.nll(np.zeros(4))
