@@ -335,6 +335,106 @@ def _cmd_infer(args: argparse.Namespace) -> int:
     return 0
 
 
+def _structure_files(s, out) -> list:
+    """Write a Structure to ``out``: its part meshes (or its boxes as meshes when it has none)
+    for .glb / .obj / .ply / .stl, its hierarchy for .json."""
+    from pathlib import Path
+
+    from .export import MESH_FORMATS, boxes_as_meshes, export_hierarchy_json, export_meshes, part_names
+
+    out = Path(out)
+    suffix = out.suffix.lower()
+    if suffix == ".json":
+        v = s.view
+        return [export_hierarchy_json(out, s.hierarchy, v.box_part if (v.box_part >= 0).any() else None)]
+    if suffix not in MESH_FORMATS:
+        raise GrassError(f"{out}: write .json (the hierarchy) or a mesh ({', '.join(MESH_FORMATS)})")
+    if s.meshes:
+        labels = s.labels if s.labels and len(s.labels) == len(s.meshes) else None
+        return [export_meshes(out, s.meshes, part_names(len(s.meshes), labels))]
+    return [export_meshes(out, boxes_as_meshes(s.view.boxes))]
+
+
+def _cmd_export_shape(args: argparse.Namespace) -> int:
+    from .formats import load_dataset
+    from .studio import shape_structure
+
+    ds = load_dataset(args.path)
+    if not 0 <= args.index < len(ds):
+        raise GrassError(f"--index {args.index} is out of range: the data set has {len(ds)} shapes")
+    shape = ds[args.index]
+    if shape.hierarchy is None:
+        raise GrassError(f"shape {shape.name} is stored without a hierarchy; infer one with grass infer")
+    s = shape_structure(shape, index=args.index, meshes=not args.boxes)
+    if args.boxes:
+        s.meshes = None
+    for p in _structure_files(s, args.out):
+        print(f"wrote {p}", file=sys.stderr)
+    return 0
+
+
+def _cmd_export_samples(args: argparse.Namespace) -> int:
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    import numpy as np
+    import torch
+
+    from .studio import Studio
+
+    out = Path(args.out)
+    if out.exists():
+        raise GrassError(f"{out} exists: name a new folder for the samples")
+    if args.format not in ("glb", "obj", "ply", "stl"):
+        raise GrassError(f"--format must be glb, obj, ply or stl, got {args.format!r}")
+    torch.set_num_threads(max(1, args.threads))
+    studio = Studio.load(_model_path(args.model))
+    structs = studio.sample(args.count, args.seed, args.spread)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=f".{out.name[:100]}.", dir=out.parent))
+    except OSError as e:
+        raise GrassError(f"{out}: cannot write here ({e.strerror or e})") from None
+    try:  # written whole beside the target, then renamed: an error leaves nothing
+        width = len(str(len(structs) - 1))
+        for i, s in enumerate(structs):
+            _structure_files(s, stage / f"sample_{i:0{width}d}.{args.format}")
+            _structure_files(s, stage / f"sample_{i:0{width}d}.json")
+        codes = np.stack([s.code for s in structs])
+        np.save(stage / "codes.npy", codes)
+        stage.chmod(0o755)
+        stage.rename(out)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    print(f"wrote {len(structs)} samples (seed {args.seed}, spread {args.spread}) to {out}", file=sys.stderr)
+    return 0
+
+
+def _cmd_export_dataset(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .dataset import DataSet
+    from .formats import load_dataset, save_dataset, write_grass_folder
+
+    ds = load_dataset(args.path)
+    idx = _indices(args.indices, len(ds)) if args.indices else list(range(len(ds)))
+    out = Path(args.out)
+    if out.suffix.lower() == ".npz":
+        written = save_dataset(DataSet([ds[i] for i in idx], name=ds.name, metadata=dict(ds.metadata)), out)
+    elif out.suffix:
+        raise GrassError(f"{out}: write a native data set (.npz) or a GRASS folder (a path without a suffix)")
+    else:
+        missing = [ds[i].name for i in idx if ds[i].hierarchy is None]
+        if missing:
+            raise GrassError(f"{len(missing)} shapes have no hierarchy to write ({', '.join(missing[:3])}…); "
+                             "a GRASS folder holds one hierarchy per shape")
+        write_grass_folder([ds[i].hierarchy for i in idx], out)
+        written = out
+    print(f"wrote {len(idx)} shapes to {written}", file=sys.stderr)
+    return 0
+
+
 def _cmd_eval_recon(args: argparse.Namespace) -> int:
     import torch
 
@@ -504,6 +604,32 @@ def build_parser() -> argparse.ArgumentParser:
     from .evaluation.cli import add_eval_commands
 
     add_eval_commands(esub, _model_path)  # rules, consistency, retrieval, partial, generation
+
+    xp = sub.add_parser("export", help="write shapes, samples and data sets to other formats")
+    xsub = xp.add_subparsers(dest="export_command", required=True, metavar="WHAT")
+    p = xsub.add_parser("shape", help="one data-set shape: part meshes (GLB / OBJ / PLY / STL) or its hierarchy (JSON)")
+    p.add_argument("path", help="data set")
+    p.add_argument("--index", type=int, required=True)
+    p.add_argument("--out", required=True, help="FILE.glb|.obj|.ply|.stl (meshes) or FILE.json (hierarchy)")
+    p.add_argument("--boxes", action="store_true", help="write the shape's boxes as meshes, not its part meshes")
+    p.set_defaults(func=_cmd_export_shape)
+    p = xsub.add_parser("samples", help="structures sampled from the model: boxes as meshes and hierarchy JSON "
+                                        "per sample, and their codes (codes.npy)")
+    p.add_argument("--out", required=True, help="a new folder")
+    p.add_argument("--model", help="checkpoint (default: the pretrained one in assets/)")
+    p.add_argument("--count", type=int, default=16)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--spread", type=float, default=1.0,
+                   help="standard deviation of the sampled codes (default 1: the VAE prior)")
+    p.add_argument("--format", default="glb", help="mesh format: glb (default), obj, ply or stl")
+    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    p.set_defaults(func=_cmd_export_samples)
+    p = xsub.add_parser("dataset", help="convert a data set: to a native .npz or to a GRASS folder")
+    p.add_argument("path", help="data set (GRASS folder, trainingData .mat or native .npz)")
+    p.add_argument("--out", required=True, help="OUT.npz, or a folder (box_data.mat, op_data.mat, sym_data.mat, "
+                                               "weights.mat of the primary hierarchies)")
+    p.add_argument("--indices", help="only shapes A:B")
+    p.set_defaults(func=_cmd_export_dataset)
     return parser
 
 

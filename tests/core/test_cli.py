@@ -138,3 +138,39 @@ def test_conflicting_validation_settings_exit_2(grass_chairs, tmp_path, capsys):
         assert main(base + extra) == 2
         assert what in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+def test_export_shape_samples_and_data_sets(grass_chairs, tmp_path, capsys):
+    from core.assets import DEFAULT_DATASET
+    from core.segmented import load_parts
+
+    ds = load_dataset(DEFAULT_DATASET)
+    assert main(["export", "shape", str(DEFAULT_DATASET), "--index", "3", "--out", str(tmp_path / "c.glb")]) == 0
+    meshes, names = load_parts(tmp_path / "c.glb")
+    assert len(meshes) == len(ds[3].parts) and names[0].startswith(ds[3].labels[0])  # part meshes, labelled
+    assert main(["export", "shape", str(DEFAULT_DATASET), "--index", "3", "--out", str(tmp_path / "b.obj"),
+                 "--boxes"]) == 0
+    assert len(load_parts(tmp_path / "b.obj")[0]) == ds[3].hierarchy.expanded_count()  # one box per expanded box
+    assert main(["export", "shape", str(DEFAULT_DATASET), "--index", "3", "--out", str(tmp_path / "c.json")]) == 0
+    tree = json.loads((tmp_path / "c.json").read_text())
+    assert tree["type"] in ("ADJ", "SYM")
+    for bad, what in ((["--index", "5000", "--out", str(tmp_path / "x.glb")], "out of range"),
+                      (["--index", "3", "--out", str(tmp_path / "x.txt")], "write .json")):
+        assert main(["export", "shape", str(DEFAULT_DATASET)] + bad) == 2
+        assert what in capsys.readouterr().err
+    out = tmp_path / "samples"
+    assert main(["export", "samples", "--out", str(out), "--count", "3", "--seed", "7", "--threads", "1"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["codes.npy"] + [f"sample_{i}.{e}" for i in range(3)
+                                                                     for e in ("glb", "json")]
+    assert np.load(out / "codes.npy").shape == (3, 80)
+    assert main(["export", "samples", "--out", str(out), "--count", "3"]) == 2  # never into an existing folder
+    assert "exists" in capsys.readouterr().err
+    assert main(["export", "samples", "--out", str(tmp_path / "none"), "--count", "0"]) == 2
+    assert not (tmp_path / "none").exists() and [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+    # conversions: GRASS folder → .npz, and .npz → GRASS folder, read back alike
+    assert main(["export", "dataset", str(grass_chairs), "--out", str(tmp_path / "chairs.npz"), "--indices", "0:10"]) == 0
+    chairs, back = load_dataset(grass_chairs), load_dataset(tmp_path / "chairs.npz")
+    assert len(back) == 10 and all(a.hierarchy == b.hierarchy for a, b in zip(chairs.shapes[:10], back.shapes))
+    assert main(["export", "dataset", str(DEFAULT_DATASET), "--out", str(tmp_path / "folder"), "--indices", "0:20"]) == 0
+    folder = load_dataset(tmp_path / "folder")
+    assert len(folder) == 20 and all(a.hierarchy.equals(b.hierarchy, atol=1e-6) for a, b in zip(ds.shapes[:20], folder))
