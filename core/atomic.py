@@ -18,6 +18,13 @@ _UMASK = os.umask(0)  # read once: os.umask is process-wide, not safe to flip fr
 os.umask(_UMASK)
 
 
+def _prefix(path: Path) -> str:
+    """A temporary name's start: ``.name.``, the name cut to 150 bytes (a file name may have 255),
+    so that long names, and names in scripts of several bytes a letter, still fit."""
+    short = path.name.encode()[:150].decode(errors="ignore")
+    return f".{short}."
+
+
 @contextmanager
 def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     """Yield a temporary path (ending in ``suffix``, for writers that go by the extension) to
@@ -35,7 +42,7 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         # the temporary name stays within the 255 bytes a file name may have
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:150]}.", suffix=suffix[:40], dir=path.parent)
+        fd, tmp = tempfile.mkstemp(prefix=_prefix(path), suffix=suffix[:40], dir=path.parent)
     except OSError as e:
         raise GrassWriteError(f"{path}: cannot write here ({e.strerror or e})") from None
     os.close(fd)
@@ -84,7 +91,7 @@ def atomic_paths(paths: list[str | Path], suffixes: list[str] | None = None) -> 
         for path, suffix in zip(targets, suffixes):
             try:
                 path.parent.mkdir(parents=True, exist_ok=True)
-                fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:150]}.", suffix=suffix[:40], dir=path.parent)
+                fd, tmp = tempfile.mkstemp(prefix=_prefix(path), suffix=suffix[:40], dir=path.parent)
             except OSError as e:
                 raise GrassWriteError(f"{path}: cannot write here ({e.strerror or e})") from None
             os.close(fd)
@@ -98,7 +105,7 @@ def atomic_paths(paths: list[str | Path], suffixes: list[str] | None = None) -> 
             for path, tmp in zip(targets, temps):
                 backup = None
                 if path.is_file():
-                    fd, b = tempfile.mkstemp(prefix=f".{path.name[:150]}.", suffix=".old", dir=path.parent)
+                    fd, b = tempfile.mkstemp(prefix=_prefix(path), suffix=".old", dir=path.parent)
                     os.close(fd)
                     backup = Path(b)
                     backups.append(backup)
@@ -106,6 +113,7 @@ def atomic_paths(paths: list[str | Path], suffixes: list[str] | None = None) -> 
                 os.replace(tmp, path)
                 done.append((path, backup))
         except OSError as e:
+            stuck = []
             for path, backup in reversed(done):  # undo: the old files back
                 try:
                     if backup is not None:
@@ -113,9 +121,15 @@ def atomic_paths(paths: list[str | Path], suffixes: list[str] | None = None) -> 
                     else:
                         path.unlink(missing_ok=True)
                 except OSError:
-                    pass
-            raise GrassWriteError(f"{targets[len(done)] if len(done) < len(targets) else targets[-1]}: "
-                                  f"could not be written ({e.strerror or e}); the files are as they were") from None
+                    stuck.append((path, backup))
+                    if backup is not None:
+                        backups.remove(backup)  # the only copy of the old file left: kept
+            where = targets[len(done)] if len(done) < len(targets) else targets[-1]
+            state = ("the files are as they were" if not stuck else
+                     "and " + ", ".join(f"{p.name} could not be restored" + (f" (its old content is in {b.name})"
+                                                                               if b is not None else "")
+                                        for p, b in stuck))
+            raise GrassWriteError(f"{where}: could not be written ({e.strerror or e}); {state}") from None
     finally:
         for t in temps + backups:
             t.unlink(missing_ok=True)

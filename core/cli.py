@@ -119,6 +119,7 @@ def _model_path(arg: str | None):
 
 
 def _cmd_train_ae(args: argparse.Namespace) -> int:
+    import hashlib
     import math
 
     import torch
@@ -175,7 +176,7 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
             split = Split([i for i in range(len(ds)) if i not in set(val)], val)
         else:
             split = Split([i for i in split.train if i not in set(val)], val)
-    primary = None
+    primary, extra_info = None, None
     if args.extra_data:  # more training shapes, e.g. the default data set's chairs beside real chairs
         extra = load_dataset(args.extra_data)
         cats = {c.strip() for c in args.extra_categories.split(",") if c.strip()} if args.extra_categories else None
@@ -188,11 +189,13 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
             split = split_shapes(ds, args.val_fraction, args.seed) if args.val_fraction > 0 \
                 else Split(list(range(len(ds))), [])
         primary = len(ds)  # the checkpoint records its split over --data's shapes; the added ones apart
+        extra_info = {"name": extra.name, "shapes": len(extra), "categories": sorted(cats) if cats else None,
+                      "names_digest": hashlib.sha1("\n".join(s.name for s in add).encode()).hexdigest()[:16]}
         split = Split(split.train + list(range(len(ds), len(ds) + len(add))), split.validation)
         ds.shapes = ds.shapes + add
     state = train(ds, cfg, args.out, resume=args.resume, split=split,
                   log=lambda m: print(m, file=sys.stderr), progress=not args.quiet, init=args.init,
-                  primary=primary)
+                  primary=primary, extra=extra_info)
     print(f"trained {state['epoch']} epochs; checkpoint {args.out}/last.pt", file=sys.stderr)
     _warn_stale_priors(args.out)
     return 0

@@ -246,7 +246,8 @@ class Studio:
         """A segmented mesh (OBJ / GLB / PLY / STL / OFF) or a JSON box layout → fitted boxes,
         adjacency and symmetry → inferred hierarchy → root code (refined, see
         :meth:`refined_codes`). A layout more than twice as large or small as the model's shapes
-        (another unit) is centred and scaled to their size first (``Structure.scale``). Raises
+        (another unit) is scaled to their size first (``Structure.scale``), and one off their
+        centre is centred (see :func:`core.model.infer.model_scale`). Raises
         GrassFormatError for an
         unreadable file, GeometryError / HierarchyError when the parts cannot be structured."""
         from .box import boxes_to_array
@@ -261,16 +262,16 @@ class Studio:
         meshes, labels = None, None
         if path.suffix.lower() == ".json":
             boxes = load_boxes_json(path)
-            k, c = model_scale(np.concatenate([b.corners() for b in boxes]))
-            if k != 1.0:
+            k, c = model_scale(np.concatenate([b.corners() for b in boxes]), self.model.shape_extent)
+            if k != 1.0 or np.any(c):
                 boxes = [scaled_box(b, k, c) for b in boxes]
             a = analyze_boxes(boxes)
         else:
             meshes, names = load_parts(path)
             if not all(n.startswith("component") for n in names):
                 labels = names  # OBJ groups / GLB nodes name the parts
-            k, c = model_scale(np.concatenate([np.asarray(m.vertices) for m in meshes]))
-            if k != 1.0:
+            k, c = model_scale(np.concatenate([np.asarray(m.vertices) for m in meshes]), self.model.shape_extent)
+            if k != 1.0 or np.any(c):
                 for m in meshes:
                     m.apply_translation(-c)
                     m.apply_scale(k)

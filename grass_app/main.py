@@ -58,6 +58,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self._pending_imports: list[Path] = []
         self._generation = {"model": 0, "dataset": 0}  # the newest request of each kind wins
         self._model_failed: set[int] = set()  # model requests that failed: they replace no earlier one
+        self._model_loaded: dict = {}  # model requests that loaded, waiting on a newer one still loading
+        self._model_adopted = 0  # the request whose model the session holds
         if path is not None:
             self.open_path(path)  # its result arrives through the event loop, after __init__
         self.error_dialog: QtWidgets.QMessageBox | None = None
@@ -283,7 +285,8 @@ class MainWindow(QtWidgets.QMainWindow):
         return self._generation[kind]
 
     def load_model(self, path: str | Path | None) -> None:
-        """Load a checkpoint in a worker; the newest request wins."""
+        """Load a checkpoint in a worker. The newest request that loads wins: a model that
+        loads while a newer request is pending waits for it, and is taken if that one fails."""
         self._model_started = True
         gen = self._next("model")
 
@@ -296,18 +299,15 @@ class MainWindow(QtWidgets.QMainWindow):
             return Studio.load(path)
 
         def done(studio):
-            if any(g not in self._model_failed for g in range(gen + 1, self._generation["model"] + 1)):
-                return  # a later request replaced this one (one that failed does not)
-            self.session.set_studio(studio)
-            self.statusBar().showMessage(f"model {studio.path.name} loaded", 4000)
-            self.model_loaded.emit(studio)
-            pending, self._pending_imports = self._pending_imports, []
-            for p in pending:
-                self.import_path(p)
+            if gen > self._model_adopted:  # (an older request than the one taken is dropped)
+                self._model_loaded[gen] = studio
+                self._settle_model()
 
         def failed(message):
             self._model_failed.add(gen)
-            if gen != self._generation["model"]:
+            newest = gen == self._generation["model"]
+            self._settle_model()
+            if not newest:
                 return
             waiting = len(self._pending_imports)
             if waiting:  # they stay queued for the next model that loads; say so
@@ -316,8 +316,26 @@ class MainWindow(QtWidgets.QMainWindow):
             self._on_failed(message)
 
         # not stopped by Cancel (a second or two; the app needs its model); a newer request
-        # does not stop it either, it only makes its result be ignored
+        # does not stop it either, it only makes its result wait on that one
         self.runner.start(work, "Loading the model", on_done=done, on_error=failed, cancellable=False)
+
+    def _settle_model(self) -> None:
+        """Take the newest model request that loaded, once every newer one has failed."""
+        for g in range(self._generation["model"], self._model_adopted, -1):
+            if g in self._model_failed:
+                continue  # failed: look at the request before it
+            studio = self._model_loaded.get(g)
+            if studio is None:
+                return  # still loading: it may yet win
+            self._model_adopted = g
+            self._model_loaded = {k: v for k, v in self._model_loaded.items() if k > g}
+            self.session.set_studio(studio)
+            self.statusBar().showMessage(f"model {studio.path.name} loaded", 4000)
+            self.model_loaded.emit(studio)
+            pending, self._pending_imports = self._pending_imports, []
+            for p in pending:
+                self.import_path(p)
+            return
 
     def _ask_model(self) -> None:
         path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Load model", self.last_folder(),

@@ -370,8 +370,7 @@ class SamplingPanel(QtWidgets.QWidget):
         layout.addWidget(self.gallery)
         self.sample_btn.clicked.connect(self.sample)
         self.gallery.currentRowChanged.connect(self._on_pick)
-        self.gallery.currentRowChanged.connect(lambda row: [b.setEnabled(0 <= row < len(self.session.samples))
-                                                            for b in (self.to_a, self.to_b)])
+        self.gallery.currentRowChanged.connect(lambda _row: self._update_send())
         self.gallery.itemClicked.connect(lambda it: self._on_pick(self.gallery.row(it)))
         self.to_a.clicked.connect(lambda: self._send(session.set_a))
         self.to_b.clicked.connect(lambda: self._send(session.set_b))
@@ -420,12 +419,20 @@ class SamplingPanel(QtWidgets.QWidget):
             it.setToolTip(f"{s.name}: {len(s.view)} boxes")
             self.gallery.addItem(it)
         self.gallery.blockSignals(False)
+        self._update_send()
 
     def _on_current(self, s) -> None:
         if s is None or s.source != "sample":
             self.gallery.blockSignals(True)
             self.gallery.setCurrentRow(-1)
             self.gallery.blockSignals(False)
+        self._update_send()
+
+    def _update_send(self) -> None:
+        """→ A / → B send the picked sample: enabled while one is picked."""
+        ok = 0 <= self.gallery.currentRow() < len(self.session.samples)
+        for b in (self.to_a, self.to_b):
+            b.setEnabled(ok)
 
     def _on_pick(self, row: int) -> None:
         if 0 <= row < len(self.session.samples):

@@ -154,7 +154,7 @@ class TaskRunner(QtCore.QObject):
         return bool(self._shown())
 
     def can_cancel(self) -> bool:
-        return any(t.cancellable for t in self._shown())
+        return any(t.cancellable and not t._cancel.is_set() for t in self._shown())
 
     def cancel_current(self) -> Task | None:
         """The Cancel button: stop the newest task the progress bar shows that may be stopped;
@@ -162,6 +162,7 @@ class TaskRunner(QtCore.QObject):
         for t in reversed(self._shown()):
             if t.cancellable and not t._cancel.is_set():
                 t.cancel()
+                self.changed.emit()  # the button now names the next task, or hides
                 return t
         return None
 

@@ -319,11 +319,15 @@ class _CacheUnpickler(pickle.Unpickler):
                         ("numpy._core.numeric", "_frombuffer")})
 
     def find_class(self, module: str, name: str):
+        if "." in name:  # a dotted name walks attributes: core.x's "np.ctypeslib.ctypes.CDLL"
+            raise pickle.UnpicklingError(f"a cache file may not hold {module}.{name}")
         if module == "builtins" and name in self._BUILTINS or (module, name) in self._NUMPY:
             return super().find_class(module, name)
-        if module.startswith("numpy.dtypes") or module == "core" or module.startswith("core."):
+        own = module == "core" or module.startswith("core.")
+        if own or module == "numpy.dtypes":
             obj = super().find_class(module, name)
-            if isinstance(obj, type):
+            # a class defined there, not one it imports (core modules import threading, pathlib, …)
+            if isinstance(obj, type) and obj.__module__ == module:
                 return obj
         raise pickle.UnpicklingError(f"a cache file may not hold {module}.{name}")
 

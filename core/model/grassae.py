@@ -68,6 +68,8 @@ def symmetry_score_error(pred: torch.Tensor, target: torch.Tensor) -> torch.Tens
 #: boxes, not nodes: 96 nodes with folds up to 12 could make tens of thousands); the default data
 #: set's shapes have at most a few dozen
 MAX_EXPANDED_BOXES = 1024
+#: the longest extent of the default data set's shapes (centred, 1.4): the shipped model's scale
+DEFAULT_SHAPE_EXTENT = 1.4
 
 class CodeError(GrassError, ValueError):
     """A code cannot be decoded (non-finite values or wrong size)."""
@@ -99,6 +101,10 @@ class GrassAE(nn.Module):
         # from the checkpoint's LossWeights.box_frame), so that a model trained frame-free is not
         # judged on the axis order and signs it was never asked to reproduce
         self.score_box_frame = 0.0
+        # the size of the shapes it was trained on (their median longest extent; a checkpoint that
+        # does not record it was trained on the default data set's, 1.4): inference searches
+        # layouts of another unit at this size
+        self.shape_extent = DEFAULT_SHAPE_EXTENT
 
     @property
     def n(self) -> int:

@@ -29,7 +29,7 @@ from ..errors import HierarchyError
 from ..hierarchy import AdjNode, BoxNode, Hierarchy, NodeType, SymNode
 from ..structure.symmetry_detect import DetectedSymmetry
 from ..structure.synthesis import DisconnectedShapeError, adjacency_sets, components, merge_options
-from .grassae import GrassAE
+from .grassae import DEFAULT_SHAPE_EXTENT, GrassAE
 from .params import symmetry_to_param
 from .plan import ADJ, BOX, SYM, TreePlan, collate, plan_tree
 from .prior import NodePrior
@@ -198,23 +198,28 @@ class _Forest:
     score: float  # Σ of the trees' summed reconstruction errors
 
 
-#: the size of the shapes the shipped model was trained on: the default data set's are centred
-#: with longest extent 1.4. A layout more than RESCALE_RATIO times larger or smaller (another
-#: unit: millimetres, inches) is searched at this size, since the model's errors mean nothing at
-#: a hundred times its scale.
-MODEL_EXTENT = 1.4
+#: A layout more than RESCALE_RATIO times larger or smaller than the shapes a model was trained
+#: on (``GrassAE.shape_extent``; another unit: millimetres, inches), or off their centre by more
+#: than OFF_CENTRE of that size, is searched centred and at their size: the model's errors mean
+#: nothing at a hundred times its scale. Within those bounds a layout is taken as it is.
 RESCALE_RATIO = 2.0
+OFF_CENTRE = 0.1
 
 
-def model_scale(points: np.ndarray) -> tuple[float, np.ndarray]:
+def model_scale(points: np.ndarray, extent: float = DEFAULT_SHAPE_EXTENT) -> tuple[float, np.ndarray]:
     """(k, c): a layout whose boxes' corners (or meshes' vertices) are ``points`` (N, 3), moved
-    by −c and scaled by k, is at the model's size; (1, 0) when within RESCALE_RATIO of it."""
+    by −c and scaled by k, is centred and at the size ``extent`` of a model's shapes; (1, 0)
+    when it is near enough already (see RESCALE_RATIO)."""
     points = np.asarray(points, float).reshape(-1, 3)
     lo, hi = points.min(0), points.max(0)
-    extent = float((hi - lo).max())
-    if extent <= 0 or 1.0 / RESCALE_RATIO <= extent / MODEL_EXTENT <= RESCALE_RATIO:
+    size = float((hi - lo).max())
+    if size <= 0:
         return 1.0, np.zeros(3)
-    return MODEL_EXTENT / extent, 0.5 * (lo + hi)
+    k = 1.0 if 1.0 / RESCALE_RATIO <= size / extent <= RESCALE_RATIO else extent / size
+    centre = 0.5 * (lo + hi)
+    if k == 1.0 and float(np.abs(centre).max()) <= OFF_CENTRE * extent:
+        return 1.0, np.zeros(3)
+    return k, centre
 
 
 def scaled_box(b: OrientedBox, k: float, c: np.ndarray) -> OrientedBox:
@@ -233,18 +238,17 @@ def _rebuilt(inf: "InferredHierarchy", boxes: list[OrientedBox], symmetry_of: di
     """The inferred tree with its leaves' boxes and its groups' symmetries replaced (by part, by
     the id of the symmetry searched with): the search's result back in the input's units."""
     parts: dict[int, frozenset] = {}
-
-    def rebuild(n):
+    made: dict[int, object] = {}
+    for n in inf.hierarchy.post_order():  # children before parents, without recursion
         if n.type is NodeType.BOX:
             new = BoxNode(boxes[n.part], part=n.part)
         elif n.type is NodeType.ADJ:
-            new = AdjNode(rebuild(n.left), rebuild(n.right))
+            new = AdjNode(made[id(n.left)], made[id(n.right)])
         else:
-            new = SymNode(rebuild(n.child), symmetry_of[id(n.symmetry)])
+            new = SymNode(made[id(n.child)], symmetry_of[id(n.symmetry)])
+        made[id(n)] = new
         parts[id(new)] = inf.node_parts[id(n)]
-        return new
-
-    return InferredHierarchy(Hierarchy(rebuild(inf.hierarchy.root)), parts, inf.score)
+    return InferredHierarchy(Hierarchy(made[id(inf.hierarchy.root)]), parts, inf.score)
 
 
 def _checked_layout(n: int, adjacency, symmetries) -> tuple[list[tuple[int, int]], list[DetectedSymmetry]]:
@@ -320,8 +324,9 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     if n == 0:
         raise HierarchyError("no parts to infer a hierarchy for")
     adjacency, symmetries = _checked_layout(n, adjacency, symmetries)
-    k, c = model_scale(np.concatenate([b.corners() for b in boxes]))
-    if k != 1.0:  # search at the model's size, answer in the input's
+    k, c = model_scale(np.concatenate([b.corners() for b in boxes]), getattr(model, "shape_extent",
+                                                                              DEFAULT_SHAPE_EXTENT))
+    if k != 1.0 or np.any(c):  # search centred and at the model's size, answer in the input's units
         scaled = [DetectedSymmetry(scaled_symmetry(d.symmetry, k, c), list(d.orbits)) for d in symmetries]
         back = {id(a.symmetry): d.symmetry for a, d in zip(scaled, symmetries)}
         inf = infer_hierarchy(model, [scaled_box(b, k, c) for b in boxes], adjacency, scaled, score=score, beam=beam,

@@ -77,6 +77,11 @@ def load_model(path: str | Path) -> tuple[GrassAE, TrainConfig]:
         model = GrassAE(cfg.model)
         model.load_state_dict(state["model"])
         model.score_box_frame = float(cfg.loss.box_frame)
+        extent = state.get("shape_extent")
+        if extent is not None:
+            if not isinstance(extent, float) or not np.isfinite(extent) or extent <= 0:
+                raise CheckpointError(f"{path}: damaged checkpoint: shape extent {extent!r}")
+            model.shape_extent = extent
     except CheckpointError:
         raise
     except (ValueError, TypeError, KeyError, RuntimeError) as e:
@@ -94,7 +99,7 @@ def _resume_changes(saved: TrainConfig, cfg: TrainConfig, saved_split, splits: l
     split records the resumed run may match (one per record layout this version has written)."""
     a, b = asdict(saved), asdict(cfg)
     out = [k for k in sorted(set(a) | set(b)) if k != "epochs" and a.get(k) != b.get(k)]
-    keys = ("train", "validation", "extra_train")
+    keys = ("train", "validation", "extra_train", "extra")
     if isinstance(saved_split, dict) and not any(all(saved_split.get(k) == s.get(k) for k in keys) for s in splits):
         out.append("the training / validation shapes")
     return out
@@ -106,18 +111,21 @@ class Split:
     validation: list[int]
 
 
-def split_record(ds: DataSet, split: Split, primary: int | None = None) -> dict:
+def split_record(ds: DataSet, split: Split, primary: int | None = None, extra: dict | None = None) -> dict:
     """What a checkpoint records of its run's split: the shape indices and which data set they
     index (name and shape count), so that evaluation can hold out exactly those shapes.
     ``primary``: only ``ds[:primary]`` is the data set named, the rest were added to training from
     another one (``--extra-data``); the record then indexes the named data set alone and counts
-    the added shapes apart (``extra_train``), so that the run reads as trained on it."""
+    the added shapes apart (``extra_train``; ``extra``: which data set and categories they came
+    from), so that the run reads as trained on it."""
     n = len(ds) if primary is None else int(primary)
     rec = {"train": [int(i) for i in split.train if i < n],
            "validation": [int(i) for i in split.validation if i < n],
            "data": {"name": ds.name, "shapes": n}}
     if n < len(ds):
         rec["extra_train"] = sum(1 for i in split.train if i >= n)
+        if extra is not None:
+            rec["extra"] = dict(extra)
     return rec
 
 
@@ -154,6 +162,18 @@ def split_shapes(ds: DataSet, fraction: float, seed: int, group: int = 1) -> Spl
     return Split(train, val)
 
 
+def shape_extent(ds: DataSet, indices: list[int]) -> float | None:
+    """The median longest extent of the shapes' primary hierarchies (None without any): the size
+    of what a model trained on them knows, recorded in its checkpoints."""
+    sizes = []
+    for i in indices:
+        h = ds[i].hierarchy
+        if h is not None:
+            pts = np.concatenate([b.corners() for b in h.expanded_boxes()])
+            sizes.append(float(np.ptp(pts, axis=0).max()))
+    return float(np.median(sizes)) if sizes else None
+
+
 def plans_for(ds: DataSet, indices: list[int], subtrees: bool = True) -> list[tuple[int, TreePlan]]:
     out = []
     for i in indices:
@@ -176,17 +196,19 @@ def _dist() -> tuple[int, int]:
 
 def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = False,
           split: Split | None = None, log: Callable[[str], None] | None = None,
-          progress: bool = True, init: str | Path | None = None, primary: int | None = None) -> dict:
+          progress: bool = True, init: str | Path | None = None, primary: int | None = None,
+          extra: dict | None = None) -> dict:
     """Train; returns the final checkpoint state. ``split`` defaults to a validation fraction of
     ``cfg.validation_fraction`` by shape. ``init``: a checkpoint whose model weights (only) start
     a fresh run — pre-training on one data set, fine-tuning on another; ignored when resuming.
-    ``primary``: ``ds[primary:]`` are shapes added to training from another data set (see
-    :func:`split_record`)."""
+    ``primary``: ``ds[primary:]`` are shapes added to training from another data set, ``extra``
+    says which (see :func:`split_record`)."""
     out = Path(out_dir)
     rank, world = _dist()
     torch.manual_seed(cfg.seed)
     split = split or split_shapes(ds, cfg.validation_fraction, cfg.seed)
     train_plans = plans_for(ds, split.train)
+    extent = shape_extent(ds, split.train)
     val_plans = plans_for(ds, split.validation, subtrees=True) if split.validation else []
     model = GrassAE(cfg.model)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
@@ -210,7 +232,7 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
             raise CheckpointError(f"{last}: the run was made with another model config ({saved.model})")
         # (runs with added shapes recorded them among the named data set's before `primary` existed)
         changed = _resume_changes(saved, cfg, state.get("split"),
-                                  [split_record(ds, split, primary), split_record(ds, split)])
+                                  [split_record(ds, split, primary, extra), split_record(ds, split)])
         if changed:
             raise CheckpointError(f"{last}: --resume continues the run as it was started, but {', '.join(changed)} "
                                   "changed; only --epochs may (train into a new folder to change the others)")
@@ -269,7 +291,9 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
         state = {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "epoch": epoch + 1, "model": model.state_dict(),
                  "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "config": cfg.to_json(),
                  "rng": torch.get_rng_state(), "history": history, "best": best,
-                 "split": split_record(ds, split, primary)}
+                 "split": split_record(ds, split, primary, extra)}
+        if extent is not None:
+            state["shape_extent"] = extent
         if rank == 0:
             save_checkpoint(out / "last.pt", state)
             if improved:

@@ -108,9 +108,11 @@ def test_extra_training_shapes_are_recorded_apart_from_the_data_sets_split(grass
     assert main(base + ["--epochs", "2", "--resume"]) == 0  # the same run, its record unchanged
     assert load_checkpoint(run / "last.pt")["epoch"] == 2
     capsys.readouterr()
-    # another selection of added shapes is another run
-    assert main(head + ["--extra-categories", "chair,bike", "--out", str(run), "--epochs", "3", "--resume"]) == 2
-    assert "training / validation shapes" in capsys.readouterr().err
+    # another selection of added shapes is another run, even of as many shapes
+    for cats in ("chair,bike", "bike"):
+        assert main(head + ["--extra-categories", cats, "--out", str(run), "--epochs", "3", "--resume"]) == 2
+        assert "training / validation shapes" in capsys.readouterr().err
+    assert state["split"]["extra"]["categories"] == ["chair"]
     # a category the extra set does not have adds nothing: refused, naming what it has
     assert main(head + ["--extra-categories", "sofa", "--out", str(tmp_path / "none"), "--epochs", "1"]) == 2
     err = capsys.readouterr().err

@@ -95,10 +95,12 @@ def test_writes_keep_permissions_follow_links_and_fit_long_names(tmp_path):
     link.symlink_to(real)
     atomic_write_text(link, "new")
     assert link.is_symlink() and real.read_text() == "new"
-    long = tmp_path / ("n" * 240 + ".json")
-    atomic_write_text(long, "x")
-    assert long.read_text() == "x" and sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        ["private.json", "real.json", "link.json", long.name])
+    longs = [tmp_path / ("n" * 240 + ".json"), tmp_path / ("ж" * 120 + ".json"), tmp_path / ("椅" * 80 + ".json")]
+    for long in longs:  # up to 245 bytes, in letters of one, two and three bytes
+        atomic_write_text(long, "x")
+        assert long.read_text() == "x"
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["private.json", "real.json", "link.json"]
+                                                                 + [p.name for p in longs])
 
 
 def test_a_set_of_files_is_replaced_all_or_nothing(tmp_path, monkeypatch):
@@ -121,6 +123,23 @@ def test_a_set_of_files_is_replaced_all_or_nothing(tmp_path, monkeypatch):
     monkeypatch.setattr(os, "replace", real_replace)
     assert [(tmp_path / n).read_text() for n in names] == ["old"] * 3
     assert sorted(p.name for p in tmp_path.iterdir()) == names  # no temporary or backup file left
+    # when the undo fails too, the message says which files hold the new content
+    calls.clear()
+
+    def third_rename_and_undo_fail(src, dst):
+        calls.append(dst)
+        if len(calls) >= 3:
+            raise OSError(28, "No space left on device")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", third_rename_and_undo_fail)
+    with pytest.raises(GrassWriteError, match=r"a.txt could not be restored \(its old content is in \.a\.txt\.") as e:
+        with atomic_paths([tmp_path / n for n in names]) as temps:
+            for t in temps:
+                t.write_text("new")
+    monkeypatch.setattr(os, "replace", real_replace)
+    kept = [p for p in tmp_path.iterdir() if p.name.endswith(".old")]
+    assert len(kept) == 2 and all(p.read_text() == "old" for p in kept) and kept[0].name in str(e.value)
 
 
 def test_grass_folder_rewrite_is_all_or_nothing(chair_trees, tmp_path, monkeypatch):

@@ -42,24 +42,50 @@ def test_actions_are_enabled_only_when_they_can_work(window, qtbot):
     w.sampling.to_a.click()
     a = w.session.a
     assert a.source == "sample"
+    w.browser.select_index(2)  # a data-set shape on screen: no sample picked, nothing to send
+    qtbot.waitUntil(lambda: w.session.current is not None and w.session.current.source == "dataset", timeout=30_000)
+    assert w.sampling.gallery.currentRow() == -1 and not w.sampling.to_a.isEnabled()
     with qtbot.waitSignal(w.dataset_loaded, timeout=60_000):
         w.open_path(DEFAULT_DATASET)
     assert w.session.a is a and w.session.b is None
     qtbot.waitUntil(lambda: not w.runner.busy(), timeout=60_000)
 
 
-def test_a_failed_newer_model_request_keeps_the_older_one_that_loads(window, qtbot, tmp_path):
+def test_a_failed_newer_model_request_keeps_the_older_one_that_loads(window, qtbot, tmp_path, monkeypatch):
+    import core.studio
+
     w = window
     bad = tmp_path / "bad.pt"
     bad.write_bytes(b"garbage")
-    before = w.session.studio
-    w.load_model(None)  # the shipped model: a second or two
-    with qtbot.waitSignal(w.load_failed, timeout=30_000):
-        w.load_model(bad)  # fails at once, while the first still loads
-    qtbot.waitUntil(lambda: w.session.studio is not before, timeout=60_000)
-    assert w.session.studio is not None and w.session.studio.path.name == "ae.pt"
-    # the reverse order: the newer good request wins over an older one
+    real, delay = core.studio.Studio.load.__func__, {}
+
+    def load(cls, path=None):
+        time.sleep(delay.get(None if path is None else str(path), 0.0))
+        return real(cls, path)
+
+    monkeypatch.setattr(core.studio.Studio, "load", classmethod(load))
+    # the older (good) request loads first, while the newer (bad) one is still pending, then fails
+    # — and the other way round: in both orders the good model is taken
+    for first_done in ("good", "bad"):
+        delay.clear()
+        delay[str(bad) if first_done == "good" else None] = 1.5
+        before = w.session.studio
+        w.load_model(None)
+        with qtbot.waitSignal(w.load_failed, timeout=30_000):
+            w.load_model(bad)
+        qtbot.waitUntil(lambda: w.session.studio is not before and not w.runner.busy(), timeout=60_000)
+        assert w.session.studio.path.name == "ae.pt", first_done
+    # a newer good request still wins over an older one that loads later
+    delay.clear()
+    delay[None] = 1.5
+    other = tmp_path / "other.pt"
+    from core.assets import DEFAULT_MODEL
+
+    other.write_bytes(DEFAULT_MODEL.read_bytes())
+    w.load_model(None)
+    w.load_model(other)
     qtbot.waitUntil(lambda: not w.runner.busy(), timeout=60_000)
+    assert w.session.studio.path.name == "other.pt"
 
 
 def test_an_empty_data_set_is_refused_and_the_open_one_stays(window, qtbot, tmp_path):

@@ -64,7 +64,16 @@ def test_a_cache_file_that_would_run_code_is_recomputed_not_loaded(tmp_path, mon
     monkeypatch.chdir(tmp_path)
     (tmp_path / "k1.pkl").write_bytes(pickle.dumps({"x": _RunsCode()}))
     (tmp_path / "k2.pkl").write_bytes(pickle.dumps(D.cache_key))  # a core function, not a class: refused too
-    for key in ("k1", "k2"):
+
+    def call(module, name):  # protocol 4: push module.name (the name may be dotted), call it with ()
+        text = lambda x: b"\x8c" + bytes([len(x)]) + x.encode()  # noqa: E731
+        return b"\x80\x04" + text(module) + text(name) + b"\x93)R."
+
+    # classes reached through a core module's attributes or imports: not GRASS Studio's own
+    (tmp_path / "k3.pkl").write_bytes(call("core.evaluation.descriptors", "threading.Thread"))
+    (tmp_path / "k4.pkl").write_bytes(call("core.evaluation.descriptors", "Path"))
+    assert type(pickle.loads(call("core.evaluation.descriptors", "threading.Thread"))).__name__ == "Thread"
+    for key in ("k1", "k2", "k3", "k4"):
         assert D.cached(key, lambda: {"ok": np.arange(3)}, tmp_path)["ok"].tolist() == [0, 1, 2]
     assert not (tmp_path / "pwned.txt").exists()
     D.clear_memory_cache()

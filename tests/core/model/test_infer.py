@@ -401,15 +401,18 @@ def test_a_layout_in_another_unit_is_searched_at_the_models_size_and_answered_in
     ds = load_dataset(DEFAULT_DATASET)
     for i in (0, 510, 905):
         boxes, adj, syms = layout_of(ds[i])
-        assert model_scale(np.concatenate([b.corners() for b in boxes]))[0] == 1.0  # the data set's size
+        k0, c0 = model_scale(np.concatenate([b.corners() for b in boxes]))
+        assert k0 == 1.0 and not np.any(c0)  # the data set's shapes are taken as they are
         here = infer_hierarchy(model, boxes, adj, syms, symmetric=True)
-        k, c = 100.0, np.array([3.0, -2.0, 1.0])  # millimetres, off-centre
-        mm = [scaled_box(b, k, -c / k) for b in boxes]
-        mm_syms = [DetectedSymmetry(scaled_symmetry(d.symmetry, k, -c / k), list(d.orbits)) for d in syms]
-        there = infer_hierarchy(model, mm, adj, mm_syms, symmetric=True)
-        assert [n.type for n in there.hierarchy.post_order()] == [n.type for n in here.hierarchy.post_order()]
-        want = sorted(tuple(np.round(b.center * k + c, 4)) for b in here.hierarchy.expanded_boxes())
-        got = sorted(tuple(np.round(b.center, 4)) for b in there.hierarchy.expanded_boxes())
-        assert np.allclose(got, want, atol=1e-3)  # the answer is in the input's units
-        leaf_parts = [n.part for n in there.hierarchy.leaves()]
-        assert all(there.hierarchy.leaves()[j].box is mm[p] for j, p in enumerate(leaf_parts))
+        for k, c in ((1.0, np.array([3.0, -2.0, 1.0])), (100.0, np.array([3.0, -2.0, 1.0]))):  # off-centre; in mm
+            moved = [scaled_box(b, k, -c / k) for b in boxes]  # each point p ↦ k p + c
+            moved_syms = [DetectedSymmetry(scaled_symmetry(d.symmetry, k, -c / k), list(d.orbits)) for d in syms]
+            there = infer_hierarchy(model, moved, adj, moved_syms, symmetric=True)
+            assert [n.type for n in there.hierarchy.post_order()] == [n.type for n in here.hierarchy.post_order()]
+            want = sorted(tuple(np.round(b.center * k + c, 4)) for b in here.hierarchy.expanded_boxes())
+            got = sorted(tuple(np.round(b.center, 4)) for b in there.hierarchy.expanded_boxes())
+            assert np.allclose(got, want, atol=1e-3)  # the answer is in the input's units and place
+            assert all(leaf.box is moved[leaf.part] for leaf in there.hierarchy.leaves())
+    # a model trained on shapes ten times larger searches the data set's shapes at its own size
+    model.shape_extent = 14.0
+    assert model_scale(np.concatenate([b.corners() for b in boxes]), model.shape_extent)[0] > 5

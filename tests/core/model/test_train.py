@@ -44,6 +44,8 @@ def test_checkpoint_layout_and_exact_resume(chairs, tmp_path):
     state = load_checkpoint(tmp_path / "full" / "last.pt")
     assert {"epoch", "model", "optimizer", "config", "history"} <= set(state)
     assert state["format_version"] == 1
+    assert 0.9 < state["shape_extent"] < 1.1  # the real chairs' size, which inference searches at
+    assert load_model(tmp_path / "full" / "last.pt")[0].shape_extent == state["shape_extent"]
     assert json.loads((tmp_path / "full" / "config.json").read_text())["batch_size"] == 16
     assert (tmp_path / "full" / "best.pt").is_file()
     model, cfg = load_model(tmp_path / "full" / "last.pt")
