@@ -25,6 +25,39 @@ def _prefix(path: Path) -> str:
     return f".{short}."
 
 
+def _target(path) -> Path:
+    """The file a write replaces: a symbolic link is written through, to the file it names."""
+    path = Path(path)
+    return Path(os.path.realpath(path)) if path.is_symlink() else path
+
+
+def _mode(path: Path) -> int:
+    """A replaced file keeps its permissions; a new one gets 0644 less umask."""
+    try:
+        return path.stat().st_mode & 0o7777 if path.is_file() else 0o644 & ~_UMASK
+    except OSError:
+        return 0o644 & ~_UMASK
+
+
+def _temp(path: Path, suffix: str) -> Path:
+    """An empty temporary file beside ``path`` (its name within the 255 bytes a name may have)."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=_prefix(path), suffix=suffix[:40], dir=path.parent)
+    except OSError as e:
+        raise GrassWriteError(f"{path}: cannot write here ({e.strerror or e})") from None
+    os.close(fd)
+    return Path(tmp)
+
+
+def _sync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)  # the data is on disk before a name points at it
+    finally:
+        os.close(fd)
+
+
 @contextmanager
 def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     """Yield a temporary path (ending in ``suffix``, for writers that go by the extension) to
@@ -32,29 +65,13 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     permissions (a new one gets 0644 less umask); a symbolic link is written through, to the file
     it names. A refusal of the file system (read-only folder, disk full, …) becomes
     :class:`~core.errors.GrassWriteError`."""
-    path = Path(path)
-    if path.is_symlink():
-        path = Path(os.path.realpath(path))
-    try:
-        mode = path.stat().st_mode & 0o7777 if path.is_file() else 0o644 & ~_UMASK
-    except OSError:
-        mode = 0o644 & ~_UMASK
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        # the temporary name stays within the 255 bytes a file name may have
-        fd, tmp = tempfile.mkstemp(prefix=_prefix(path), suffix=suffix[:40], dir=path.parent)
-    except OSError as e:
-        raise GrassWriteError(f"{path}: cannot write here ({e.strerror or e})") from None
-    os.close(fd)
-    tmp = Path(tmp)
+    path = _target(path)
+    mode = _mode(path)
+    tmp = _temp(path, suffix)
     try:
         yield tmp
         os.chmod(tmp, mode)
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)  # the data is on disk before the name points at it
-        finally:
-            os.close(fd)
+        _sync(tmp)
         os.replace(tmp, path)
     except GrassWriteError:
         raise
@@ -69,14 +86,6 @@ def atomic_write_text(path: str | Path, text: str) -> None:
         tmp.write_text(text)
 
 
-def _sync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 @contextmanager
 def atomic_paths(paths: list[str | Path], suffixes: list[str] | None = None) -> Iterator[list[Path]]:
     """Several files replaced together: yield one temporary path per target (ending in its
@@ -84,30 +93,22 @@ def atomic_paths(paths: list[str | Path], suffixes: list[str] | None = None) -> 
     if a rename fails part-way, the targets already replaced get their old files back (or are
     removed when they had none), so the set is all old or all new."""
     suffixes = suffixes or [".tmp"] * len(paths)
-    targets = [Path(os.path.realpath(p)) if Path(p).is_symlink() else Path(p) for p in paths]
+    targets = [_target(p) for p in paths]
     temps: list[Path] = []
     backups: list[Path] = []
     try:
         for path, suffix in zip(targets, suffixes):
-            try:
-                path.parent.mkdir(parents=True, exist_ok=True)
-                fd, tmp = tempfile.mkstemp(prefix=_prefix(path), suffix=suffix[:40], dir=path.parent)
-            except OSError as e:
-                raise GrassWriteError(f"{path}: cannot write here ({e.strerror or e})") from None
-            os.close(fd)
-            temps.append(Path(tmp))
+            temps.append(_temp(path, suffix))
         yield list(temps)
         done: list[tuple[Path, Path | None]] = []
         try:
             for path, tmp in zip(targets, temps):
-                os.chmod(tmp, path.stat().st_mode & 0o7777 if path.is_file() else 0o644 & ~_UMASK)
+                os.chmod(tmp, _mode(path))
                 _sync(tmp)
             for path, tmp in zip(targets, temps):
                 backup = None
                 if path.is_file():
-                    fd, b = tempfile.mkstemp(prefix=_prefix(path), suffix=".old", dir=path.parent)
-                    os.close(fd)
-                    backup = Path(b)
+                    backup = _temp(path, ".old")
                     backups.append(backup)
                     shutil.copy2(path, backup)
                 os.replace(tmp, path)

@@ -103,41 +103,39 @@ def test_writes_keep_permissions_follow_links_and_fit_long_names(tmp_path):
                                                                  + [p.name for p in longs])
 
 
+def _renames_fail(monkeypatch, first: int, last: int | None = None):
+    """os.replace fails from its ``first``-th call (to its ``last``-th; default: that one only)."""
+    real, calls = os.replace, []
+
+    def replace(src, dst):
+        calls.append(dst)
+        if first <= len(calls) <= (last or first):
+            raise OSError(28, "No space left on device")
+        return real(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+    return lambda: monkeypatch.setattr(os, "replace", real)
+
+
 def test_a_set_of_files_is_replaced_all_or_nothing(tmp_path, monkeypatch):
     names = ["a.txt", "b.txt", "c.txt"]
     for n in names:
         (tmp_path / n).write_text("old")
-    real_replace, calls = os.replace, []
-
-    def third_rename_fails(src, dst):
-        calls.append(dst)
-        if len(calls) == 3:
-            raise OSError(28, "No space left on device")
-        return real_replace(src, dst)
-
-    monkeypatch.setattr(os, "replace", third_rename_fails)
+    restore = _renames_fail(monkeypatch, 3)
     with pytest.raises(GrassWriteError, match="the files are as they were"):
         with atomic_paths([tmp_path / n for n in names]) as temps:
             for t in temps:
                 t.write_text("new")
-    monkeypatch.setattr(os, "replace", real_replace)
+    restore()
     assert [(tmp_path / n).read_text() for n in names] == ["old"] * 3
     assert sorted(p.name for p in tmp_path.iterdir()) == names  # no temporary or backup file left
     # when the undo fails too, the message says which files hold the new content
-    calls.clear()
-
-    def third_rename_and_undo_fail(src, dst):
-        calls.append(dst)
-        if len(calls) >= 3:
-            raise OSError(28, "No space left on device")
-        return real_replace(src, dst)
-
-    monkeypatch.setattr(os, "replace", third_rename_and_undo_fail)
+    restore = _renames_fail(monkeypatch, 3, 10)
     with pytest.raises(GrassWriteError, match=r"a.txt could not be restored \(its old content is in \.a\.txt\.") as e:
         with atomic_paths([tmp_path / n for n in names]) as temps:
             for t in temps:
                 t.write_text("new")
-    monkeypatch.setattr(os, "replace", real_replace)
+    restore()
     kept = [p for p in tmp_path.iterdir() if p.name.endswith(".old")]
     assert len(kept) == 2 and all(p.read_text() == "old" for p in kept) and kept[0].name in str(e.value)
 
@@ -145,18 +143,10 @@ def test_a_set_of_files_is_replaced_all_or_nothing(tmp_path, monkeypatch):
 def test_grass_folder_rewrite_is_all_or_nothing(chair_trees, tmp_path, monkeypatch):
     write_grass_folder(chair_trees[:10], tmp_path / "f")
     before = {p.name: p.read_bytes() for p in (tmp_path / "f").iterdir()}
-    real_replace, calls = os.replace, []
-
-    def third_rename_fails(src, dst):
-        calls.append(dst)
-        if len(calls) == 3:
-            raise OSError(5, "Input/output error")
-        return real_replace(src, dst)
-
-    monkeypatch.setattr(os, "replace", third_rename_fails)
+    restore = _renames_fail(monkeypatch, 3)
     with pytest.raises(GrassWriteError):
         write_grass_folder(chair_trees[:20], tmp_path / "f")
-    monkeypatch.setattr(os, "replace", real_replace)
+    restore()
     assert {p.name: p.read_bytes() for p in (tmp_path / "f").iterdir()} == before
     assert len(read_grass_folder(tmp_path / "f")) == 10
     blocker = tmp_path / "file"

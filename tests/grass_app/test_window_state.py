@@ -6,7 +6,6 @@ from PySide6 import QtWidgets
 from core.dataset import DataSet
 from core.errors import GrassError
 from core.formats import save_dataset
-from grass_app.workers import TaskRunner
 
 
 def _actions(w):
@@ -130,25 +129,3 @@ def test_a_bare_name_asks_before_replacing_the_file_it_becomes(window, tmp_path,
     else:
         raise AssertionError("a .jpg screenshot should be refused")
     assert not (tmp_path / "x.jpg").exists()
-
-
-def test_cancel_stops_the_newest_task_shown_and_nothing_else(qtbot):
-    runner = TaskRunner()
-    got, cancelled = [], []
-
-    def slow(tag):
-        def fn(ctx):
-            for _ in range(40):
-                ctx.check()
-                time.sleep(0.01)
-            return tag
-        return fn
-
-    for tag, quiet in (("thumbnails", False), ("prefetch", True), ("sampling", False)):
-        runner.start(slow(tag), tag, on_done=got.append, on_cancel=lambda tag=tag: cancelled.append(tag), quiet=quiet)
-    assert runner.current_title() == "sampling"
-    assert runner.cancel_current().title == "sampling"
-    assert runner.current_title() == "thumbnails"
-    qtbot.waitUntil(lambda: len(got) + len(cancelled) == 3, timeout=10_000)
-    assert cancelled == ["sampling"] and sorted(got) == ["prefetch", "thumbnails"]
-    assert runner.shutdown()

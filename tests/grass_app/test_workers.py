@@ -30,23 +30,37 @@ def test_results_errors_and_cancel(qtbot):
     assert runner.shutdown() and not runner.running
 
 
+def _slow(tag, steps=30):
+    def fn(ctx):
+        for _ in range(steps):
+            ctx.check()
+            time.sleep(0.01)
+        return tag
+    return fn
+
+
 def test_cancel_all_leaves_tasks_that_may_not_be_cancelled(qtbot):
     runner = TaskRunner()
     got, cancelled = [], []
-
-    def slow(tag):
-        def fn(ctx):
-            for _ in range(30):
-                ctx.check()
-                time.sleep(0.01)
-            return tag
-        return fn
-
-    runner.start(slow("model"), "Loading the model", on_done=got.append, on_cancel=lambda: cancelled.append("model"),
+    runner.start(_slow("model"), "Loading the model", on_done=got.append, on_cancel=lambda: cancelled.append("model"),
                  cancellable=False)
-    runner.start(slow("thumbs"), "Thumbnails", on_done=got.append, on_cancel=lambda: cancelled.append("thumbs"))
+    runner.start(_slow("thumbs"), "Thumbnails", on_done=got.append, on_cancel=lambda: cancelled.append("thumbs"))
     assert runner.can_cancel()
-    runner.cancel_all()  # the Cancel button
+    runner.cancel_all()  # as at shutdown, less what may not be stopped
     qtbot.waitUntil(lambda: len(got) + len(cancelled) == 2, timeout=10_000)
     assert got == ["model"] and cancelled == ["thumbs"]
     assert not runner.can_cancel() and runner.shutdown()
+
+
+def test_cancel_stops_the_newest_task_shown_and_nothing_else(qtbot):
+    runner = TaskRunner()
+    got, cancelled = [], []
+    for tag, quiet in (("thumbnails", False), ("prefetch", True), ("sampling", False)):
+        runner.start(_slow(tag, 40), tag, on_done=got.append, on_cancel=lambda tag=tag: cancelled.append(tag),
+                     quiet=quiet)
+    assert runner.current_title() == "sampling"
+    assert runner.cancel_current().title == "sampling"
+    assert runner.current_title() == "thumbnails" and runner.can_cancel()
+    qtbot.waitUntil(lambda: len(got) + len(cancelled) == 3, timeout=10_000)
+    assert cancelled == ["sampling"] and sorted(got) == ["prefetch", "thumbnails"]
+    assert runner.shutdown()
