@@ -134,3 +134,47 @@ def atomic_paths(paths: list[str | Path], suffixes: list[str] | None = None) -> 
     finally:
         for t in temps + backups:
             t.unlink(missing_ok=True)
+
+
+class AtomicFolder:
+    """A folder written whole or not at all: ``with AtomicFolder(parent, names) as f:`` fill
+    ``f.stage`` (a hidden folder in ``parent``); on success it is renamed to the first of
+    ``names`` that does not exist yet (``f.path``), on an error (or if every name is taken) it is
+    removed, so nothing half-written is left."""
+
+    def __init__(self, parent: str | Path, names):
+        self.parent, self.names = Path(parent), list(names)
+        self.stage: Path | None = None
+        self.path: Path | None = None
+
+    def __enter__(self) -> "AtomicFolder":
+        try:
+            self.parent.mkdir(parents=True, exist_ok=True)
+            first = self.names[0] if self.names else "folder"
+            self.stage = Path(tempfile.mkdtemp(prefix=_prefix(self.parent / first), dir=self.parent))
+        except OSError as e:
+            raise GrassWriteError(f"{self.parent}: cannot write here ({e.strerror or e})") from None
+        return self
+
+    def __exit__(self, etype, value, tb) -> None:
+        try:
+            if etype is None:
+                self.stage.chmod(0o777 & ~_UMASK)  # (mkdtemp makes it private)
+                for name in self.names:
+                    target = self.parent / name
+                    if target.exists():
+                        continue
+                    try:
+                        self.stage.rename(target)  # fails rather than replaces if taken meanwhile
+                    except OSError:
+                        if target.exists():
+                            continue
+                        raise
+                    self.path = target
+                    return
+                raise GrassWriteError(f"{self.parent}: {', '.join(self.names[:3])}"
+                                      f"{' …' if len(self.names) > 3 else ''} already exist")
+        except OSError as e:
+            raise GrassWriteError(f"{self.parent}: the folder could not be written ({e.strerror or e})") from None
+        finally:
+            shutil.rmtree(self.stage, ignore_errors=True)

@@ -377,39 +377,26 @@ def _cmd_export_shape(args: argparse.Namespace) -> int:
 
 
 def _cmd_export_samples(args: argparse.Namespace) -> int:
-    import shutil
-    import tempfile
     from pathlib import Path
 
     import numpy as np
     import torch
 
+    from .atomic import AtomicFolder
     from .studio import Studio
 
     out = Path(args.out)
     if out.exists():
         raise GrassError(f"{out} exists: name a new folder for the samples")
-    if args.format not in ("glb", "obj", "ply", "stl"):
-        raise GrassError(f"--format must be glb, obj, ply or stl, got {args.format!r}")
     torch.set_num_threads(max(1, args.threads))
     studio = Studio.load(_model_path(args.model))
     structs = studio.sample(args.count, args.seed, args.spread)
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=f".{out.name[:100]}.", dir=out.parent))
-    except OSError as e:
-        raise GrassError(f"{out}: cannot write here ({e.strerror or e})") from None
-    try:  # written whole beside the target, then renamed: an error leaves nothing
+    with AtomicFolder(out.parent, [out.name]) as f:  # written whole, then renamed: an error leaves nothing
         width = len(str(len(structs) - 1))
         for i, s in enumerate(structs):
-            _structure_files(s, stage / f"sample_{i:0{width}d}.{args.format}")
-            _structure_files(s, stage / f"sample_{i:0{width}d}.json")
-        codes = np.stack([s.code for s in structs])
-        np.save(stage / "codes.npy", codes)
-        stage.chmod(0o755)
-        stage.rename(out)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
+            _structure_files(s, f.stage / f"sample_{i:0{width}d}.{args.format}")
+            _structure_files(s, f.stage / f"sample_{i:0{width}d}.json")
+        np.save(f.stage / "codes.npy", np.stack([s.code for s in structs]))
     print(f"wrote {len(structs)} samples (seed {args.seed}, spread {args.spread}) to {out}", file=sys.stderr)
     return 0
 
@@ -430,7 +417,8 @@ def _cmd_export_dataset(args: argparse.Namespace) -> int:
     else:
         missing = [ds[i].name for i in idx if ds[i].hierarchy is None]
         if missing:
-            raise GrassError(f"{len(missing)} shapes have no hierarchy to write ({', '.join(missing[:3])}…); "
+            raise GrassError(f"{len(missing)} shapes have no hierarchy to write ({', '.join(missing[:3])}"
+                             f"{' …' if len(missing) > 3 else ''}); "
                              "a GRASS folder holds one hierarchy per shape")
         write_grass_folder([ds[i].hierarchy for i in idx], out)
         written = out
@@ -624,7 +612,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--spread", type=float, default=1.0,
                    help="standard deviation of the sampled codes (default 1: the VAE prior)")
-    p.add_argument("--format", default="glb", help="mesh format: glb (default), obj, ply or stl")
+    p.add_argument("--format", default="glb", choices=("glb", "obj", "ply", "stl"), help="mesh format (default glb)")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     p.set_defaults(func=_cmd_export_samples)
     p = xsub.add_parser("dataset", help="convert a data set: to a native .npz or to a GRASS folder")

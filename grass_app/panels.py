@@ -270,56 +270,30 @@ class InterpolationPanel(QtWidgets.QWidget):
         folder = Path(folder)
 
         def work(ctx):
-            import shutil
-            import tempfile
-
             from PIL import Image
 
+            from core.atomic import AtomicFolder
             from core.errors import GrassWriteError
 
             structs = studio.interpolate(za, zb, np.linspace(0.0, 1.0, n))
-            try:
-                folder.mkdir(parents=True, exist_ok=True)
-                stage = Path(tempfile.mkdtemp(prefix=".strip-", dir=folder))
-            except OSError as e:
-                raise GrassWriteError(f"{folder}: cannot write the strip here ({e.strerror or e})") from None
-            try:
+            with AtomicFolder(folder, ["strip"] + [f"strip-{k}" for k in range(2, 10_000)]) as f:
                 names = []
                 for i, st in enumerate(structs):
                     ctx.check()
                     img = paint_boxes(st.view.boxes, structure_colors(st), 320)
                     names.append(f"frame_{i:03d}.png")
-                    if not img.save(str(stage / names[-1]), "PNG"):
+                    if not img.save(str(f.stage / names[-1]), "PNG"):
                         raise GrassWriteError(f"{folder / names[-1]}: could not be written")
                     ctx.progress(i + 1, n + 1, "frames")
-                frames = [Image.open(stage / f).convert("P", palette=Image.Palette.ADAPTIVE) for f in names]
+                frames = [Image.open(f.stage / x).convert("P", palette=Image.Palette.ADAPTIVE) for x in names]
                 try:
-                    frames[0].save(stage / "strip.gif", save_all=True, append_images=frames[1:] + frames[-2:0:-1],
+                    frames[0].save(f.stage / "strip.gif", save_all=True, append_images=frames[1:] + frames[-2:0:-1],
                                    duration=120, loop=0)
                 finally:
-                    for f in frames:
-                        f.close()
+                    for x in frames:
+                        x.close()
                 ctx.check()
-                stage.chmod(0o755)  # (mkdtemp makes it private)
-                for k in range(1, 10_000):
-                    target = folder / ("strip" if k == 1 else f"strip-{k}")
-                    if target.exists():
-                        continue
-                    try:
-                        stage.rename(target)  # fails, rather than replaces, if the name was taken meanwhile
-                        break
-                    except OSError:
-                        if not target.exists():
-                            raise
-                else:
-                    raise GrassWriteError(f"{folder}: no free strip folder name left")
-            except GrassWriteError:
-                raise
-            except OSError as e:
-                raise GrassWriteError(f"{folder}: the strip could not be written ({e.strerror or e})") from None
-            finally:
-                shutil.rmtree(stage, ignore_errors=True)
-            return [target / f for f in names] + [target / "strip.gif"]
+            return [f.path / x for x in names] + [f.path / "strip.gif"]
 
         return self.runner.start(work, "Exporting the strip", on_done=on_done, on_error=on_error)
 

@@ -71,6 +71,7 @@ MAX_EXPANDED_BOXES = 1024
 #: the longest extent of the default data set's shapes (centred, 1.4): the shipped model's scale
 DEFAULT_SHAPE_EXTENT = 1.4
 
+
 class CodeError(GrassError, ValueError):
     """A code cannot be decoded (non-finite values or wrong size)."""
 

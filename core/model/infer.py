@@ -29,11 +29,11 @@ from ..errors import HierarchyError
 from ..hierarchy import AdjNode, BoxNode, Hierarchy, NodeType, SymNode
 from ..structure.symmetry_detect import DetectedSymmetry
 from ..structure.synthesis import DisconnectedShapeError, adjacency_sets, components, merge_options
+from ..symmetry import Symmetry, SymmetryKind
 from .grassae import DEFAULT_SHAPE_EXTENT, GrassAE
 from .params import symmetry_to_param
 from .plan import ADJ, BOX, SYM, TreePlan, collate, plan_tree
 from .prior import NodePrior
-from ..symmetry import Symmetry, SymmetryKind
 
 
 @dataclass

@@ -1,9 +1,10 @@
 """Training the autoencoder: ``grass train ae``.
 
 One checkpoint dict per epoch, ``{"format", "format_version", "epoch", "model", "optimizer",
-"scheduler", "config", "rng", "history", "best", "split"}``, written to a temporary file and
-renamed (``last.pt``; ``best.pt`` when the validation loss improves), with the config also saved as ``config.json``. Resuming restores the model,
-optimizer, RNG state and history, so a resumed run continues exactly as an uninterrupted one.
+"scheduler", "config", "rng", "history", "best", "split", "shape_extent"}``, written to a
+temporary file and renamed (``last.pt``; ``best.pt`` when the validation loss improves), with the
+config also saved as ``config.json``. Resuming restores the model, optimizer, RNG state and
+history, so a resumed run continues exactly as an uninterrupted one.
 Under ``torchrun`` training is data-parallel (DistributedDataParallel, gloo on CPU); rank 0
 writes checkpoints and logs.
 """
@@ -288,8 +289,8 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
         improved = "val_total" in rec and (best is None or rec["val_total"] < best)
         if improved:
             best = rec["val_total"]
-        state = {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "epoch": epoch + 1, "model": model.state_dict(),
-                 "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "config": cfg.to_json(),
+        state = {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "epoch": epoch + 1,
+                 "model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "config": cfg.to_json(),
                  "rng": torch.get_rng_state(), "history": history, "best": best,
                  "split": split_record(ds, split, primary, extra)}
         if extent is not None:

@@ -199,3 +199,20 @@ def test_messages_say_what_to_do(tmp_path, grass_chairs):
     nan.write_text("v 0 0 0\nv 1 0 nan\nv 0 1 0\nf 1 2 3\n")
     with pytest.raises(GrassFormatError, match="line 2: a vertex coordinate is not a finite number"):
         load_parts(nan)
+
+
+def test_a_folder_is_written_whole_under_the_first_free_name(tmp_path):
+    from core.atomic import AtomicFolder
+
+    (tmp_path / "out").mkdir()
+    with AtomicFolder(tmp_path, ["out", "out-2"]) as f:
+        (f.stage / "a.txt").write_text("a")
+    assert f.path == tmp_path / "out-2" and (f.path / "a.txt").read_text() == "a"
+    with pytest.raises(RuntimeError):
+        with AtomicFolder(tmp_path, ["new"]) as g:
+            (g.stage / "half.txt").write_text("x")
+            raise RuntimeError("stopped half-way")
+    with pytest.raises(GrassWriteError, match="already exist"):
+        with AtomicFolder(tmp_path, ["out", "out-2"]):
+            pass
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "out-2"]  # nothing half-written, no stage left
