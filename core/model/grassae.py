@@ -21,7 +21,7 @@ from torch.nn import functional as F
 from ..errors import GrassError
 from ..hierarchy import AdjNode, BoxNode, Hierarchy, SymNode
 from .config import LossWeights, ModelConfig
-from .params import decoded_fold, param_to_box, param_to_symmetry
+from .params import MAX_DECODED_FOLD, decoded_folds, param_to_box, param_to_symmetry
 from .plan import ADJ, BOX, SYM, Batch
 
 
@@ -245,32 +245,46 @@ class GrassAE(nn.Module):
             if depth >= c.max_depth - 1:
                 t[:] = BOX
             add = np.where(t == ADJ, 2, np.where(t == SYM, 1, 0))
-            for q in np.nonzero(add)[0]:  # node and box budgets per tree, in frontier order
-                more = mult[q] if t[q] == ADJ else 0
-                if count[f_tree[q]] + add[q] > c.max_nodes or floor[f_tree[q]] + more > MAX_EXPANDED_BOXES:
+            # trees whose splits here could overrun the box budget are checked split by split, in
+            # frontier order; for the others (nearly always all) the floor is updated at once
+            bound = floor.copy()
+            np.add.at(bound, f_tree, np.where(t == ADJ, mult, np.where(t == SYM, (MAX_DECODED_FOLD - 1) * mult, 0)))
+            tight = bound > MAX_EXPANDED_BOXES
+            for q in np.nonzero(add)[0]:  # node (and, for tight trees, box) budgets, in frontier order
+                tq = f_tree[q]
+                more = mult[q] if t[q] == ADJ and tight[tq] else 0
+                if count[tq] + add[q] > c.max_nodes or floor[tq] + more > MAX_EXPANDED_BOXES:
                     t[q], add[q] = BOX, 0
                 else:
-                    count[f_tree[q]] += add[q]
-                    floor[f_tree[q]] += more
-            sym_child = sym_params = None
+                    count[tq] += add[q]
+                    floor[tq] += more
+            loose = (t == ADJ) & ~tight[f_tree]
+            np.add.at(floor, f_tree[loose], mult[loose])
+            sym_child = sym_params = folds = None
             if (t == SYM).any():  # a group whose fold would overrun the box budget is a box instead
-                sym_child, sym_params = self.split_sym(self.sym_dec(frontier[t == SYM]))
+                sq = np.nonzero(t == SYM)[0]
+                sym_child, sym_params = self.split_sym(self.sym_dec(frontier[sq]))
                 sym_params = sym_params.numpy().astype(float)
-                keep = np.ones(len(sym_params), bool)
-                for j, q in enumerate(np.nonzero(t == SYM)[0]):
-                    more = (decoded_fold(sym_params[j]) - 1) * mult[q]
+                folds = decoded_folds(sym_params)
+                keep = np.ones(len(sq), bool)
+                for j in np.nonzero(tight[f_tree[sq]])[0]:
+                    q = sq[j]
+                    more = (folds[j] - 1) * mult[q]
                     if floor[f_tree[q]] + more > MAX_EXPANDED_BOXES:
                         t[q], keep[j] = BOX, False
                         count[f_tree[q]] -= 1
                     else:
                         floor[f_tree[q]] += more
-                sym_child, sym_params = sym_child[torch.from_numpy(keep)], sym_params[keep]
+                free = ~tight[f_tree[sq]]
+                np.add.at(floor, f_tree[sq[free]], (folds[free] - 1) * mult[sq[free]])
+                if not keep.all():
+                    sym_child, sym_params, folds = sym_child[torch.from_numpy(keep)], sym_params[keep], folds[keep]
             is_box, is_adj, is_sym = t == BOX, t == ADJ, t == SYM
             if is_box.any():
                 bp = self.box_dec(frontier[is_box]).numpy().astype(float)
                 for q, v in zip(np.nonzero(is_box)[0], bp):
                     kinds[f_node[q]], payload[f_node[q]] = BOX, v
-            new_codes, new_tree, new_node, new_mult = [], [], [], []
+            new_codes, new_tree, new_node = [], [], []
             if is_adj.any():
                 out = self.adj_dec(frontier[is_adj])
                 for q, (l_code, r_code) in zip(np.nonzero(is_adj)[0], zip(out[:, : self.n], out[:, self.n:])):
@@ -280,7 +294,6 @@ class GrassAE(nn.Module):
                     new_codes += [l_code, r_code]
                     new_tree += [f_tree[q], f_tree[q]]
                     new_node += [li, ri]
-                    new_mult += [mult[q], mult[q]]
             if is_sym.any():
                 for q, cc, p in zip(np.nonzero(is_sym)[0], sym_child, sym_params):
                     ci = len(kinds)
@@ -289,11 +302,12 @@ class GrassAE(nn.Module):
                     new_codes.append(cc)
                     new_tree.append(f_tree[q])
                     new_node.append(ci)
-                    new_mult.append(mult[q] * decoded_fold(p))
             if not new_codes:
                 break
             frontier = torch.stack(new_codes)
-            f_tree, f_node, mult = np.array(new_tree), np.array(new_node), np.array(new_mult, np.int64)
+            # children stand for their parent's boxes (ADJ: each; SYM: times its fold), in new_codes' order
+            mult = np.concatenate([np.repeat(mult[is_adj], 2), mult[is_sym] * (folds if folds is not None else 1)])
+            f_tree, f_node = np.array(new_tree), np.array(new_node)
             depth += 1
         return [Hierarchy(_build(r, kinds, kids, payload)) for r in range(bsz)]
 

@@ -49,17 +49,24 @@ def symmetry_to_param(s: Symmetry) -> np.ndarray:
     return out
 
 
+def decoded_folds(p) -> np.ndarray:
+    """(M,) the number of members of each group decoded from ``p`` (M, 8), as
+    :func:`param_to_symmetry` reads it (2 for a reflection; 2 for parameters that are not finite,
+    which it refuses anyway)."""
+    p = np.asarray(p, dtype=float).reshape(-1, 8)
+    inv_k = p[:, 7]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        k = np.where(inv_k > 1.0 / (MAX_DECODED_FOLD + 0.5),
+                     np.clip(np.round(1.0 / np.where(inv_k > 0, inv_k, 1.0)), 2, MAX_DECODED_FOLD), MAX_DECODED_FOLD)
+    kind = np.argmin(np.abs(_CODES[None, :] - p[:, :1]), axis=1)
+    reflection = np.array([_KINDS[j] is SymmetryKind.REFLECTION for j in range(len(_KINDS))])[kind]
+    k = np.where(reflection | ~np.isfinite(p).all(1), 2, k)
+    return k.astype(np.int64)
+
+
 def decoded_fold(p) -> int:
-    """The number of members the group decoded from ``p`` (8,) has (2 for a reflection; 2 for
-    parameters that are not finite, which :func:`param_to_symmetry` refuses anyway)."""
-    p = np.asarray(p, dtype=float)
-    if p.shape != (8,) or not np.all(np.isfinite(p)):
-        return 2
-    if _KINDS[int(np.argmin(np.abs(_CODES - p[0])))] is SymmetryKind.REFLECTION:
-        return 2
-    inv_k = p[7]
-    return int(np.clip(round(1.0 / inv_k), 2, MAX_DECODED_FOLD)) if inv_k > 1.0 / (MAX_DECODED_FOLD + 0.5) \
-        else MAX_DECODED_FOLD
+    """:func:`decoded_folds` of one parameter vector (8,)."""
+    return int(decoded_folds(p)[0])
 
 
 def param_to_symmetry(p) -> Symmetry:
