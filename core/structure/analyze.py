@@ -12,7 +12,7 @@ import numpy as np
 from ..box import OrientedBox
 from ..errors import GeometryError
 from .adjacency import box_adjacency, mesh_adjacency
-from .fitting import fit_boxes, validate_mesh
+from .fitting import fit_boxes, surface_only, validate_mesh
 from .surface import DEFAULT_SPACING, SampledParts
 from .symmetry_detect import MAX_PARTS, DetectedSymmetry, Tolerance, detect_symmetries
 
@@ -50,6 +50,7 @@ def analyze_meshes(meshes, tol: Tolerance | None = None) -> StructureAnalysis:
     _check_count(len(meshes))
     for i, m in enumerate(meshes):
         validate_mesh(m, f"part {i}")
+    meshes = [surface_only(m) for m in meshes]  # stray vertices neither sample, touch nor size a part
     boxes = fit_boxes(meshes)
     samples = SampledParts(meshes, _spacing(meshes))
     return StructureAnalysis(boxes, mesh_adjacency(samples), detect_symmetries(boxes, samples, tol))

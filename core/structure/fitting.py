@@ -35,9 +35,25 @@ def validate_mesh(mesh: trimesh.Trimesh, what: str = "part") -> None:
         raise GeometryError(f"{what}: vertex coordinates beyond ±1e12; scale the model down")
     if f.min() < 0 or f.max() >= len(v):
         raise GeometryError(f"{what}: mesh faces refer to missing vertices")
-    ext = np.ptp(v, axis=0)
+    used = v[np.unique(f)]  # vertices no face uses are no part of the surface
+    ext = np.ptp(used, axis=0)
     if ext.max() <= 0:
         raise GeometryError(f"{what}: mesh is a single point")
+    tri = v[f]
+    if not np.any(np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) > 0):
+        raise GeometryError(f"{what}: mesh has no area (every triangle is degenerate)")
+
+
+def surface_only(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """The mesh without the vertices no face uses (the mesh itself when there are none): a part
+    given with a whole shape's vertex buffer, or with stray points, is its faces alone."""
+    f = np.asarray(mesh.faces, np.int64)
+    used = np.unique(f)
+    if len(used) == len(mesh.vertices):
+        return mesh
+    index = np.full(len(mesh.vertices), -1, np.int64)
+    index[used] = np.arange(len(used))
+    return trimesh.Trimesh(np.asarray(mesh.vertices)[used], index[f], process=False)
 
 
 def _second_moment(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:

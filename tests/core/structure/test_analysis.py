@@ -301,3 +301,23 @@ def test_two_mirrored_parts_alone_are_a_reflection():
     other = P.place(P.box([0.1, 0.2, 0.3]), None, [0.5, 0.6, 0.0])
     b = analyze_meshes([left, right, other])
     assert not [s for s in b.symmetries if s.kind == "reflection"]
+
+
+def test_vertices_no_face_uses_are_no_part_of_the_surface():
+    g = generate("chair", 3, seed=0)
+    plain = analyze_meshes(g.meshes)
+    # every part carries the whole shape's vertex buffer (as some exporters write parts), and a
+    # stray point far away
+    allv = np.concatenate([np.asarray(m.vertices) for m in g.meshes] + [np.array([[100.0, 0, 0]])])
+    offsets = np.cumsum([0] + [len(m.vertices) for m in g.meshes])
+    shared = [trimesh.Trimesh(allv, np.asarray(m.faces) + offsets[i], process=False) for i, m in enumerate(g.meshes)]
+    a = analyze_meshes(shared)
+    assert sorted(a.adjacency) == sorted(plain.adjacency)
+    assert _orbits(a, "reflection") == _orbits(plain, "reflection")
+    assert all(x.allclose(y, 1e-9) for x, y in zip(a.boxes, plain.boxes))
+    point = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 0, 0]], process=False)
+    with pytest.raises(GeometryError, match="part 1: mesh is a single point"):
+        analyze_meshes([g.meshes[0], point])
+    line = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 1, 2]], process=False)
+    with pytest.raises(GeometryError, match="part 1: mesh has no area"):
+        analyze_meshes([g.meshes[0], line])
