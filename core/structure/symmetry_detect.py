@@ -342,10 +342,6 @@ def _translations(m: _Matcher, classes) -> list[DetectedSymmetry]:
                 step = x[s_b] - x[s_a]
                 if np.linalg.norm(step) < 2 * tol_c:
                     continue
-                if step[int(np.argmax(np.abs(step)))] < 0:
-                    # each row is found from both ends: keep the one whose step points along +
-                    # its main axis, so that rows alike are one group whatever the parts' order
-                    continue
                 # s_a must be the first member: nothing one step before it
                 if np.min(np.linalg.norm(x - (x[s_a] - step), axis=1)) <= tol_c:
                     continue

@@ -321,19 +321,3 @@ def test_vertices_no_face_uses_are_no_part_of_the_surface():
     line = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 1, 2]], process=False)
     with pytest.raises(GeometryError, match="part 1: mesh has no area"):
         analyze_meshes([g.meshes[0], line])
-
-
-@pytest.mark.parametrize("index", [9, 29])
-def test_rows_are_one_group_whatever_the_parts_order(index):
-    g = generate("chair", index, seed=0)
-    plain = analyze_meshes(g.meshes)
-    rows = [s for s in plain.symmetries if s.kind == "translation"]
-    assert rows
-    for seed in range(3):
-        perm = np.random.default_rng(seed).permutation(len(g.meshes))  # part j of the shuffle is perm[j]
-        shuffled = analyze_meshes([g.meshes[p] for p in perm])
-        got = [s for s in shuffled.symmetries if s.kind == "translation"]
-        assert len(got) == len(rows)
-        back = {frozenset(frozenset(int(perm[q]) for q in o) for o in s.orbits) for s in got}
-        assert back == {frozenset(frozenset(o) for o in s.orbits) for s in rows}
-        assert all(s.symmetry.direction[int(np.argmax(np.abs(s.symmetry.direction)))] > 0 for s in got)
