@@ -41,6 +41,7 @@ class RetrievalTab(QtWidgets.QWidget):
         self.results = None
         self.neighbours = None
         self.matches: list = []
+        self._shown_pos: int | None = None  # the indexed shape the neighbours and matches are for
         self.match_highlight: list[np.ndarray] = []
         self._task = None
         self._generation = 0  # bumped by every reset and start: callbacks of older tasks are ignored
@@ -153,6 +154,9 @@ class RetrievalTab(QtWidgets.QWidget):
         self.matches, self.match_highlight = [], []
         self.neighbour_list.clear()
         self.match_list.clear()
+        self.match_label.setText("")
+        self.query_label.setText("")
+        self._shown_pos = None
         if self.canvas is not None:
             self.plot_holder.removeWidget(self.canvas)
             self.canvas.deleteLater()
@@ -290,9 +294,17 @@ class RetrievalTab(QtWidgets.QWidget):
             return
         self._stale_query = False
         pos = self._query_pos()
+        opened = self.codes is not None and pos is not None and any(
+            m.shape_index == int(self.codes.indices[pos]) for m in self.matches)  # a match opened from the list
+        if pos != self._shown_pos and not opened:  # the matches belong to the shape they were found for
+            self.matches, self.match_highlight = [], []
+            self.match_list.clear()
+            self.match_label.setText("")
+        self._shown_pos = pos
         if pos is None:
-            if self.codes is not None:
-                self.query_label.setText("Query: pick an indexed data-set shape")
+            self.neighbours = None
+            self.neighbour_list.clear()
+            self.query_label.setText("Query: pick an indexed data-set shape" if self.codes is not None else "")
             return
         from core.evaluation.retrieval import query_shape  # loaded with the codes: no import cost here
 

@@ -197,11 +197,25 @@ def add_eval_commands(esub, model_path) -> None:
 
 
 # --- shared -----------------------------------------------------------------------------------
+def _check_plots(args) -> None:
+    """A --plots folder that cannot be one (a file, or under a file) is refused before any work,
+    so that a run never prints its JSON and then fails."""
+    if not getattr(args, "plots", None):
+        return
+    folder = Path(args.plots)
+    for p in (folder, *folder.parents):
+        if p.exists():
+            if not p.is_dir():
+                raise GrassError(f"--plots {folder}: {p} is a file, not a folder")
+            break
+
+
 def _setup(args, model_path):
     import torch
 
     from ..model.train import load_model
 
+    _check_plots(args)
     torch.set_num_threads(max(1, args.threads))
     path = model_path(args.model)
     model, cfg = load_model(path)
@@ -388,12 +402,17 @@ def _split_note(cfg, ds, args, mpath=None):
         from .consistency import heldout_dataset
 
         seed = args.test_seed if args.test_seed is not None else int(ds.metadata.get("seed", 0)) + 1000
+        if seed < 0 or args.test_per_category < 1:
+            raise GrassError(f"out of range: --test-seed {seed} or --test-per-category {args.test_per_category} "
+                             "(a seed ≥ 0 and at least 1 shape per category)")
         cats = [c.strip() for c in args.categories.split(",")] if args.categories else None
         test = heldout_dataset(ds, args.test_per_category, seed)
         if cats:
             test.shapes = [s for s in test.shapes if s.category in cats]
-        return None, test, (f"training: the data set (the checkpoint records no validation split, so the model "
-                            f"trained on all of it); held-out: {len(test)} fresh procedural shapes "
+        trained = ("the data set's shapes (the checkpoint records its split over another data set, so which of "
+                   "them it trained on is not known here)" if other else
+                   "the data set (the checkpoint records no validation split, so the model trained on all of it)")
+        return None, test, (f"training: {trained}; held-out: {len(test)} fresh procedural shapes "
                             f"({args.test_per_category} per category, generator seed {seed})")
     sp = split_shapes(ds, 0.2, 0)
     return sp.train, sp.validation, ("a fixed 20% split (seed 0); the checkpoint records no validation split, so "
@@ -547,6 +566,16 @@ def _cmd_retrieval(args, model_path) -> int:
 
         raise EvaluationError("retrieval needs shapes with sub-classes (fine-grained classes within a category); "
                               "no selected shape has one (the default data set has them)")
+    pairs: dict = {}
+    for i in sel:
+        if ds[i].subclass:
+            key = (ds[i].category, ds[i].subclass)
+            pairs[key] = pairs.get(key, 0) + 1
+    if not any(n >= 2 for n in pairs.values()):  # said before the inference, not after it
+        from .descriptors import EvaluationError
+
+        raise EvaluationError("retrieval needs two shapes of one sub-class at least (a query and a match); the "
+                              "selection has one of each — select more shapes (e.g. a larger --per-category)")
     codes = _codes(args, mpath, model, dpath, ds, sel)
     results = run_retrieval(codes, d2_descriptors(ds, list(codes.indices)))
     res = retrieval_json(results, len(codes)) | _search_json(args) | _failed_json(codes)
@@ -585,6 +614,12 @@ def _cmd_generation(args, model_path) -> int:
     from ..model.train import split_shapes
     from .generation import GEN_POINTS, evaluate_generation, generation_figure
 
+    bad = [f"{name} {v}" for name, v, ok in (("--seed", args.seed, args.seed >= 0),
+                                               ("--points", args.points, args.points is None or args.points >= 1),
+                                               ("--samples", args.samples, args.samples >= 2),
+                                               ("--references", args.references, args.references >= 2)) if not ok]
+    if bad:
+        raise GrassError(f"out of range: {', '.join(bad)} (a seed ≥ 0, at least 1 point, 2 samples and 2 references)")
     mpath, model, cfg, dpath, ds = _load(args, model_path)
     sel = _selection(args, ds)
     rec = recorded_split(mpath, ds)

@@ -65,10 +65,17 @@ def test_pr_curves_query_and_partial_matching(window, qtbot, small_dataset, tmp_
     for m, hl in zip(tab.matches, tab.match_highlight):
         assert 0 < hl.sum() < len(hl)  # the matching subtree is highlighted, not the whole shape
         assert hl.sum() == len(m.parts)
-    # double-click opens the match
+    # double-click opens the match; the matches stay, to open the next
     item = tab.match_list.item(0)
+    first = tab.matches[0].shape_index
     tab._open_item(item)
-    assert w.session.current.index == tab.matches[0].shape_index
+    assert w.session.current.index == first and tab.matches and tab.match_list.count() == len(tab.matches)
+    # another shape, not among the matches: its neighbours replace the old ones and the matches go
+    other = next(i for i, s in enumerate(w.session.dataset) if s.category != "chair")
+    with qtbot.waitSignal(tab.queried, timeout=10_000):
+        w.browser.select_index(other)
+    assert tab.matches == [] and tab.match_list.count() == 0 and tab.match_label.text() == ""
+    assert all(w.session.dataset[int(i)].category != "chair" for i in tab.neighbours.indices)
 
 
 def test_a_stale_task_does_not_cancel_the_next_one_and_parts_match_parts(window, qtbot, small_dataset, tmp_path):

@@ -3,6 +3,7 @@ import json
 import pytest
 
 from core.cli import main
+from core.dataset import DataSet
 from core.formats import load_dataset, save_dataset
 
 
@@ -65,6 +66,23 @@ def test_bad_inputs_exit_2_with_a_message(capsys, small_data, tmp_path):
     assert "labels" in capsys.readouterr().err
     assert main(["eval", "retrieval", "--data", str(small_data), "--categories", "teapot"]) == 2
     assert "teapot" in capsys.readouterr().err
+    # a --plots path that cannot be a folder is refused before any work: nothing on stdout
+    blocker = tmp_path / "afile"
+    blocker.write_text("")
+    for plots in (blocker, blocker / "sub"):
+        assert main(["eval", "rules", "--json", "--plots", str(plots)]) == 2
+        out = capsys.readouterr()
+        assert out.out == "" and "is a file, not a folder" in out.err
+    for args, what in ((["--seed", "-1"], "--seed -1"), (["--points", "-3"], "--points -3"),
+                       (["--samples", "1"], "--samples 1")):
+        assert main(["eval", "generation", "--data", str(small_data)] + args) == 2
+        assert what in capsys.readouterr().err
+    # one shape of each sub-class: no query has a match, said before any inference
+    one = DataSet([s for k, s in enumerate(ds.shapes) if s.subclass and
+                   all(t.subclass != s.subclass or t.category != s.category for t in ds.shapes[:k])])
+    save_dataset(one, tmp_path / "one.npz")
+    assert main(["eval", "retrieval", "--data", str(tmp_path / "one.npz")]) == 2
+    assert "two shapes of one sub-class" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("cmd", ["rules", "consistency", "retrieval", "partial", "generation"])
