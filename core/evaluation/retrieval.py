@@ -32,7 +32,9 @@ RECALL_GRID = np.linspace(0.0, 1.0, 101)
 class PRCurve:
     """One category's leave-one-out retrieval: recall (R,) = RECALL_GRID, precision (R,) the
     interpolated precision (max precision at recall ≥ r) averaged over queries; average_precision
-    the mean of the queries' AP; accuracy the nearest neighbour's sub-class accuracy."""
+    the mean of the queries' AP; accuracy the nearest neighbour's sub-class accuracy over all
+    ``queries``; ``ranked``: the queries with a match (another shape of their sub-class), which AP
+    and the curve average over."""
 
     category: str
     recall: np.ndarray
@@ -40,6 +42,7 @@ class PRCurve:
     average_precision: float
     accuracy: float
     queries: int
+    ranked: int = 0
 
 
 @dataclass
@@ -54,7 +57,7 @@ class RetrievalResult:
     def to_json(self) -> dict:
         return {"accuracy": self.accuracy, "mean_average_precision": self.mean_average_precision,
                 "per_category": {c: {"accuracy": r.accuracy, "average_precision": r.average_precision,
-                                     "queries": r.queries,
+                                     "queries": r.queries, "queries_with_matches": r.ranked,
                                      "pr_curve": {"recall": [round(float(x), 4) for x in r.recall],
                                                   "precision": [round(float(x), 4) for x in r.precision]}}
                                  for c, r in self.per_category.items()}}
@@ -152,7 +155,7 @@ def evaluate_descriptor(desc: np.ndarray, categories: list[str], subclasses: lis
             progress(done, len(desc))
         if not curves:
             continue
-        per[c] = PRCurve(c, RECALL_GRID.copy(), np.mean(curves, axis=0), float(np.mean(aps)), acc, len(rows))
+        per[c] = PRCurve(c, RECALL_GRID.copy(), np.mean(curves, axis=0), float(np.mean(aps)), acc, len(rows), len(aps))
     if progress:
         progress(len(desc), len(desc))
     if not per:

@@ -107,3 +107,12 @@ def test_shapes_without_a_subclass_are_left_out():
     assert r.per_category["c"].queries == 4 and r.accuracy == 1.0
     assert r.mean_average_precision == pytest.approx(1.0)
     assert r.to_json()["per_category"]["c"]["pr_curve"]["precision"][0] == 1.0
+
+
+def test_queries_without_a_match_count_for_accuracy_only_and_are_told_apart():
+    desc = np.array([[0.0], [0.1], [5.0], [9.0]])
+    subs = ["x", "x", "y", "z"]  # y and z have one shape each: no match to rank
+    r = evaluate_descriptor(desc, ["c"] * 4, subs)
+    c = r.to_json()["per_category"]["c"]
+    assert c["queries"] == 4 and c["queries_with_matches"] == 2
+    assert r.accuracy == pytest.approx(0.5) and r.mean_average_precision == pytest.approx(1.0)
