@@ -223,17 +223,7 @@ def normalised(case: RuleCase, extent: float = SHAPE_EXTENT) -> RuleCase:
 def _mapped(symmetries: list[DetectedSymmetry], step, direction, point) -> list[DetectedSymmetry]:
     """The groups carried along with their boxes: a translation's ``step`` vector, reflection
     normals and rotation axes (``direction``) and their points (``point``) mapped; orbits kept."""
-    out = []
-    for d in symmetries:
-        s = d.symmetry
-        if s.kind.value == "translation":
-            t = Symmetry.translation(step(s.direction), s.fold)
-        elif s.kind.value == "reflection":
-            t = Symmetry.reflection(direction(s.direction), point(s.point))
-        else:
-            t = Symmetry.rotation(direction(s.direction), point(s.point), s.fold)
-        out.append(DetectedSymmetry(t, list(d.orbits)))
-    return out
+    return [DetectedSymmetry(d.symmetry.mapped(step, direction, point), list(d.orbits)) for d in symmetries]
 
 
 #: The planes an arrangement can be laid in: each turns the drawing's x (across) and y (up) onto

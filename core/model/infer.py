@@ -29,7 +29,7 @@ from ..errors import HierarchyError
 from ..hierarchy import AdjNode, BoxNode, Hierarchy, NodeType, SymNode
 from ..structure.symmetry_detect import DetectedSymmetry
 from ..structure.synthesis import DisconnectedShapeError, adjacency_sets, components, merge_options
-from ..symmetry import Symmetry, SymmetryKind
+from ..symmetry import Symmetry
 from .grassae import DEFAULT_SHAPE_EXTENT, GrassAE
 from .params import symmetry_to_param
 from .plan import ADJ, BOX, SYM, TreePlan, collate, plan_tree
@@ -227,11 +227,8 @@ def scaled_box(b: OrientedBox, k: float, c: np.ndarray) -> OrientedBox:
 
 
 def scaled_symmetry(s: Symmetry, k: float, c: np.ndarray) -> Symmetry:
-    if s.kind is SymmetryKind.TRANSLATION:
-        return Symmetry.translation(s.direction * k, s.fold)
-    if s.kind is SymmetryKind.REFLECTION:
-        return Symmetry.reflection(s.direction, (s.point - c) * k)
-    return Symmetry.rotation(s.direction, (s.point - c) * k, s.fold)
+    """The group of a layout moved by −c and scaled by k (see :func:`scaled_box`)."""
+    return s.mapped(lambda v: v * k, lambda d: d, lambda p: (p - c) * k)
 
 
 def _rebuilt(inf: "InferredHierarchy", boxes: list[OrientedBox], symmetry_of: dict) -> "InferredHierarchy":
