@@ -163,15 +163,12 @@ def split_shapes(ds: DataSet, fraction: float, seed: int, group: int = 1) -> Spl
     return Split(train, val)
 
 
-def shape_extent(ds: DataSet, indices: list[int]) -> float | None:
+def training_extent(ds: DataSet, indices: list[int]) -> float | None:
     """The median longest extent of the shapes' primary hierarchies (None without any): the size
     of what a model trained on them knows, recorded in its checkpoints."""
-    sizes = []
-    for i in indices:
-        h = ds[i].hierarchy
-        if h is not None:
-            pts = np.concatenate([b.corners() for b in h.expanded_boxes()])
-            sizes.append(float(np.ptp(pts, axis=0).max()))
+    from ..structure.adjacency import shape_extent
+
+    sizes = [shape_extent(ds[i].hierarchy.expanded_boxes()) for i in indices if ds[i].hierarchy is not None]
     return float(np.median(sizes)) if sizes else None
 
 
@@ -209,7 +206,7 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
     torch.manual_seed(cfg.seed)
     split = split or split_shapes(ds, cfg.validation_fraction, cfg.seed)
     train_plans = plans_for(ds, split.train)
-    extent = shape_extent(ds, split.train)
+    extent = training_extent(ds, split.train)
     val_plans = plans_for(ds, split.validation, subtrees=True) if split.validation else []
     model = GrassAE(cfg.model)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
