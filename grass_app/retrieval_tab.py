@@ -46,6 +46,7 @@ class RetrievalTab(QtWidgets.QWidget):
         self._task = None
         self._generation = 0  # bumped by every reset and start: callbacks of older tasks are ignored
         self._stale_query = False  # the shape changed while the tab was hidden
+        self._indexed_text = ""  # the status line of the index shown
 
         outer = QtWidgets.QHBoxLayout(self)
         left = QtWidgets.QVBoxLayout()
@@ -207,10 +208,23 @@ class RetrievalTab(QtWidgets.QWidget):
             return lambda *a: fn(*a) if gen == self._generation else None
 
         self._task = self.runner.start(work, "Indexing the data set for retrieval", on_done=current(self._on_computed),
-                                       on_error=current(self._on_error), on_cancel=current(self._reset))
+                                       on_error=current(self._on_error), on_cancel=current(self._on_cancelled))
+
+    def _settle_failed(self, what: str) -> None:
+        """A re-index that was cancelled or failed leaves the index that was there (the data set and the
+        model are the same: replacing either resets the tab)."""
+        self._task = None
+        self.compute_btn.setEnabled(True)
+        if self.codes is None:
+            self.status.setText(f"{what}. Index the data set to compare shapes by their codes.")
+        else:
+            self.status.setText(f"{what}; still showing the earlier index. {self._indexed_text}")
+
+    def _on_cancelled(self) -> None:
+        self._settle_failed("Indexing cancelled")
 
     def _on_error(self, message: str) -> None:
-        self._reset()
+        self._settle_failed("Indexing failed")
         if self.error:
             self.error(message)
 
@@ -238,7 +252,8 @@ class RetrievalTab(QtWidgets.QWidget):
             names = ", ".join(self.session.dataset[i].name for i, _ in codes.failed[:3])
             parts.append(f"{len(codes.failed)} shapes could not be inferred ({names}"
                          f"{', …' if len(codes.failed) > 3 else ''}: {codes.failed[0][1]})")
-        self.status.setText("; ".join(parts))
+        self._indexed_text = "; ".join(parts)
+        self.status.setText(self._indexed_text)
         self.compute_btn.setEnabled(True)
         self.computed.emit()
         self.query()

@@ -95,6 +95,14 @@ def test_a_stale_task_does_not_cancel_the_next_one_and_parts_match_parts(window,
     with qtbot.waitSignal(tab.computed, timeout=240_000):
         tab.compute()  # … and its late "cancelled" must not reset this one
     assert tab.codes is not None and tab.results is not None and tab._task is None
+    # a re-index the user cancels (the progress bar's Cancel) leaves the index that was shown
+    codes, canvas = tab.codes, tab.canvas
+    tab.compute()
+    with qtbot.waitSignal(tab._task.signals.cancelled, timeout=60_000):
+        assert w.runner.cancel_current() is tab._task
+    assert tab.codes is codes and tab.results is not None and tab.canvas is canvas and tab._task is None
+    assert tab.compute_btn.isEnabled() and "cancelled" in tab.status.text()
+    assert "earlier index" in tab.status.text() and "accuracy" in tab.status.text()
     # a single part selected: matched with single parts of other shapes
     chair = next(i for i, s in enumerate(w.session.dataset) if s.category == "chair")
     with qtbot.waitSignal(tab.queried, timeout=10_000):
