@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -197,17 +198,22 @@ def add_eval_commands(esub, model_path) -> None:
 
 
 # --- shared -----------------------------------------------------------------------------------
-def _check_plots(args) -> None:
-    """A --plots folder that cannot be one (a file, or under a file) is refused before any work,
-    so that a run never prints its JSON and then fails."""
-    if not getattr(args, "plots", None):
-        return
-    folder = Path(args.plots)
-    for p in (folder, *folder.parents):
-        if p.exists():
-            if not p.is_dir():
-                raise GrassError(f"--plots {folder}: {p} is a file, not a folder")
-            break
+def _check_folders(args) -> None:
+    """A --plots or --cache folder that cannot be one (a file, or under a file, or under a folder
+    that cannot be written) is refused before any work, so that a run never prints its JSON and
+    then fails, or infers every shape and then cannot keep what it inferred."""
+    for option in ("plots", "cache"):
+        value = getattr(args, option, None)
+        if not value:
+            continue
+        folder = Path(value)
+        for p in (folder, *folder.parents):
+            if p.exists():
+                if not p.is_dir():
+                    raise GrassError(f"--{option} {folder}: {p} is a file, not a folder")
+                if not os.access(p, os.W_OK | os.X_OK):
+                    raise GrassError(f"--{option} {folder}: {p} cannot be written to; name a folder you may write")
+                break
 
 
 def _setup(args, model_path):
@@ -215,7 +221,7 @@ def _setup(args, model_path):
 
     from ..model.train import load_model
 
-    _check_plots(args)
+    _check_folders(args)
     torch.set_num_threads(max(1, args.threads))
     path = model_path(args.model)
     model, cfg = load_model(path)

@@ -73,6 +73,10 @@ def test_bad_inputs_exit_2_with_a_message(capsys, small_data, tmp_path):
         assert main(["eval", "rules", "--json", "--plots", str(plots)]) == 2
         out = capsys.readouterr()
         assert out.out == "" and "is a file, not a folder" in out.err
+    # so is a --cache folder, before any shape is inferred
+    assert main(["eval", "consistency", "--json", "--data", str(small_data), "--cache", str(blocker / "c")]) == 2
+    out = capsys.readouterr()
+    assert out.out == "" and "--cache" in out.err and "is a file, not a folder" in out.err
     for args, what in ((["--seed", "-1"], "--seed -1"), (["--points", "-3"], "--points -3"),
                        (["--samples", "1"], "--samples 1")):
         assert main(["eval", "generation", "--data", str(small_data)] + args) == 2
