@@ -433,7 +433,9 @@ def _cmd_eval_recon(args: argparse.Namespace) -> int:
     from .model.evaluate import eval_recon
     from .model.train import load_model
 
-    torch.set_num_threads(2)
+    if args.refine < 0:
+        raise GrassError(f"--refine must be ≥ 0, got {args.refine}")
+    torch.set_num_threads(max(1, args.threads))
     model, cfg = load_model(_model_path(args.model))
     ds = load_dataset(args.data)
     idx = _indices(args.indices, len(ds)) if args.indices else list(range(len(ds)))
@@ -452,8 +454,6 @@ def _cmd_eval_recon(args: argparse.Namespace) -> int:
             idx = split_shapes(ds, cfg.validation_fraction, cfg.seed).validation
         if not idx:
             raise GrassError("--held-out: the checkpoint's run held no shapes out")
-    if args.refine < 0:
-        raise GrassError(f"--refine must be ≥ 0, got {args.refine}")
     from .model.refine import RefineSettings
 
     res = eval_recon(model, ds, idx, RefineSettings(steps=args.refine), cfg.loss)
@@ -584,12 +584,14 @@ def build_parser() -> argparse.ArgumentParser:
     p = esub.add_parser("recon", help="reconstruction with given and inferred hierarchies")
     p.add_argument("--model", help="checkpoint (default: the pretrained one in assets/)")
     p.add_argument("--data", required=True)
-    p.add_argument("--indices", help="shapes A:B")
-    p.add_argument("--held-out", action="store_true",
-                   help="only the shapes the checkpoint's training run held out (its --val-fraction, by shape)")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--indices", help="shapes A:B")
+    which.add_argument("--held-out", action="store_true",
+                       help="only the shapes the checkpoint's training run held out (its --val-fraction, by shape)")
     p.add_argument("--refine", type=int, default=100, metavar="STEPS",
                    help="gradient steps fitting each root code to its shape, networks fixed (default 100; "
                         "0: the encoder's latent mean as it is)")
+    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_eval_recon)
     from .evaluation.cli import add_eval_commands
