@@ -176,3 +176,19 @@ def test_export_shape_samples_and_data_sets(grass_chairs, tmp_path, capsys):
     assert main(["export", "dataset", str(DEFAULT_DATASET), "--out", str(tmp_path / "folder"), "--indices", "0:20"]) == 0
     folder = load_dataset(tmp_path / "folder")
     assert len(folder) == 20 and all(a.hierarchy.equals(b.hierarchy, atol=1e-6) for a, b in zip(ds.shapes[:20], folder))
+
+
+def test_eval_recon_on_named_shapes_with_its_threads_and_no_clash(capsys):
+    from core.assets import DEFAULT_DATASET
+
+    assert main(["eval", "recon", "--data", str(DEFAULT_DATASET), "--indices", "0:2", "--refine", "0",
+                 "--threads", "1", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["shapes"] == 2 and r["refine_steps"] == 0 and 0 < r["box_chamfer"]["inferred"] < 0.2
+    try:  # --indices and --held-out name the shapes two ways: argparse refuses the pair
+        code = main(["eval", "recon", "--data", str(DEFAULT_DATASET), "--indices", "0:2", "--held-out"])
+    except SystemExit as e:
+        code = e.code
+    assert code == 2 and "not allowed with" in capsys.readouterr().err
+    assert main(["eval", "recon", "--data", str(DEFAULT_DATASET), "--refine", "-1"]) == 2
+    assert "--refine" in capsys.readouterr().err
