@@ -52,6 +52,9 @@ def _cmd_dataset_make(args: argparse.Namespace) -> int:
 
     if Path(args.out).is_dir():
         raise GrassError(f"--out {args.out} is a folder: give the data set's file name, e.g. {Path(args.out) / 'shapes.npz'}")
+    from .atomic import check_location
+
+    check_location(args.out, what="--out")  # before the build, not after it
     ds = make_dataset(cats, _parse_counts(args.per_category), args.hierarchies, args.seed,
                       workers=args.workers, progress=progress, split_images=args.split_images)
     bar.close()
@@ -300,6 +303,9 @@ class _Sized:
 
 
 def _indices(text: str, n: int) -> list[int]:
+    if ":" not in text:  # "3" is not "3:", nor shape 3 alone
+        raise GrassError(f"--indices takes A:B (shapes A to B − 1), got {text!r}; for shape {text} alone give {text}:"
+                         + (f"{int(text) + 1}" if text.strip().lstrip("-").isdigit() else "B"))
     try:
         a, _, b = text.partition(":")
         lo = int(a) if a else 0
@@ -343,7 +349,7 @@ def _structure_files(s, out) -> list:
     for .glb / .obj / .ply / .stl, its hierarchy for .json."""
     from pathlib import Path
 
-    from .export import MESH_FORMATS, boxes_as_meshes, export_hierarchy_json, export_meshes, part_names
+    from .export import MESH_FORMATS, export_hierarchy_json, export_meshes
 
     out = Path(out)
     suffix = out.suffix.lower()
@@ -352,13 +358,12 @@ def _structure_files(s, out) -> list:
         return [export_hierarchy_json(out, s.hierarchy, v.box_part if (v.box_part >= 0).any() else None)]
     if suffix not in MESH_FORMATS:
         raise GrassError(f"{out}: write .json (the hierarchy) or a mesh ({', '.join(MESH_FORMATS)})")
-    if s.meshes:
-        labels = s.labels if s.labels and len(s.labels) == len(s.meshes) else None
-        return [export_meshes(out, s.meshes, part_names(len(s.meshes), labels))]
-    return [export_meshes(out, boxes_as_meshes(s.view.boxes))]
+    return [export_meshes(out, *s.export_meshes())]
 
 
 def _cmd_export_shape(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from .formats import load_dataset
     from .studio import shape_structure
 
@@ -371,6 +376,8 @@ def _cmd_export_shape(args: argparse.Namespace) -> int:
     s = shape_structure(shape, index=args.index, meshes=not args.boxes)
     if args.boxes:
         s.meshes = None
+    elif s.meshes is None and Path(args.out).suffix.lower() != ".json":  # say why boxes are written
+        print(f"note: {s.note}; writing its boxes", file=sys.stderr)
     for p in _structure_files(s, args.out):
         print(f"wrote {p}", file=sys.stderr)
     return 0
@@ -411,10 +418,24 @@ def _cmd_export_dataset(args: argparse.Namespace) -> int:
     idx = _indices(args.indices, len(ds)) if args.indices else list(range(len(ds)))
     out = Path(args.out)
     if out.suffix.lower() == ".npz":
-        written = save_dataset(DataSet([ds[i] for i in idx], name=ds.name, metadata=dict(ds.metadata)), out)
+        meta, name, extras = dict(ds.metadata), ds.name, dict(ds.extras)
+        if "format" in meta:
+            meta["converted_from"] = meta.pop("format")
+        if len(idx) < len(ds):  # a selection: its own counts, and a name that says it is one
+            name, meta["selected"] = f"{ds.name} [{args.indices}]", {"from": ds.name, "indices": args.indices}
+            if isinstance(meta.get("counts"), dict):
+                meta["counts"] = {c: n for c, n in ((c, sum(ds[i].category == c for i in idx)) for c in meta["counts"]) if n}
+            if extras:  # data-set arrays of no known layout cannot be cut to the selection
+                print(f"note: the data set's extra arrays ({', '.join(sorted(extras))}) are left out of a selection",
+                      file=sys.stderr)
+                extras = {}
+        written = save_dataset(DataSet([ds[i] for i in idx], name=name, metadata=meta, extras=extras), out)
     elif out.suffix:
         raise GrassError(f"{out}: write a native data set (.npz) or a GRASS folder (a path without a suffix)")
     else:
+        if out.exists() and (not out.is_dir() or any(out.iterdir())):  # never mixed with another data set's files
+            raise GrassError(f"{out} exists{'' if out.is_dir() else ' and is a file'}: name a new (or empty) folder "
+                             "for the GRASS files")
         missing = [ds[i].name for i in idx if ds[i].hierarchy is None]
         if missing:
             raise GrassError(f"{len(missing)} shapes have no hierarchy to write ({', '.join(missing[:3])}"

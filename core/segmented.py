@@ -4,7 +4,9 @@
   only); a file without groups falls back to connected components.
 * GLB / GLTF: parts are the scene's geometry nodes (with their transforms).
 * PLY / STL / OFF (one mesh): parts are its connected components.
-* JSON ``{"boxes": [[12 numbers], …]}``: GRASS part boxes, no surfaces.
+* JSON ``{"boxes": [[12 numbers], …]}``: GRASS part boxes, no surfaces; or a hierarchy as
+  ``grass export shape … FILE.json``, the app's Export hierarchy and ``grass infer --json`` write
+  it (nested ``{"type": "BOX" | "ADJ" | "SYM", …}``), whose parts are its expanded boxes.
 """
 from __future__ import annotations
 
@@ -34,9 +36,13 @@ def load_boxes_json(path: str | Path) -> list[OrientedBox]:
         raise GrassFormatError("not a box layout (JSON nested too deeply)", path) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise GrassFormatError(f"not a readable JSON file ({e})", path) from None
-    boxes = data.get("boxes") if isinstance(data, dict) else None
+    if isinstance(data, dict) and "type" in data and "boxes" not in data:
+        boxes = [b.to_vector() for b in _hierarchy_from_json(data, path).expanded_boxes()]
+    else:
+        boxes = data.get("boxes") if isinstance(data, dict) else None
     if not isinstance(boxes, list) or not boxes:
-        raise GrassFormatError('expected {"boxes": [[12 numbers], …]} with at least one box', path)
+        raise GrassFormatError('expected {"boxes": [[12 numbers], …]} with at least one box, '
+                               'or a hierarchy ({"type": "BOX" | "ADJ" | "SYM", …})', path)
     out = []
     for i, b in enumerate(boxes):
         try:
@@ -47,6 +53,50 @@ def load_boxes_json(path: str | Path) -> list[OrientedBox]:
         except (GeometryError, ValueError, TypeError, OverflowError) as e:
             raise GrassFormatError(f"box {i}: {e}", path) from None
     return out
+
+
+#: a hierarchy file's expanded boxes beyond this are refused (nested groups multiply)
+MAX_EXPANDED = 100_000
+
+
+def _hierarchy_from_json(data: dict, path: Path):
+    """The Hierarchy a nested JSON tree describes (BOX: ``box``, 12 numbers; ADJ: two
+    ``children``; SYM: one child and ``parameters``, the GRASS 8-D vector), read without recursion."""
+    from .errors import HierarchyError
+    from .hierarchy import Hierarchy
+
+    ops, boxes, syms = [], [], []
+    stack = [(data, False, "the root")]  # (node, children done, where), for a post-order walk
+    while stack:
+        node, done, where = stack.pop()
+        if not isinstance(node, dict) or node.get("type") not in ("BOX", "ADJ", "SYM"):
+            raise GrassFormatError(f"{where}: a node must be an object with type BOX, ADJ or SYM", path)
+        kind, kids = node["type"], node.get("children", [])
+        want = {"BOX": 0, "ADJ": 2, "SYM": 1}[kind]
+        if not isinstance(kids, list) or len(kids) != want:
+            raise GrassFormatError(f"{where}: a {kind} node has {want} children", path)
+        if done or kind == "BOX":
+            ops.append({"BOX": 0, "ADJ": 1, "SYM": 2}[kind])
+            key, size = ("box", 12) if kind == "BOX" else ("parameters", 8)
+            if kind != "ADJ":
+                try:
+                    v = np.asarray(node.get(key), dtype=float)
+                except (TypeError, ValueError, OverflowError):
+                    v = np.zeros(0)
+                if v.shape != (size,) or not np.all(np.isfinite(v)):
+                    raise GrassFormatError(f"{where}: a {kind} node needs {key!r}, {size} finite numbers", path)
+                (boxes if kind == "BOX" else syms).append(v)
+            continue
+        stack.append((node, True, where))
+        for i, c in reversed(list(enumerate(kids))):  # the left child is taken first
+            stack.append((c, False, f"{where} → child {i}"))
+    try:
+        h = Hierarchy.from_ops(np.array(ops), np.array(boxes), np.array(syms))
+    except (HierarchyError, GeometryError) as e:
+        raise GrassFormatError(f"not a valid hierarchy ({e})", path) from None
+    if h.expanded_count() > MAX_EXPANDED:
+        raise GrassFormatError(f"the hierarchy expands to {h.expanded_count()} boxes, more than {MAX_EXPANDED}", path)
+    return h
 
 
 def _read_obj_groups(path: Path) -> list[tuple[str, trimesh.Trimesh]]:

@@ -68,6 +68,22 @@ class Structure:
     def has_geometry(self) -> bool:
         return self.meshes is not None
 
+    def export_meshes(self, boxes: bool = False) -> tuple[list, list[str]]:
+        """What a mesh file of this structure holds: its part meshes, or its (expanded) boxes as
+        meshes when it has none or ``boxes`` is set, each with a unique node name — the part's
+        label (``seat_0``, ``leg_3``, …; a box takes its part's) where labels are known."""
+        from .export import boxes_as_meshes, part_names
+
+        if boxes or not self.has_geometry:
+            v = self.view
+            meshes, labels = boxes_as_meshes(v.boxes), None
+            bp = v.box_part
+            if self.labels and len(bp) == len(meshes) and len(bp) and (bp >= 0).all() and bp.max() < len(self.labels):
+                labels = [self.labels[int(p)] for p in bp]
+            return meshes, part_names(len(meshes), labels)
+        labels = self.labels if self.labels and len(self.labels) == len(self.meshes) else None
+        return self.meshes, part_names(len(self.meshes), labels)
+
 
 def shape_structure(shape: Shape, index: int | None = None, meshes: bool = True,
                     hierarchy: Hierarchy | None = None) -> Structure:

@@ -481,16 +481,12 @@ class MainWindow(QtWidgets.QMainWindow):
     def export_shape(self, path: str | Path, what: str = "auto", on_done=None):
         """Write the current shape: part meshes (or its boxes when it has none, or when
         ``what == "boxes"``), one node per part in GLB / OBJ; in a worker."""
-        from core.export import boxes_as_meshes, export_meshes, part_names
+        from core.export import export_meshes
 
         s = self.session.current
         if s is None:
             raise GrassError("no shape to export")
-        if what == "boxes" or not s.has_geometry:
-            meshes, names = boxes_as_meshes(s.view.boxes), None
-        else:
-            meshes = s.meshes
-            names = part_names(len(meshes), s.labels if s.labels and len(s.labels) == len(meshes) else None)
+        meshes, names = s.export_meshes(boxes=what == "boxes")
         path = Path(path)
         def done(p):
             self.statusBar().showMessage(f"wrote {p}", 5000)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -202,18 +201,11 @@ def _check_folders(args) -> None:
     """A --plots or --cache folder that cannot be one (a file, or under a file, or under a folder
     that cannot be written) is refused before any work, so that a run never prints its JSON and
     then fails, or infers every shape and then cannot keep what it inferred."""
+    from ..atomic import check_location
+
     for option in ("plots", "cache"):
-        value = getattr(args, option, None)
-        if not value:
-            continue
-        folder = Path(value)
-        for p in (folder, *folder.parents):
-            if p.exists():
-                if not p.is_dir():
-                    raise GrassError(f"--{option} {folder}: {p} is a file, not a folder")
-                if not os.access(p, os.W_OK | os.X_OK):
-                    raise GrassError(f"--{option} {folder}: {p} cannot be written to; name a folder you may write")
-                break
+        if getattr(args, option, None):
+            check_location(getattr(args, option), folder=True, what=f"--{option}")
 
 
 def _setup(args, model_path):

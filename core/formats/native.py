@@ -86,7 +86,10 @@ def save_dataset(ds: DataSet, path: str | Path) -> Path:
             oc.append(len(o))
             bc.append(len(b))
             sc.append(len(y))
-    schema = {"format": FORMAT, "version": VERSION, "name": ds.name, "metadata": ds.metadata,
+    # metadata["format"] names the format a data set was read from (a GRASS folder, a trainingData
+    # file); the file written is native, so it is not carried over
+    meta = {k: v for k, v in ds.metadata.items() if k != "format"}
+    schema = {"format": FORMAT, "version": VERSION, "name": ds.name, "metadata": meta,
               "shapes": shapes_meta}
     all_boxes = np.concatenate(boxes) if boxes else np.zeros((0, 12))
     all_syms = np.concatenate(syms) if syms else np.zeros((0, 8))

@@ -488,6 +488,7 @@ def hierarchy_json(inferred: InferredHierarchy) -> dict:
         out = {"type": node.type.name, "children": [build(c) for c in node.children]}
         if node.type.name == "SYM":
             out.update({"symmetry": node.symmetry.kind.value, "fold": node.symmetry.fold,
+                        "parameters": np.round(node.vector(), 6).tolist(),
                         "members": sorted(inferred.node_parts[id(node)])})
         return out
 

@@ -72,6 +72,11 @@ def make_dataset(categories: Iterable[str] | None = None, per_category: int | di
     ``split_images``: how training hierarchies are synthesised (see
     :func:`core.structure.synthesis.merge_options`; off for the shipped data set)."""
     cats = list(categories or CATEGORIES)
+    doubled = sorted({c for c in cats if cats.count(c) > 1})
+    if doubled:  # the same shapes twice, under one name each: refused rather than written
+        raise DatasetBuildError(f"category {', '.join(map(repr, doubled))} named more than once; name each category once")
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise DatasetBuildError(f"the seed must be a whole number ≥ 0, got {seed!r}")
     for c in cats:
         if c not in SUBCLASSES:
             raise DatasetBuildError(f"unknown category {c!r}; choose from {', '.join(CATEGORIES)}")
@@ -87,6 +92,8 @@ def make_dataset(categories: Iterable[str] | None = None, per_category: int | di
         counts = {c: int(per_category) for c in cats}
     if any(v < 0 for v in counts.values()) or hierarchies < 1:
         raise DatasetBuildError("counts must be ≥ 0 and hierarchies ≥ 1")
+    if not any(counts.values()):
+        raise DatasetBuildError("every count is 0: a data set needs at least one shape")
     jobs = [(c, i) for c in cats for i in range(counts[c])]
     workers = workers if workers is not None else min(os.cpu_count() or 1, 4)
     chunk = 25
@@ -122,6 +129,8 @@ def shape_meshes(shape: Shape):
                                 f"this GRASS Studio has {GENERATOR_VERSION}: regenerate the data set")
     try:
         category, index, seed = g["category"], int(g["index"]), int(g["seed"])
+        if not isinstance(category, str):
+            raise TypeError(f"category {category!r} is not a name")
     except (KeyError, TypeError, ValueError) as e:
         raise DatasetBuildError(f"{shape.name}: its generator record is malformed ({type(e).__name__}: {e}); "
                                 "its boxes can be shown, its meshes not — regenerate the data set") from None

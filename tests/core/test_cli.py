@@ -152,10 +152,24 @@ def test_export_shape_samples_and_data_sets(grass_chairs, tmp_path, capsys):
     assert len(meshes) == len(ds[3].parts) and names[0].startswith(ds[3].labels[0])  # part meshes, labelled
     assert main(["export", "shape", str(DEFAULT_DATASET), "--index", "3", "--out", str(tmp_path / "b.obj"),
                  "--boxes"]) == 0
-    assert len(load_parts(tmp_path / "b.obj")[0]) == ds[3].hierarchy.expanded_count()  # one box per expanded box
+    boxes, box_names = load_parts(tmp_path / "b.obj")
+    assert len(boxes) == ds[3].hierarchy.expanded_count()  # one box per expanded box, named by its part's label
+    assert {n.rsplit("_", 1)[0] for n in box_names} == set(ds[3].labels)
     assert main(["export", "shape", str(DEFAULT_DATASET), "--index", "3", "--out", str(tmp_path / "c.json")]) == 0
     tree = json.loads((tmp_path / "c.json").read_text())
     assert tree["type"] in ("ADJ", "SYM")
+    assert main(["infer", str(tmp_path / "c.json"), "--json"]) == 0  # the hierarchy file reads back as a layout
+    again = json.loads(capsys.readouterr().out)
+    leaves = lambda t: 1 if t["type"] == "BOX" else sum(leaves(c) for c in t["children"])  # noqa: E731
+    assert again["type"] in ("ADJ", "SYM") and leaves(again) <= ds[3].hierarchy.expanded_count()
+    # a shape whose meshes cannot be rebuilt is written as its boxes, and the command says why
+    odd = load_dataset(DEFAULT_DATASET, max_hierarchies=1)
+    odd.shapes = odd.shapes[3:4]
+    odd.shapes[0].metadata["generator"]["version"] = -1
+    save_dataset(odd, tmp_path / "odd.npz")
+    assert main(["export", "shape", str(tmp_path / "odd.npz"), "--index", "0", "--out", str(tmp_path / "o.glb")]) == 0
+    assert "generator version -1" in capsys.readouterr().err
+    assert len(load_parts(tmp_path / "o.glb")[0]) == ds[3].hierarchy.expanded_count()
     for bad, what in ((["--index", "5000", "--out", str(tmp_path / "x.glb")], "out of range"),
                       (["--index", "3", "--out", str(tmp_path / "x.txt")], "write .json")):
         assert main(["export", "shape", str(DEFAULT_DATASET)] + bad) == 2
@@ -173,9 +187,32 @@ def test_export_shape_samples_and_data_sets(grass_chairs, tmp_path, capsys):
     assert main(["export", "dataset", str(grass_chairs), "--out", str(tmp_path / "chairs.npz"), "--indices", "0:10"]) == 0
     chairs, back = load_dataset(grass_chairs), load_dataset(tmp_path / "chairs.npz")
     assert len(back) == 10 and all(a.hierarchy == b.hierarchy for a, b in zip(chairs.shapes[:10], back.shapes))
+    assert "format" not in back.metadata and back.metadata["converted_from"] == "grass-folder"
+    assert back.metadata["selected"]["indices"] == "0:10" and back.name != chairs.name
+    assert main(["export", "dataset", str(DEFAULT_DATASET), "--out", str(tmp_path / "d.npz"), "--indices", "0:3"]) == 0
+    assert load_dataset(tmp_path / "d.npz").metadata["counts"] == {"chair": 3}  # the selection's own counts
+    assert main(["export", "dataset", str(grass_chairs), "--out", str(tmp_path / "c.npz"), "--indices", "3"]) == 2
+    assert "A:B" in capsys.readouterr().err  # "3" is neither "3:" nor shape 3 alone
     assert main(["export", "dataset", str(DEFAULT_DATASET), "--out", str(tmp_path / "folder"), "--indices", "0:20"]) == 0
     folder = load_dataset(tmp_path / "folder")
     assert len(folder) == 20 and all(a.hierarchy.equals(b.hierarchy, atol=1e-6) for a, b in zip(ds.shapes[:20], folder))
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in (tmp_path / "folder").iterdir())
+    assert main(["export", "dataset", str(DEFAULT_DATASET), "--out", str(tmp_path / "folder"), "--indices", "0:2"]) == 2
+    assert "exists" in capsys.readouterr().err  # another data set's folder is left as it was
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in (tmp_path / "folder").iterdir()) == before
+
+
+def test_dataset_make_refuses_bad_settings_before_building(tmp_path, capsys):
+    blocker = tmp_path / "afile"
+    blocker.write_text("")
+    base = ["dataset", "make", "--quiet", "--workers", "1"]
+    for extra, what in ((["--seed", "-1"], "seed"), (["--per-category", "0"], "at least one shape"),
+                        (["--categories", "chair,chair"], "more than once"),
+                        (["--out", str(blocker / "x.npz")], "is a file, not a folder")):
+        out = [] if "--out" in extra else ["--out", str(tmp_path / "m.npz")]
+        assert main(base + out + ["--categories", "chair", "--per-category", "1"] + extra) == 2
+        assert what in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
 
 
 def test_eval_recon_on_named_shapes_with_its_threads_and_no_clash(capsys):

@@ -12,6 +12,7 @@ from core.cli import main
 from core.dataset import DataSet, Shape
 from core.errors import GeometryError, GrassError, GrassFormatError, GrassWriteError
 from core.formats import load_dataset, read_grass_folder, save_dataset, write_grass_folder
+from core.hierarchy import NodeType
 from core.segmented import load_boxes_json, load_parts
 
 CUBE = trimesh.creation.box([0.1, 0.1, 0.1])
@@ -40,6 +41,36 @@ def test_malformed_json_layouts_are_typed_errors(tmp_path):
         load_boxes_json(fifo)
     with pytest.raises(GrassFormatError, match="file not found"):
         load_boxes_json(tmp_path / "missing.json")
+
+
+def test_hierarchy_json_reads_back_as_its_expanded_boxes_and_bad_trees_are_named(tmp_path):
+    from core.assets import DEFAULT_DATASET
+    from core.export import export_hierarchy_json
+
+    shape = next(s for s in load_dataset(DEFAULT_DATASET, max_hierarchies=1) if s.hierarchy.count(NodeType.SYM) >= 2)
+    path = export_hierarchy_json(tmp_path / "h.json", shape.hierarchy)
+    got = np.array([b.to_vector() for b in load_boxes_json(path)])
+    assert np.allclose(got, [b.to_vector() for b in shape.hierarchy.expanded_boxes()], atol=1e-5)
+    tree = json.loads(path.read_text())
+
+    def first(t, kind):
+        stack = [t]
+        while stack:
+            n = stack.pop()
+            if n["type"] == kind:
+                return n
+            stack.extend(n.get("children", []))
+
+    for damage, what in ((lambda t: first(t, "SYM").pop("parameters"), "'parameters'"),
+                         (lambda t: first(t, "ADJ")["children"].pop(), "ADJ node has 2 children"),
+                         (lambda t: first(t, "BOX").update(box=[1, 2]), "'box', 12 finite numbers"),
+                         (lambda t: first(t, "BOX").update(type="LEAF"), "type BOX, ADJ or SYM"),
+                         (lambda t: first(t, "BOX").update(box=[0] * 12), "box")):
+        bad = json.loads(json.dumps(tree))
+        damage(bad)
+        (tmp_path / "bad.json").write_text(json.dumps(bad))
+        with pytest.raises(GrassFormatError, match=what):
+            load_boxes_json(tmp_path / "bad.json")
 
 
 def test_malformed_meshes_are_typed_errors(tmp_path):
