@@ -101,11 +101,17 @@ def _cmd_dataset_check(args: argparse.Namespace) -> int:
     if args.json:
         json.dump(res, sys.stdout)
         sys.stdout.write("\n")
-        return 0
-    print(f"{'category':<12}{'shapes':>7}{'sym P':>8}{'sym R':>8}{'adj F1':>8}{'boxes=':>8}")
-    for cat, r in res.items():
-        print(f"{cat:<12}{r['shapes']:>7}{r['symmetry_precision']:>8.3f}{r['symmetry_recall']:>8.3f}"
-              f"{r['adjacency_f1']:>8.3f}{r['congruent_boxes_equal']:>8.3f}")
+    else:
+        print(f"{'category':<12}{'shapes':>7}{'sym P':>8}{'sym R':>8}{'adj F1':>8}{'boxes=':>8}{'trees ok':>9}")
+        for cat, r in res.items():
+            print(f"{cat:<12}{r['shapes']:>7}{r['symmetry_precision']:>8.3f}{r['symmetry_recall']:>8.3f}"
+                  f"{r['adjacency_f1']:>8.3f}{r['congruent_boxes_equal']:>8.3f}{r['hierarchies_valid']:>9.3f}")
+    bad = [x for r in res.values() for x in r["invalid_examples"]]
+    if bad:  # a broken data set fails the check (exit 1), beside its figures
+        n = sum(r["hierarchies_invalid"] for r in res.values())
+        print(f"{n} stored hierarchies do not expand back to their shape's parts, e.g. {bad[0]}; "
+              "rebuild the data set (grass dataset make)", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -520,7 +526,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", type=int, nargs=2, default=(900, 420), metavar=("W", "H"),
                    help="picture size in pixels (default 900 420)")
     p.set_defaults(func=_cmd_dataset_render)
-    p = dsub.add_parser("check", help="measure the structure analysis against the generator's ground truth")
+    p = dsub.add_parser("check", help="measure the structure analysis against the generator's ground truth, and "
+                                      "check that every stored hierarchy expands back to its shape's parts (exit 1 if not)")
     p.add_argument("path")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_dataset_check)

@@ -58,6 +58,55 @@ def test_analysis_meets_ground_truth(small):
         assert r["congruent_boxes_equal"] >= 0.95, (cat, r)
 
 
+def test_check_counts_wrong_parameters_and_broken_trees_and_names_malformed_records(small, tmp_path, capsys):
+    import copy
+
+    from core.errors import GrassFormatError
+    from core.hierarchy import BoxNode, Hierarchy
+
+    ds, _ = small
+    base = evaluate_analysis(ds)
+    assert all(r["hierarchies_valid"] == 1.0 and r["invalid_examples"] == [] for r in base.values())
+    i = next(k for k, s in enumerate(ds.shapes) if s.category == "chair" and s.metadata["symmetries"])
+    cat = ds[i].category
+
+    def changed(**meta):
+        out = copy.copy(ds)
+        out.shapes = list(ds.shapes)
+        s = copy.copy(ds[i])
+        s.metadata = copy.deepcopy(s.metadata)
+        for k, v in meta.items():
+            v(s) if callable(v) else s.metadata.__setitem__(k, v)
+        out.shapes[i] = s
+        return out
+
+    # a detected group with its member sets right but its plane (axis, step) moved is not found
+    def moved(s):
+        for d in s.metadata["symmetries"]:
+            d["point"] = (np.asarray(d["point"]) + 0.3).tolist()
+            if d["kind"] == "translation":
+                d["direction"] = (np.asarray(d["direction"]) * 1.5).tolist()
+    r = evaluate_analysis(changed(x=moved))[cat]
+    assert r["symmetry_precision"] < base[cat]["symmetry_precision"] and r["symmetry_recall"] < 1.0
+    # a hierarchy that no longer covers the shape's parts is counted, with its reason
+    def one_leaf(s):
+        s.hierarchies = [Hierarchy(BoxNode(s.hierarchies[0].leaves()[0].box, part=0))] + s.hierarchies[1:]
+    r = evaluate_analysis(changed(x=one_leaf))[cat]
+    assert r["hierarchies_invalid"] == 1 and ds[i].name in r["invalid_examples"][0]
+    assert r["hierarchies_valid"] == pytest.approx(1 - 1 / r["hierarchies"])
+    from core.cli import main
+
+    broken = save_dataset(changed(x=one_leaf), tmp_path / "broken.npz")
+    assert main(["dataset", "check", str(broken)]) == 1  # a broken data set fails the check
+    assert "1 stored hierarchies do not expand" in capsys.readouterr().err
+    # malformed records: a typed error naming the shape, not a traceback
+    for bad in ({"truth": "none"}, {"truth": {"symmetries": []}},
+                {"truth": dict(ds[i].metadata["truth"], adjacency=[[0, 999]])},
+                {"symmetries": [dict(ds[i].metadata["symmetries"][0], orbits=[[0, 999]])]}):
+        with pytest.raises(GrassFormatError, match=ds[i].name):
+            evaluate_analysis(changed(**bad))
+
+
 def test_meshes_rebuild_exactly_and_make_is_deterministic(small):
     ds, _ = small
     s = ds[3]
