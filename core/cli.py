@@ -145,10 +145,17 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
         ("--hierarchies-per-shape", args.hierarchies_per_shape, args.hierarchies_per_shape >= 0),
         ("--feature-size", args.feature_size, args.feature_size >= 1),
         ("--hidden-size", args.hidden_size, args.hidden_size >= 1),
-        ("--val-fraction", args.val_fraction, 0.0 <= args.val_fraction < 1.0)) if not ok]
-    if bad:
+        ("--val-fraction", args.val_fraction, 0.0 <= args.val_fraction < 1.0),
+        ("--kl-weight", args.kl_weight, math.isfinite(args.kl_weight) and args.kl_weight >= 0),
+        ("--subtree-weight", args.subtree_weight, math.isfinite(args.subtree_weight) and args.subtree_weight >= 0),
+        ("--box-frame", args.box_frame, 0.0 <= args.box_frame <= 1.0),
+        ("--weight-decay", args.weight_decay, math.isfinite(args.weight_decay) and args.weight_decay >= 0),
+        ("--augment-scale", args.augment_scale, 0.0 <= args.augment_scale < 1.0),
+        ("--augment-shift", args.augment_shift, math.isfinite(args.augment_shift) and args.augment_shift >= 0)) if not ok]
+    if bad:  # (NaN fails every comparison, so it is out of range too)
         raise GrassError(f"out of range: {', '.join(bad)} (epochs, batch and code sizes at least 1, a learning "
-                         "rate > 0, hierarchies per shape 0 (all) or more, a validation fraction in [0, 1))")
+                         "rate > 0, hierarchies per shape 0 (all) or more, a validation fraction and --augment-scale "
+                         "in [0, 1), --box-frame in [0, 1], the other weights and --augment-shift finite and ≥ 0)")
     clash = [text for text, wrong in (
         ("--val-indices names the validation shapes itself: leave out --val-fraction",
          args.val_indices and args.val_fraction > 0),
@@ -158,6 +165,17 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
     ) if wrong]
     if clash:
         raise GrassError("; ".join(clash))
+    from pathlib import Path
+
+    from .atomic import check_location
+
+    run = Path(args.out)
+    check_location(run, folder=True, what="--out")  # before training, not after its first epoch
+    if args.resume and not (run / "last.pt").is_file():
+        raise GrassError(f"--resume: {run} holds no run to continue (no last.pt); leave out --resume to start one")
+    if not args.resume and any((run / f).exists() for f in ("last.pt", "best.pt")):
+        raise GrassError(f"{run} holds a run already: --resume continues it; name a new folder to start another "
+                         "(its best.pt and last.pt would be mixed with the new run's)")
     torch.set_num_threads(max(1, args.threads or torch.get_num_threads()))
     ds = load_dataset(args.data)
     from .model.config import LossWeights, ModelConfig
@@ -180,7 +198,7 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
             sub = split_shapes(_Sized(len(idx)), args.val_fraction, args.seed, group=args.val_group)
             split = Split([idx[i] for i in sub.train], [idx[i] for i in sub.validation])
     if args.val_indices:
-        val = _indices(args.val_indices, len(ds))
+        val = _indices(args.val_indices, len(ds), "--val-indices")
         if split is None:
             split = Split([i for i in range(len(ds)) if i not in set(val)], val)
         else:
@@ -278,6 +296,11 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
     if not idx:
         raise GrassError(f"{args.data}: no selected shape has flat parts to infer hierarchies for")
     out = Path(args.out) if args.out else prior_path(mpath)
+    if out.resolve() == Path(mpath).resolve():
+        raise GrassError(f"--out {out} is the checkpoint itself: name the prior's own file (default: {prior_path(mpath)})")
+    from .atomic import check_location
+
+    check_location(out, what="--out")  # before the co-inference (minutes), not after it
     from tqdm import tqdm
 
     bar = tqdm(total=(args.rounds + args.sweeps) * len(idx), disable=args.quiet, desc="co-inference", unit="shape")
@@ -308,18 +331,18 @@ class _Sized:
         return self.n
 
 
-def _indices(text: str, n: int) -> list[int]:
+def _indices(text: str, n: int, option: str = "--indices") -> list[int]:
     if ":" not in text:  # "3" is not "3:", nor shape 3 alone
-        raise GrassError(f"--indices takes A:B (shapes A to B − 1), got {text!r}; for shape {text} alone give {text}:"
+        raise GrassError(f"{option} takes A:B (shapes A to B − 1), got {text!r}; for shape {text} alone give {text}:"
                          + (f"{int(text) + 1}" if text.strip().lstrip("-").isdigit() else "B"))
     try:
         a, _, b = text.partition(":")
         lo = int(a) if a else 0
         hi = int(b) if b else n
     except ValueError:
-        raise GrassError(f"--indices takes A:B, got {text!r}") from None
+        raise GrassError(f"{option} takes A:B, got {text!r}") from None
     if not (0 <= lo < hi <= n):
-        raise GrassError(f"--indices {text} is outside 0:{n}")
+        raise GrassError(f"{option} {text} is outside 0:{n}")
     return list(range(lo, hi))
 
 

@@ -35,8 +35,9 @@ def load_dataset(path: str | Path, max_hierarchies: int | None = None) -> DataSe
         if not is_grass_folder(p):
             raise GrassFormatError("folder holds no GRASS data (box_data.mat, op_data.mat, sym_data.mat)", p)
         trees = read_grass_folder(p)
-        shapes = [Shape(name=f"{p.name}_{i:04d}", hierarchies=[h]) for i, h in enumerate(trees)]
-        ds = DataSet(shapes=shapes, name=p.name, source=str(p), metadata={"format": "grass-folder"})
+        name = p.resolve().name or p.name  # "." names the folder it is, as checkpoints record it
+        shapes = [Shape(name=f"{name}_{i:04d}", hierarchies=[h]) for i, h in enumerate(trees)]
+        ds = DataSet(shapes=shapes, name=name, source=str(p), metadata={"format": "grass-folder"})
         _attach_training_parts(ds, p)
         return ds
     if p.suffix.lower() == ".mat":

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..box import boxes_from_array
 from ..dataset import DataSet, Shape
-from ..errors import GeometryError
+from ..errors import GeometryError, HierarchyError
 from ..structure.analyze import analyze_boxes
 from ..structure.symmetry_detect import DetectedSymmetry
 from .grassae import GrassAE
@@ -53,7 +53,8 @@ def eval_recon(model: GrassAE, ds: DataSet, indices: list[int], refine: RefineSe
                weights=None) -> dict:
     shapes = [ds[i] for i in indices if ds[i].hierarchy is not None]
     if not shapes:
-        raise ValueError("no shapes with hierarchies in the selection")
+        raise HierarchyError("no shape of the selection has a hierarchy to reconstruct (infer them first, "
+                             "e.g. grass eval consistency, or select other shapes)")
     out = {}
     given = [s.hierarchy for s in shapes]
     dec = reconstruct(model, given, refine, weights)

@@ -101,6 +101,9 @@ def _resume_changes(saved: TrainConfig, cfg: TrainConfig, saved_split, splits: l
     a, b = asdict(saved), asdict(cfg)
     out = [k for k in sorted(set(a) | set(b)) if k != "epochs" and a.get(k) != b.get(k)]
     keys = ("train", "validation", "extra_train", "extra")
+    if isinstance(saved_split, dict) and "data" in saved_split and not any(saved_split["data"] == s.get("data")
+                                                                           for s in splits):
+        out.append(f"the data set (the run trained on {saved_split['data']})")
     if isinstance(saved_split, dict) and not any(all(saved_split.get(k) == s.get(k) for k in keys) for s in splits):
         out.append("the training / validation shapes")
     return out
@@ -178,7 +181,8 @@ def plans_for(ds: DataSet, indices: list[int], subtrees: bool = True) -> list[tu
         for h in ds[i].hierarchies:
             out.append((i, plan_tree(h, subtrees)))
     if not out:
-        raise GrassError("no hierarchies to train on: the data set's shapes have none")
+        raise GrassError("no shapes to train on: every selected shape is held out for validation" if not indices
+                         else "no hierarchies to train on: the selected shapes have none")
     return out
 
 
@@ -240,7 +244,11 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
             sched.load_state_dict(state["scheduler"])
             torch.set_rng_state(state["rng"])
             start, history, best = int(state["epoch"]), list(state["history"]), state.get("best")
-            sched.step_size = step  # more (or fewer) epochs than the run began with: their decay schedule
+            if sched.step_size != step:  # more (or fewer) epochs than the run began with: their decay schedule,
+                for g, base in zip(opt.param_groups, sched.base_lrs):  # as a fresh run of that count has it now
+                    g["lr"] = base * sched.gamma ** (start // step)
+                sched._last_lr = [g["lr"] for g in opt.param_groups]
+                sched.step_size = step
         except (ValueError, TypeError, KeyError, RuntimeError) as e:
             raise CheckpointError(f"{last}: cannot resume from it ({type(e).__name__}: {e}); it was written by "
                                   "another version or is damaged — train into a new folder instead of --resume") from None

@@ -58,10 +58,19 @@ def test_training_settings_out_of_range_and_misplaced_outputs_exit_2(grass_chair
     base = ["train", "ae", "--data", str(grass_chairs), "--indices", "0:8", "--out", str(tmp_path / "run")]
     for extra, what in ((["--batch-size", "0"], "--batch-size 0"), (["--lr", "-1"], "--lr -1.0"),
                         (["--epochs", "0"], "--epochs 0"), (["--val-fraction", "1.5"], "--val-fraction 1.5"),
-                        (["--feature-size", "0"], "--feature-size 0")):
+                        (["--feature-size", "0"], "--feature-size 0"), (["--kl-weight", "nan"], "--kl-weight nan"),
+                        (["--box-frame", "5"], "--box-frame 5.0"), (["--weight-decay", "-1"], "--weight-decay -1.0"),
+                        (["--augment-shift", "inf"], "--augment-shift inf"),
+                        (["--augment-scale", "-3"], "--augment-scale -3.0"),
+                        (["--val-indices", "5"], "--val-indices takes A:B"),
+                        (["--resume"], "holds no run to continue")):
         assert main(base + extra) == 2
         assert what in capsys.readouterr().err
     assert not (tmp_path / "run").exists()  # refused before anything was written
+    blocker = tmp_path / "afile"
+    blocker.write_text("")
+    assert main(["train", "ae", "--data", str(grass_chairs), "--indices", "0:8", "--out", str(blocker)]) == 2
+    assert "is a file, not a folder" in capsys.readouterr().err
     assert main(["dataset", "make", "--out", str(tmp_path), "--per-category", "1"]) == 2
     assert "is a folder" in capsys.readouterr().err and not (tmp_path.parent / f"{tmp_path.name}.npz").exists()
 
@@ -74,6 +83,18 @@ def test_a_prior_for_a_checkpoint_trained_on_other_data_is_refused(grass_chairs,
     assert main(["train", "prior", "--model", str(tmp_path / "run" / "last.pt"), "--quiet"]) == 2
     assert "trained on another data set" in capsys.readouterr().err
     assert not (tmp_path / "run" / "last.prior.npz").exists()
+    # the prior is never written over its checkpoint, nor into a place it cannot go, and that is said first
+    ckpt = tmp_path / "run" / "last.pt"
+    before = ckpt.read_bytes()
+    for out, what in ((ckpt, "the checkpoint itself"), (tmp_path / "run", "is a folder")):
+        assert main(["train", "prior", "--model", str(ckpt), "--data", str(grass_chairs), "--indices", "0:8",
+                     "--quiet", "--out", str(out)]) == 2
+        assert what in capsys.readouterr().err
+    assert ckpt.read_bytes() == before
+    # a second run into the same folder without --resume would mix two runs' checkpoints: refused
+    assert main(["train", "ae", "--data", str(grass_chairs), "--indices", "0:8", "--epochs", "1",
+                 "--feature-size", "16", "--out", str(tmp_path / "run"), "--quiet"]) == 2
+    assert "holds a run already" in capsys.readouterr().err and ckpt.read_bytes() == before
 
 
 def _small_default_set(tmp_path, per_category=2):
@@ -215,7 +236,7 @@ def test_dataset_make_refuses_bad_settings_before_building(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
 
 
-def test_eval_recon_on_named_shapes_with_its_threads_and_no_clash(capsys):
+def test_eval_recon_on_named_shapes_with_its_threads_and_no_clash(capsys, tmp_path):
     from core.assets import DEFAULT_DATASET
 
     assert main(["eval", "recon", "--data", str(DEFAULT_DATASET), "--indices", "0:2", "--refine", "0",
@@ -229,3 +250,10 @@ def test_eval_recon_on_named_shapes_with_its_threads_and_no_clash(capsys):
     assert code == 2 and "not allowed with" in capsys.readouterr().err
     assert main(["eval", "recon", "--data", str(DEFAULT_DATASET), "--refine", "-1"]) == 2
     assert "--refine" in capsys.readouterr().err
+    flat = load_dataset(DEFAULT_DATASET, max_hierarchies=1)
+    flat.shapes = flat.shapes[:2]
+    for sh in flat.shapes:
+        sh.hierarchies = []
+    path = save_dataset(flat, tmp_path / "flat.npz")
+    assert main(["eval", "recon", "--data", str(path), "--refine", "0"]) == 2  # a message, not a traceback
+    assert "no shape of the selection has a hierarchy" in capsys.readouterr().err

@@ -41,6 +41,19 @@ def test_checkpoint_layout_and_exact_resume(chairs, tmp_path):
               split=split, progress=False)
     with pytest.raises(CheckpointError, match="training / validation shapes changed"):
         train(chairs, _cfg(5), tmp_path / "half", resume=True, split=Split(list(range(30)), []), progress=False)
+    import copy
+
+    other_data = copy.copy(chairs)  # the same shape indices of another data set
+    other_data.name = "another"
+    with pytest.raises(CheckpointError, match="the data set .*changed"):
+        train(other_data, _cfg(5), tmp_path / "half", resume=True, split=split, progress=False)
+    # more epochs on resume: the learning rate follows the new count's schedule, as a fresh run's does
+    longer = train(chairs, TrainConfig(epochs=6, batch_size=16, seed=3, lr_decay=0.5), tmp_path / "l6",
+                   split=split, progress=False)
+    train(chairs, TrainConfig(epochs=3, batch_size=16, seed=3, lr_decay=0.5), tmp_path / "l3", split=split, progress=False)
+    grown = train(chairs, TrainConfig(epochs=6, batch_size=16, seed=3, lr_decay=0.5), tmp_path / "l3", resume=True,
+                  split=split, progress=False)
+    assert grown["optimizer"]["param_groups"][0]["lr"] == pytest.approx(longer["optimizer"]["param_groups"][0]["lr"])
     state = load_checkpoint(tmp_path / "full" / "last.pt")
     assert {"epoch", "model", "optimizer", "config", "history"} <= set(state)
     assert state["format_version"] == 1
