@@ -266,7 +266,7 @@ class RetrievalTab(QtWidgets.QWidget):
             return
         cat = self.category.currentText()
         names = {"mean": "mean of node codes", "root": "root code", "d2": "D2 (no structure)"}
-        fig = Figure(figsize=(4.2, 3.0), tight_layout=True)
+        fig = Figure(figsize=(4.2, 3.0), layout="constrained")  # (tight layout warns in a small pane)
         ax = fig.add_subplot(1, 1, 1)
         for key, r in self.results.items():
             pc = r.per_category.get(cat)
