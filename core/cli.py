@@ -356,7 +356,7 @@ def _cmd_infer(args: argparse.Namespace) -> int:
     from .segmented import load_boxes_json, load_parts
     from .structure.analyze import analyze_boxes, analyze_meshes
 
-    torch.set_num_threads(2)
+    torch.set_num_threads(max(1, args.threads))
     model, _ = load_model(_model_path(args.model))
     path = Path(args.path)
     if path.suffix.lower() == ".json":
@@ -622,8 +622,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("infer", help="infer the hierarchy of a segmented mesh or a JSON box layout")
     p.add_argument("path", help="OBJ / GLB / PLY / STL (parts = groups or scene nodes, else connected components) "
-                                "or JSON {\"boxes\": [[12 numbers], …]}")
+                                "or JSON: {\"boxes\": [[12 numbers], …]}, or a hierarchy as grass export and "
+                                "grass infer --json write it (its expanded boxes are the parts)")
     p.add_argument("--model", help="checkpoint (default: the pretrained one in assets/)")
+    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     p.add_argument("--symmetric", action="store_true",
                    help="symmetry groups before the assemblies that would break them (Wang et al.'s M1 and M2, "
                         "as the §7 evaluations search); default: the beam search's best reconstruction alone")
@@ -682,6 +684,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
+    except BrokenPipeError:  # the reader of our output (head, less) stopped reading: nothing to say
+        try:
+            import os
+
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so the exit's flush stays quiet
+        except (OSError, ValueError):
+            pass
+        return 141  # as a shell reports SIGPIPE
     except GrassError as e:
         print(f"grass {args.command}: error: {e}", file=sys.stderr)
         return 2

@@ -257,3 +257,14 @@ def test_eval_recon_on_named_shapes_with_its_threads_and_no_clash(capsys, tmp_pa
     path = save_dataset(flat, tmp_path / "flat.npz")
     assert main(["eval", "recon", "--data", str(path), "--refine", "0"]) == 2  # a message, not a traceback
     assert "no shape of the selection has a hierarchy" in capsys.readouterr().err
+
+
+def test_a_reader_that_stops_reading_ends_the_command_quietly(tmp_path):
+    from core.assets import DEFAULT_DATASET
+
+    # the pipe's reading end is closed before the command writes (as `grass info … | head -c 1` does)
+    p = subprocess.Popen([sys.executable, "-m", "core", "info", str(DEFAULT_DATASET)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE)
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=120) == 141 and err == ""
