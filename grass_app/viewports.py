@@ -283,15 +283,17 @@ class Viewports(QtWidgets.QWidget):
     def reset_camera(self, render: bool = True) -> None:
         """Three-quarter view from the front, +y up, fitted to the boxes."""
         self.plotter.subplot(0, 1)
-        self.plotter.view_vector(VIEW, viewup=(0.0, 1.0, 0.0))
-        self.plotter.reset_camera(render=False)
+        # (the renderer's own calls: the plotter's reset_camera renders whatever render= says, and
+        # view_vector renders by default — two software-GL frames nobody sees)
+        self.plotter.renderer.view_vector(VIEW, viewup=(0.0, 1.0, 0.0), render=False)
+        self.plotter.renderer.reset_camera(render=False)
         if render:
             self.plotter.render()
 
     def fit(self) -> None:
         """Fit the shape into the views, keeping the viewing direction."""
         self.plotter.subplot(0, 1)
-        self.plotter.reset_camera(render=False)
+        self.plotter.renderer.reset_camera(render=False)
         self.plotter.render()
 
     # --- picking -----------------------------------------------------------------------------

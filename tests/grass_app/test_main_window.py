@@ -94,8 +94,16 @@ def test_the_neighbours_of_the_shape_shown_are_built_ahead(default_window, qtbot
     qtbot.waitUntil(lambda: all(w.session.cached(i) for i in ahead), timeout=30_000)
     prepared = w.session.structure_at(501)
     assert prepared.meshes is not None and len(prepared.meshes) == len(w.session.dataset[501].parts)
-    w.browser.select_index(501)  # drawn from what the worker built
+    # drawn from what the worker built, in one software-GL frame (the camera is fitted without one)
+    renders = []
+    real = w.viewports.plotter.render
+    w.viewports.plotter.render = lambda *a, **k: (renders.append(1), real(*a, **k))[1]
+    try:
+        w.browser.select_index(501)
+    finally:
+        del w.viewports.plotter.render
     assert w.session.current is prepared and w.viewports.parts.visible() == len(prepared.meshes)
+    assert len(renders) == 1
 
 
 def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot, tmp_path, monkeypatch):
