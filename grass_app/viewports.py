@@ -159,6 +159,7 @@ class Viewports(QtWidgets.QWidget):
         self.solid_boxes = BoxPool(self.plotter, 0)  # boxes as solid parts, no part geometry
         self.boxes = BoxPool(self.plotter, 1)
         self._notes = {0: "", 1: ""}
+        self._note_actors: dict = {}
         self._press = None
         iren = self.plotter.iren
         iren.add_observer("LeftButtonPressEvent", self._on_press)
@@ -183,10 +184,15 @@ class Viewports(QtWidgets.QWidget):
         self._notes[col] = text
         self.plotter.subplot(0, col)
         name = f"note{col}"
-        if text:
-            self.plotter.add_text(text, position="upper_left", font_size=9, color="black", name=name, render=False)
-        else:
-            self.plotter.remove_actor(name, render=False)
+        actor = self._note_actors.get(col)
+        if text and actor is not None:  # (the slider changes it every frame: no new actor each time)
+            actor.SetText(2, text)  # vtkCornerAnnotation's upper left
+            actor.SetVisibility(True)
+        elif text:
+            self._note_actors[col] = self.plotter.add_text(text, position="upper_left", font_size=9, color="black",
+                                                           name=name, render=False)
+        elif actor is not None:
+            actor.SetVisibility(False)
 
     def _on_current(self, s: Structure | None) -> None:
         if s is None:

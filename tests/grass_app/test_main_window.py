@@ -130,6 +130,10 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
         assert "solid parts" in w.viewports._notes[0]
         seen.append(np.array([bx.center for bx in cur.view.boxes]))
     assert w.interp.t_label.text() == "t = 1.00"
+    note = w.viewports._note_actors[0]  # the title is one text actor, updated in place frame to frame
+    w.interp.slider.setValue(900)
+    assert w.viewports._note_actors[0] is note and "t = 0.90" in note.GetText(2) == w.viewports._notes[0]
+    w.interp.slider.setValue(1000)
     z0 = w.session.code_of(w.session.a)
     np.testing.assert_allclose(w.session.current.code, w.session.code_of(w.session.b), atol=1e-6)
     assert not np.allclose(z0, w.session.current.code)
