@@ -521,20 +521,31 @@ class MainWindow(QtWidgets.QMainWindow):
         if p is not None:
             self.screenshot(p, which)
 
-    def screenshot(self, path: str | Path, which: str = "both") -> Path:
-        """PNG of the shape view, the hierarchy view or both (written atomically)."""
-        from PIL import Image
-
+    def screenshot(self, path: str | Path, which: str = "both", on_done=None):
+        """PNG of the shape view, the hierarchy view or both (written atomically): the picture is
+        read back here (VTK belongs to this thread), encoded and written in a worker; returns the task."""
         from core.atomic import atomic_path
 
         path = Path(path)
         if path.suffix.lower() != ".png":
             raise GrassError(f"{path.name}: screenshots are written as PNG; name the file .png")
         img = self.viewports.screenshot(which)
-        with atomic_path(path, suffix=".png") as tmp:
-            Image.fromarray(img).save(tmp, format="PNG")
-        self.statusBar().showMessage(f"wrote {path}", 5000)
-        return path
+
+        def write(ctx):
+            from PIL import Image
+
+            with atomic_path(path, suffix=".png") as tmp:
+                Image.fromarray(img).save(tmp, format="PNG")
+            return path
+
+        def done(p):
+            self.statusBar().showMessage(f"wrote {p}", 5000)
+            if on_done:
+                on_done(p)
+
+        # one short write, not stopped by Cancel (as the exports)
+        return self.runner.start(write, f"Saving {path.name}", on_done=done, on_error=self.show_error,
+                                 cancellable=False)
 
     def _ask_strip(self) -> None:
         if not self.session.can_interpolate():

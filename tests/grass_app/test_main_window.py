@@ -271,8 +271,11 @@ def test_import_obj_then_export_glb_json_and_screenshots(window, qtbot, tmp_path
     # both viewports as PNG
     from PIL import Image
 
-    for which in ("shape", "hierarchy", "both"):
-        p = w.screenshot(tmp_path / f"{which}.png", which)
+    shots = []
+    for which in ("shape", "hierarchy", "both"):  # read back here, encoded and written in a worker
+        w.screenshot(tmp_path / f"{which}.png", which, on_done=shots.append)
+    qtbot.waitUntil(lambda: len(shots) == 3, timeout=30_000)
+    for p in shots:
         with Image.open(p) as im:
             arr = np.asarray(im.convert("RGB"))
         assert arr.shape[0] > 100 and (arr < 200).any()  # something is drawn on white
