@@ -47,6 +47,8 @@ class RetrievalTab(QtWidgets.QWidget):
         self._generation = 0  # bumped by every reset and start: callbacks of older tasks are ignored
         self._stale_query = False  # the shape changed while the tab was hidden
         self._indexed_text = ""  # the status line of the index shown
+        self._gallery_gen: dict[int, int] = {}  # per gallery: bumped by every fill, older paint results are dropped
+        self._gallery_tasks: dict = {}
 
         outer = QtWidgets.QHBoxLayout(self)
         left = QtWidgets.QVBoxLayout()
@@ -119,21 +121,72 @@ class RetrievalTab(QtWidgets.QWidget):
             if self.error:
                 self.error(str(e))
 
-    def _structure(self, index: int):
-        """Data-set shape ``index`` as drawn in the galleries: its stored hierarchy's boxes, or, for
-        a shape stored as flat parts alone, those of the hierarchy inferred when indexing."""
+    @staticmethod
+    def _thumb_image(ds, codes, index: int, parts=None, background=(255, 255, 255)):
+        """(QImage, highlight mask or None) of shape ``index`` of ``ds`` as the galleries draw it — its
+        stored hierarchy's boxes, or for a shape stored as flat parts alone those of the hierarchy
+        inferred when indexing (``codes``) — with ``parts`` highlighted. Safe in a worker (QPainter
+        on a QImage, no GL), given the data set and codes of the request, not the tab's current ones."""
         from core.studio import shape_structure
 
-        shape = self.session.dataset[index]
-        inferred = None if shape.hierarchy is not None or self.codes is None else \
-            self.codes.hierarchies[self.codes.position(index)]
-        return shape_structure(shape, index=index, meshes=False, hierarchy=inferred)  # boxes only: fast
+        shape = ds[index]
+        inferred = None if shape.hierarchy is not None else codes.hierarchies[codes.position(index)]
+        st = shape_structure(shape, index=index, meshes=False, hierarchy=inferred)  # boxes only: fast
+        mask = None if parts is None else np.isin(st.view.box_part, list(parts))
+        return paint_boxes(st.view.boxes, structure_colors(st), THUMB, highlight=mask, background=background), mask
 
-    def _thumb(self, index: int, highlight=None, background=(255, 255, 255)):
-        st = self._structure(index)
-        img = paint_boxes(st.view.boxes, structure_colors(st), THUMB, highlight=None if highlight is None
-                          else highlight(st), background=background)
-        return QtGui.QIcon(QtGui.QPixmap.fromImage(img))
+    def _clear(self, gallery: QtWidgets.QListWidget) -> None:
+        """Empty ``gallery``; thumbnails still being painted for it are dropped."""
+        self._gallery_gen[id(gallery)] = self._gallery_gen.get(id(gallery), 0) + 1
+        old = self._gallery_tasks.pop(id(gallery), None)
+        if old is not None:
+            old.cancel()
+        gallery.clear()
+
+    def _fill(self, gallery: QtWidgets.QListWidget, entries: list[dict], done) -> None:
+        """Show ``entries`` (index, text, tooltip; optional parts to highlight, background) in
+        ``gallery`` at once with blank icons, and paint their thumbnails in a worker; ``done(masks)``
+        runs on this thread when all are drawn. A newer fill of the same gallery drops this one's."""
+        self._clear(gallery)
+        gen = self._gallery_gen[id(gallery)]
+        blank = QtGui.QPixmap(THUMB, THUMB)
+        blank.fill(QtGui.QColor(245, 245, 245))
+        for e in entries:
+            it = QtWidgets.QListWidgetItem(QtGui.QIcon(blank), e["text"])
+            it.setData(QtCore.Qt.ItemDataRole.UserRole, int(e["index"]))
+            it.setToolTip(e["tooltip"])
+            gallery.addItem(it)
+        jobs = [(int(e["index"]), e.get("parts"), e.get("background", (255, 255, 255))) for e in entries]
+        ds, codes = self.session.dataset, self.codes
+
+        def work(ctx):
+            out = []
+            for k, (index, parts, bg) in enumerate(jobs):
+                ctx.check()
+                img, mask = self._thumb_image(ds, codes, index, parts, bg)
+                ctx.partial((k, img))
+                out.append(mask)
+            return out
+
+        def current(fn):
+            return lambda *a: fn(*a) if self._gallery_gen.get(id(gallery)) == gen else None
+
+        def one(item):
+            k, img = item
+            if k < gallery.count():
+                gallery.item(k).setIcon(QtGui.QIcon(QtGui.QPixmap.fromImage(img)))
+
+        def finished(masks):
+            self._gallery_tasks.pop(id(gallery), None)
+            done(masks)
+
+        self._gallery_tasks[id(gallery)] = self.runner.start(
+            work, "Drawing thumbnails", on_partial=current(one), on_done=current(finished), on_error=current(self._on_thumb_error),
+            quiet=True)
+
+    def _on_thumb_error(self, message: str) -> None:
+        if self.error:
+            self.error(message)
 
     def _gallery(self) -> QtWidgets.QListWidget:
         g = QtWidgets.QListWidget()
@@ -153,8 +206,8 @@ class RetrievalTab(QtWidgets.QWidget):
         self._generation += 1
         self.codes = self.results = self.neighbours = None
         self.matches, self.match_highlight = [], []
-        self.neighbour_list.clear()
-        self.match_list.clear()
+        self._clear(self.neighbour_list)
+        self._clear(self.match_list)
         self.match_label.setText("")
         self.query_label.setText("")
         self._shown_pos = None
@@ -313,12 +366,12 @@ class RetrievalTab(QtWidgets.QWidget):
             m.shape_index == int(self.codes.indices[pos]) for m in self.matches)  # a match opened from the list
         if pos != self._shown_pos and not opened:  # the matches belong to the shape they were found for
             self.matches, self.match_highlight = [], []
-            self.match_list.clear()
+            self._clear(self.match_list)
             self.match_label.setText("")
         self._shown_pos = pos
         if pos is None:
             self.neighbours = None
-            self.neighbour_list.clear()
+            self._clear(self.neighbour_list)
             self.query_label.setText("Query: pick an indexed data-set shape" if self.codes is not None else "")
             return
         from core.evaluation.retrieval import query_shape  # loaded with the codes: no import cost here
@@ -326,15 +379,12 @@ class RetrievalTab(QtWidgets.QWidget):
         nb = query_shape(self.codes, pos, k=10, descriptor=self.descriptor.currentText())
         self.neighbours = nb
         self.query_label.setText(f"Query: {self.codes.names[pos]} ({self.codes.subclasses[pos] or '—'})")
-        self.neighbour_list.clear()
         ds = self.session.dataset
-        for idx, dist, same in zip(nb.indices, nb.distances, nb.same_subclass):
-            icon = self._thumb(int(idx), background=(255, 255, 255) if same else (255, 236, 236))
-            it = QtWidgets.QListWidgetItem(icon, f"{ds[int(idx)].name}\n{dist:.3f}")
-            it.setData(QtCore.Qt.ItemDataRole.UserRole, int(idx))
-            it.setToolTip(f"{ds[int(idx)].subclass}: {'same' if same else 'other'} sub-class")
-            self.neighbour_list.addItem(it)
-        self.queried.emit()
+        self._fill(self.neighbour_list, [
+            {"index": int(idx), "text": f"{ds[int(idx)].name}\n{dist:.3f}",
+             "tooltip": f"{ds[int(idx)].subclass}: {'same' if same else 'other'} sub-class",
+             "background": (255, 255, 255) if same else (255, 236, 236)}
+            for idx, dist, same in zip(nb.indices, nb.distances, nb.same_subclass)], lambda _m: self.queried.emit())
 
     # --- partial matching --------------------------------------------------------------------
     def find_similar(self) -> None:
@@ -353,7 +403,7 @@ class RetrievalTab(QtWidgets.QWidget):
         row, matches = similar_to_selection(self.codes, pos, parts, k=10)
         if row == self.codes.root_row(pos):
             self.matches, self.match_highlight = [], []
-            self.match_list.clear()
+            self._clear(self.match_list)
             whole = frozenset(parts) == self.codes.node_parts[row]
             self.match_label.setText(("The selection is the whole shape" if whole else
                                       "The inferred hierarchy's node nearest the selection is the whole shape")
@@ -364,19 +414,15 @@ class RetrievalTab(QtWidgets.QWidget):
         leaf = int(self.codes.node_types[row]) == 0  # one part: matched with similar parts
         self.matches = matches
         self.match_highlight = []
-        self.match_list.clear()
         ds = self.session.dataset
-        for m in matches:
-            def hl(st, parts=list(m.parts)):
-                mask = np.isin(st.view.box_part, parts)
-                self.match_highlight.append(mask)
-                return mask
 
-            icon = self._thumb(int(m.shape_index), highlight=hl)
-            it = QtWidgets.QListWidgetItem(icon, f"{ds[m.shape_index].name}\n{m.distance:.3f}")
-            it.setData(QtCore.Qt.ItemDataRole.UserRole, int(m.shape_index))
-            it.setToolTip(", ".join(sorted(m.labels)) or "no labels")
-            self.match_list.addItem(it)
+        def drawn(masks):
+            self.match_highlight = masks
+            self.matched.emit()
+
+        self._fill(self.match_list, [
+            {"index": int(m.shape_index), "text": f"{ds[m.shape_index].name}\n{m.distance:.3f}",
+             "tooltip": ", ".join(sorted(m.labels)) or "no labels", "parts": sorted(m.parts)} for m in matches], drawn)
         labels = sorted(self.codes.row_labels(row))
         text = (f"{len(matches)} {'parts' if leaf else 'subtrees'} like {{{', '.join(labels)}}}" if labels
                 else f"{len(matches)} similar {'parts' if leaf else 'subtrees'}")
@@ -384,8 +430,7 @@ class RetrievalTab(QtWidgets.QWidget):
         if used != frozenset(parts):  # the inferred hierarchy groups the shape differently
             text += (f" (query: the inferred subtree nearest the selection, {len(used)} parts against "
                      f"{len(parts)} selected)")
-        self.match_label.setText(text)
-        self.matched.emit()
+        self.match_label.setText(text)  # (matched is emitted when the thumbnails are drawn)
 
     def _open_item(self, item) -> None:
         self.session.show_index(int(item.data(QtCore.Qt.ItemDataRole.UserRole)))
