@@ -2,6 +2,9 @@
 
 Run by hand:  python benchmarks/ae_bench.py [--trees 2460] [--threads 2]
 The data are the shared GRASS chairs, repeated to --trees trees (the port's 2,460 for scale).
+Training epochs are timed on a fresh model (best of 3 batched epochs; the per-node epoch, minutes
+long, is one pass over --reference-trees trees, scaled); decoding and hierarchy inference on the
+shipped model (assets/ae.pt), whose decodes have as many boxes as real shapes.
 """
 from __future__ import annotations
 
@@ -59,16 +62,24 @@ def main() -> None:
     per_node = (time.perf_counter() - t) * len(trees) / len(ref_trees)
     print(f"index plans (once per tree): {t_plan:.2f} s for {len(trees)} trees")
     print(f"batched epoch:  {batched:.3f} s for {len(trees)} trees (best of 3)")
-    print(f"per-node epoch: {per_node:.2f} s (timed on {len(ref_trees)} trees, scaled)")
+    print(f"per-node epoch: {per_node:.2f} s (one pass over {len(ref_trees)} trees, scaled)")
     print(f"speed-up: {per_node / batched:.1f}x")
 
-    model.eval()
-    z = np.random.default_rng(1).normal(size=(1000, model.n))
-    for _ in range(2):
+    from core.assets import DEFAULT_MODEL
+    from core.model.train import load_model
+
+    model, _ = load_model(DEFAULT_MODEL)  # trained: its decodes are whole shapes
+    with torch.no_grad():
+        mu, _ = model.encode(collate([plan_tree(h, subtrees=False) for h in base]))
+    z = np.resize(np.asarray(mu), (1000, model.n))  # the chairs' codes, repeated to a batch of 1000
+    ts = []
+    for _ in range(3):
         t = time.perf_counter()
-        model.decode(z)
-        dt = time.perf_counter() - t
-    print(f"free decoding: {1e3 * dt / len(z):.3f} ms per code (batch of {len(z)})")
+        out = model.decode(z)
+        ts.append(time.perf_counter() - t)
+    boxes = np.mean([h.expanded_count() for h in out])
+    print(f"free decoding (shipped model): {1e3 * min(ts) / len(z):.3f} ms per code (batch of {len(z)} chair codes, "
+          f"{boxes:.1f} boxes per decode, best of 3)")
 
     g = generate("chair", 0, 0)  # an armchair
     while len(g.parts) != 12:
@@ -79,7 +90,8 @@ def main() -> None:
         t = time.perf_counter()
         infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries)
         ts.append(time.perf_counter() - t)
-    print(f"hierarchy inference, {len(a.boxes)}-part chair ({g.subclass}): {1e3 * np.median(ts):.0f} ms (median of 5)")
+    print(f"hierarchy inference (shipped model, beam search), {len(a.boxes)}-part chair ({g.subclass}): "
+          f"{1e3 * np.median(ts):.0f} ms (median of 5)")
 
 
 if __name__ == "__main__":

@@ -21,6 +21,18 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
+def _fresh_settings() -> None:
+    """The benchmark's windows read and write settings in a temporary folder: the user's window
+    size (which changes the render cost) and recent files are neither used nor touched."""
+    import tempfile
+
+    from PySide6 import QtCore
+
+    folder = os.environ.setdefault("GRASS_BENCH_SETTINGS", tempfile.mkdtemp(prefix="grass-bench-"))
+    QtCore.QStandardPaths.setTestModeEnabled(True)
+    QtCore.QSettings.setPath(QtCore.QSettings.Format.IniFormat, QtCore.QSettings.Scope.UserScope, folder)
+
+
 def _display():
     if os.environ.get("DISPLAY"):
         return None
@@ -39,6 +51,7 @@ def child() -> None:
     from grass_app.main import MainWindow
 
     app = QtWidgets.QApplication(sys.argv[:1])
+    _fresh_settings()
     win = MainWindow()
     win.show()
 
@@ -72,6 +85,7 @@ def slider_rate(steps: int) -> tuple[float, str, str]:
     from grass_app.main import MainWindow
 
     app = QtWidgets.QApplication.instance() or QtWidgets.QApplication(sys.argv[:1])
+    _fresh_settings()
     win = MainWindow()
     win.show()
     loaded = []
@@ -79,9 +93,15 @@ def slider_rate(steps: int) -> tuple[float, str, str]:
     win.model_loaded.connect(loaded.append)
     win.open_path(DEFAULT_DATASET)
     t = time.time()
-    while (len(loaded) < 2 or win.runner.busy()) and time.time() - t < 300:
-        app.processEvents()
-        time.sleep(0.005)
+    def settle(what: str) -> None:
+        t = time.time()
+        while (len(loaded) < 2 or win.runner.busy()) and time.time() - t < 300:
+            app.processEvents()
+            time.sleep(0.005)
+        if len(loaded) < 2 or win.runner.busy():
+            raise RuntimeError(f"the app was still busy after 5 minutes ({what})")
+
+    settle("loading the data set and model")
     ds = win.session.dataset
     a = next(i for i, s in enumerate(ds) if s.category == "chair" and len(s.parts) == 12)
     b = next(i for i, s in enumerate(ds) if s.category == "chair" and s.subclass != ds[a].subclass)
@@ -89,6 +109,7 @@ def slider_rate(steps: int) -> tuple[float, str, str]:
     win.session.set_a()
     win.browser.select_index(b)
     win.session.set_b()
+    settle("fitting the codes of A and B")  # a one-time cost, not the slider's
     slider = win.interp.slider
     for _ in range(5):
         app.processEvents()
@@ -108,6 +129,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--launches", type=int, default=3)
     args = ap.parse_args()
+    if not 1 <= args.steps <= 1000 or args.launches < 1:  # (the slider has 1000 steps: more would repeat values)
+        raise SystemExit("--steps must be in 1…1000 and --launches at least 1")
     if args.child:
         child()
         return

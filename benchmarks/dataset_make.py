@@ -40,8 +40,11 @@ def main() -> None:
     t = time.perf_counter()
     ds = make_dataset(workers=args.workers)
     dt = time.perf_counter() - t
+    import os
+
+    workers = args.workers if args.workers is not None else min(os.cpu_count() or 1, 4)
     print(f"full default data set: {len(ds)} shapes, {sum(len(s.hierarchies) for s in ds)} hierarchies "
-          f"in {dt:.1f} s")
+          f"in {dt:.1f} s ({workers} worker processes)")
 
 
 if __name__ == "__main__":

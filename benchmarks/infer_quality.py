@@ -5,8 +5,9 @@ box Chamfer distance of the free decode of each tree's refined code to the shape
 reconstruction delivers; ``--no-chamfer`` skips it).
 
 Run by hand:  python benchmarks/infer_quality.py --model RUN/last.pt [--data assets/default_dataset.npz] [--shapes 100]
-              [--beam B] [--score forest|subtree] [--lookahead]
-(``--beam 1 --score subtree --lookahead`` is the original greedy two-step search.)
+              [--beam B] [--score forest|subtree] [--lookahead] [--threads 2]
+(``--score subtree --lookahead`` is the original greedy two-step search; the subtree score is
+greedy, so --beam does not apply to it.)
 Uses the shapes the run held out for validation when its config has a validation fraction,
 else every 10th shape.
 """
@@ -38,8 +39,13 @@ def main() -> None:
     ap.add_argument("--score", choices=("forest", "subtree"), default="forest")
     ap.add_argument("--lookahead", action="store_true", help="two-step lookahead")
     ap.add_argument("--no-chamfer", action="store_true", help="skip the free-decode Chamfer ratio")
+    ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
-    torch.set_num_threads(2)
+    if args.beam is not None and args.beam < 1:
+        raise SystemExit("--beam must be at least 1")
+    if args.score == "subtree" and args.beam not in (None, 1):
+        print("note: --score subtree is the greedy search (one forest); --beam is ignored", flush=True)
+    torch.set_num_threads(max(1, args.threads))
     model, cfg = load_model(args.model)
     ds = load_dataset(args.data)
     held = split_shapes(ds, cfg.validation_fraction, cfg.seed).validation if cfg.validation_fraction else \

@@ -35,8 +35,10 @@ def main() -> None:
         q = ds[i].hierarchy.expanded_boxes()
         best.append(min(box_chamfer(q, t, seed=i) for t in train))
         self_d.append(box_chamfer(q, q, seed=i))
-    print(f"retrieval baseline box Chamfer: {np.mean(best):.4f} over {len(best)} test shapes")
-    print(f"two samplings of the same shape: {np.mean(self_d):.4f}")
+    print(f"retrieval baseline box Chamfer: {np.mean(best):.4f} (shape units, not squared, as "
+          f"grass eval recon reports it) over {len(best)} test shapes, each against its nearest of {len(train)} "
+          "training shapes")
+    print(f"two samplings of the same shape: {np.mean(self_d):.4f} (the floor of the measure)")
 
 
 if __name__ == "__main__":
