@@ -50,6 +50,10 @@ class MainWindow(QtWidgets.QMainWindow):
     def __init__(self, model_path: str | Path | None = None, path: str | Path | None = None, parent=None):
         """``path``: a data set to open; its loading starts first, while the window is built."""
         super().__init__(parent)
+        # workers are Python loops (thumbnails, prefetch) and torch calls that take and give back the
+        # GIL many times; at the default 5 ms a short model call on this thread (encoding an end
+        # point, a slider decode) could wait that long at each hand-over
+        sys.setswitchinterval(min(sys.getswitchinterval(), 0.001))
         self.setWindowTitle("GRASS Studio")
         self.setAcceptDrops(True)
         self.session = Session(self)
