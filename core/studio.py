@@ -106,11 +106,62 @@ def shape_structure(shape: Shape, index: int | None = None, meshes: bool = True,
                      note=note)
 
 
+class _FairLock:
+    """A lock taken in the order it was asked for. A worker that steps in a loop — release, take
+    again — would otherwise keep a waiting thread out for many of its steps (a plain lock goes to
+    whichever thread runs first, and the worker already holds the interpreter): the GUI thread's
+    encode of an end point waited up to half a second behind a code fit. With tickets it waits
+    for one step."""
+
+    def __init__(self):
+        self._cond = threading.Condition(threading.Lock())
+        self._next = 0  # the ticket the next caller draws
+        self._serving = 0  # the ticket that holds the lock
+        self._abandoned: set[int] = set()  # tickets whose callers stopped waiting (an exception)
+
+    def acquire(self) -> None:
+        with self._cond:
+            ticket = self._next
+            self._next += 1
+            try:
+                while ticket != self._serving:
+                    self._cond.wait()
+            except BaseException:  # (an interrupt while waiting): the ticket must not block the queue
+                if ticket == self._serving:
+                    self._serving += 1
+                else:
+                    self._abandoned.add(ticket)
+                self._advance()
+                raise
+
+    def release(self) -> None:
+        with self._cond:
+            self._serving += 1
+            self._advance()
+
+    def locked(self) -> bool:
+        with self._cond:
+            return self._next > self._serving
+
+    def _advance(self) -> None:
+        while self._serving in self._abandoned:
+            self._abandoned.discard(self._serving)
+            self._serving += 1
+        self._cond.notify_all()
+
+    def __enter__(self):
+        self.acquire()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()
+
+
 class _StepLocked:
     """The model seen through its lock: each method call (one batched step) holds the lock for
     itself alone; attributes read through."""
 
-    def __init__(self, model, lock: threading.Lock):
+    def __init__(self, model, lock: "_FairLock"):
         self._model, self._lock = model, lock
 
     def __getattr__(self, name):
@@ -140,7 +191,7 @@ class Studio:
         #: the content digest of the checkpoint as loaded (caches key the model by it, so a file
         #: replaced on disk while the app runs does not file this model's results under the new one)
         self.digest = digest
-        self._lock = threading.Lock()
+        self._lock = _FairLock()  # model calls, one at a time, in the order they came
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "Studio":

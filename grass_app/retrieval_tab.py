@@ -242,6 +242,9 @@ class RetrievalTab(QtWidgets.QWidget):
         cache_dir = self.cache_dir
 
         def work(ctx):
+            import matplotlib.backends.backend_agg  # noqa: F401  (imported here, not on the GUI thread
+            import matplotlib.figure  # noqa: F401  when the curves are drawn: a few hundred ms the first time)
+
             from core.evaluation.retrieval import retrieval_results
 
             def progress(done, total, stage):

@@ -202,3 +202,63 @@ def test_an_import_in_millimetres_is_scaled_to_the_models_size(studio, tmp_path)
     extent = lambda s: float(np.ptp(np.concatenate([x.corners() for x in s.view.boxes]), axis=0).max())  # noqa: E731
     assert extent(b) == pytest.approx(1.4, rel=1e-6) and extent(a) == pytest.approx(extent(b) / b.scale / 1000)
     assert [n.type for n in b.hierarchy.post_order()] == [n.type for n in a.hierarchy.post_order()]
+
+
+def test_the_model_lock_goes_to_waiters_in_turn_and_a_waiter_that_gives_up_blocks_nobody():
+    import threading
+    import time
+
+    from core.studio import _FairLock
+
+    lock, order = _FairLock(), []
+
+    def take(name):
+        with lock:
+            order.append(name)
+
+    def queued(k):  # k callers are waiting behind the holder
+        t = time.monotonic()
+        while lock._next - lock._serving - 1 < k:
+            assert time.monotonic() - t < 10
+            time.sleep(0.001)
+
+    lock.acquire()  # a worker's step holds the model …
+    first = threading.Thread(target=take, args=("gui",))
+    first.start()
+    queued(1)
+    lock.release()
+    lock.acquire()  # … releases it and asks again at once: it waits for the caller queued before it
+    order.append("worker")
+    lock.release()
+    first.join(10)
+    assert order == ["gui", "worker"]
+    # a waiter that stops waiting (an interrupt) gives its turn on
+    lock.acquire()
+    gave_up = threading.Event()
+
+    def impatient():
+        real = lock._cond.wait
+
+        def wait(*a, **k):
+            real(0.01)
+            gave_up.set()
+            raise KeyboardInterrupt
+
+        lock._cond.wait = wait
+        try:
+            lock.acquire()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            lock._cond.wait = real
+
+    t1 = threading.Thread(target=impatient)
+    t1.start()
+    assert gave_up.wait(10)
+    t1.join(10)
+    t2 = threading.Thread(target=take, args=("after",))
+    t2.start()
+    queued(1)
+    lock.release()
+    t2.join(10)
+    assert not t2.is_alive() and order[-1] == "after" and lock._abandoned == set()
