@@ -91,12 +91,15 @@ class BoxPool:
 
 
 class PartMeshes:
-    """One actor per part mesh; rebuilt when the shape changes, recoloured in place."""
+    """One actor per part mesh, from a pool: a new shape gives the actors it needs new geometry
+    (a mapper input) and hides the rest, instead of removing and adding actors; recoloured in place.
+    ``actors``: the shown ones, in part order."""
 
     def __init__(self, plotter, col: int):
         self.plotter = plotter
         self.col = col
         self.actors: list = []
+        self._pool: list = []
         self._meshes = None
 
     def set_meshes(self, meshes) -> None:
@@ -104,13 +107,19 @@ class PartMeshes:
             return
         import pyvista as pv
 
-        self.clear()
         self.plotter.subplot(0, self.col)
-        for m in meshes:
+        for i, m in enumerate(meshes):
             f = np.hstack([np.full((len(m.faces), 1), 3), np.asarray(m.faces)]).ravel()
             pd = pv.PolyData(np.asarray(m.vertices, float), f)
-            self.actors.append(self.plotter.add_mesh(pd, color="white", reset_camera=False, render=False,
-                                                     pickable=True))
+            if i < len(self._pool):
+                self._pool[i].mapper.SetInputData(pd)
+                self._pool[i].SetVisibility(True)
+            else:
+                self._pool.append(self.plotter.add_mesh(pd, color="white", reset_camera=False, render=False,
+                                                        pickable=True))
+        for a in self._pool[len(meshes):]:
+            a.SetVisibility(False)
+        self.actors = self._pool[:len(meshes)]
         self._meshes = meshes
 
     def color(self, colors: np.ndarray, opacity: np.ndarray) -> None:
@@ -119,8 +128,8 @@ class PartMeshes:
             a.prop.opacity = float(o)
 
     def clear(self) -> None:
-        for a in self.actors:
-            self.plotter.remove_actor(a, render=False)
+        for a in self._pool:
+            a.SetVisibility(False)
         self.actors = []
         self._meshes = None
 
@@ -131,7 +140,7 @@ class PartMeshes:
         return None
 
     def visible(self) -> int:
-        return len(self.actors)
+        return sum(1 for a in self._pool if a.GetVisibility())
 
 
 class Viewports(QtWidgets.QWidget):
