@@ -58,11 +58,12 @@ def _sync(path: Path) -> None:
         os.close(fd)
 
 
-def check_location(path: str | Path, folder: bool = False, what: str | None = None) -> None:
+def check_location(path: str | Path, folder: bool = False, what: str | None = None, writable: bool = True) -> None:
     """Refuse, before any long work, a place that cannot take the file (``folder``: the folder)
     ``path``: a file where a folder must be on the way, a folder where the file should go, or an
-    existing folder on the way that cannot be written. Raises GrassWriteError naming ``what``
-    (e.g. ``--out``) and the path; missing folders are fine (writing creates them)."""
+    existing folder on the way that cannot be written (``writable`` False: where writing is
+    optional, as to a cache, that is allowed). Raises GrassWriteError naming ``what`` (e.g.
+    ``--out``) and the path; missing folders are fine (writing creates them)."""
     path = Path(path)
     name = f"{what} {path}" if what else str(path)
     if not folder and path.is_dir():
@@ -71,7 +72,7 @@ def check_location(path: str | Path, folder: bool = False, what: str | None = No
         if p.exists():
             if not p.is_dir():
                 raise GrassWriteError(f"{name}: {p} is a file, not a folder")
-            if not os.access(p, os.W_OK | os.X_OK):
+            if writable and not os.access(p, os.W_OK | os.X_OK):
                 raise GrassWriteError(f"{name}: {p} cannot be written to; name a place you may write")
             return
 

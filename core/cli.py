@@ -550,7 +550,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="picture size in pixels (default 900 420)")
     p.set_defaults(func=_cmd_dataset_render)
     p = dsub.add_parser("check", help="measure the structure analysis against the generator's ground truth, and "
-                                      "check that every stored hierarchy expands back to its shape's parts (exit 1 if not)")
+                                      "check that every stored hierarchy of those shapes expands back to its "
+                                      "shape's parts (exit 1 if not)")
     p.add_argument("path")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_dataset_check)
@@ -679,19 +680,40 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _stdout_gone() -> bool:
+    """Whether standard output is a pipe whose reader has gone (poll reports an error on its write
+    end); if so, standard output is pointed at /dev/null, so that the interpreter's own flush at
+    exit stays quiet."""
+    import os
+    import select
+
+    try:
+        fd = sys.stdout.fileno()
+        poller = select.poll()
+        poller.register(fd, select.POLLOUT)
+        gone = any(ev & select.POLLERR for _, ev in poller.poll(0))
+    except (OSError, ValueError, AttributeError):  # no file descriptor, no poll: not ours to judge
+        return False
+    if gone:
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), fd)
+        except OSError:
+            pass
+    return gone
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
-    except BrokenPipeError:  # the reader of our output (head, less) stopped reading: nothing to say
-        try:
-            import os
-
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so the exit's flush stays quiet
-        except (OSError, ValueError):
-            pass
-        return 141  # as a shell reports SIGPIPE
+        code = args.func(args)
+        sys.stdout.flush()  # here, not at exit: a reader that went away is seen below
+        return code
+    except BrokenPipeError as e:
+        if not _stdout_gone():  # another pipe broke (a file we wrote): an error like any other
+            print(f"grass {args.command}: error: {e}", file=sys.stderr)
+            return 2
+        return 141  # the reader of our output (head, less) stopped reading: as a shell reports SIGPIPE
     except GrassError as e:
         print(f"grass {args.command}: error: {e}", file=sys.stderr)
         return 2

@@ -153,6 +153,8 @@ class Symmetry:
             inv_k = v[7]
             if not inv_k > 0:
                 raise GeometryError(f"rotation entry 7 must be 1/k > 0, got {inv_k:g}")
+            if inv_k < 1.0 / (MAX_FOLD + 0.5):  # (1 / inv_k could overflow: 1 / 5e-324)
+                raise GeometryError(f"rotation entry 7 = {inv_k:g} gives an order beyond the limit of {MAX_FOLD}")
             k = int(round(1.0 / inv_k))
             if k < 2:
                 raise GeometryError(f"rotation entry 7 = {inv_k:g} gives k = {k}; need k ≥ 2")
@@ -160,10 +162,14 @@ class Symmetry:
         if generator_center is None:
             raise GeometryError("decoding a translation needs the generator's center")
         step = v[1:4]
-        n = np.linalg.norm(step)
+        n = float(np.hypot(np.hypot(step[0], step[1]), step[2]))  # (hypot: no overflow for huge values)
         if n < 1e-9:
             raise GeometryError("translation step is zero")
-        span = np.linalg.norm(v[4:7] - np.asarray(generator_center, dtype=float))
+        offset = v[4:7] - np.asarray(generator_center, dtype=float)
+        span = float(np.hypot(np.hypot(offset[0], offset[1]), offset[2]))
+        if not span <= MAX_FOLD * n:
+            raise GeometryError(f"translation with step length {n:.4g} and last member {span:.4g} from the "
+                                f"generator has more than {MAX_FOLD} members")
         copies = int(round(span / n))
         if copies < 1:
             raise GeometryError(

@@ -146,7 +146,8 @@ class RetrievalTab(QtWidgets.QWidget):
     def _fill(self, gallery: QtWidgets.QListWidget, entries: list[dict], done) -> None:
         """Show ``entries`` (index, text, tooltip; optional parts to highlight, background) in
         ``gallery`` at once with blank icons, and paint their thumbnails in a worker; ``done(masks)``
-        runs on this thread when all are drawn. A newer fill of the same gallery drops this one's."""
+        runs on this thread when all are drawn (a shape that cannot be drawn keeps its blank icon, its
+        mask is None, and the error is shown). A newer fill of the same gallery drops this one's."""
         self._clear(gallery)
         gen = self._gallery_gen[id(gallery)]
         blank = QtGui.QPixmap(THUMB, THUMB)
@@ -160,13 +161,18 @@ class RetrievalTab(QtWidgets.QWidget):
         ds, codes = self.session.dataset, self.codes
 
         def work(ctx):
-            out = []
+            out, failed = [], []
             for k, (index, parts, bg) in enumerate(jobs):
                 ctx.check()
-                img, mask = self._thumb_image(ds, codes, index, parts, bg)
+                try:
+                    img, mask = self._thumb_image(ds, codes, index, parts, bg)
+                except Exception as e:  # one shape that cannot be drawn keeps its blank icon; the rest go on
+                    failed.append(f"{ds[index].name if 0 <= index < len(ds) else index}: {e}")
+                    out.append(None)
+                    continue
                 ctx.partial((k, img))
                 out.append(mask)
-            return out
+            return out, failed
 
         def current(fn):
             return lambda *a: fn(*a) if self._gallery_gen.get(id(gallery)) == gen else None
@@ -176,9 +182,12 @@ class RetrievalTab(QtWidgets.QWidget):
             if k < gallery.count():
                 gallery.item(k).setIcon(QtGui.QIcon(QtGui.QPixmap.fromImage(img)))
 
-        def finished(masks):
+        def finished(result):
+            masks, failed = result
             self._gallery_tasks.pop(id(gallery), None)
             done(masks)
+            if failed and self.error:
+                self.error(f"{len(failed)} thumbnails could not be drawn ({failed[0]})")
 
         self._gallery_tasks[id(gallery)] = self.runner.start(
             work, "Drawing thumbnails", on_partial=current(one), on_done=current(finished), on_error=current(self._on_thumb_error),

@@ -117,8 +117,9 @@ class PartMeshes:
             else:
                 self._pool.append(self.plotter.add_mesh(pd, color="white", reset_camera=False, render=False,
                                                         pickable=True))
-        for a in self._pool[len(meshes):]:
+        for a in self._pool[len(meshes):len(self.actors)]:  # newly hidden: their geometry is let go
             a.SetVisibility(False)
+            a.mapper.SetInputData(pv.PolyData())
         self.actors = self._pool[:len(meshes)]
         self._meshes = meshes
 
@@ -128,8 +129,11 @@ class PartMeshes:
             a.prop.opacity = float(o)
 
     def clear(self) -> None:
-        for a in self._pool:
+        import pyvista as pv
+
+        for a in self.actors:
             a.SetVisibility(False)
+            a.mapper.SetInputData(pv.PolyData())
         self.actors = []
         self._meshes = None
 

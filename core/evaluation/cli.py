@@ -198,14 +198,16 @@ def add_eval_commands(esub, model_path) -> None:
 
 # --- shared -----------------------------------------------------------------------------------
 def _check_folders(args) -> None:
-    """A --plots or --cache folder that cannot be one (a file, or under a file, or under a folder
-    that cannot be written) is refused before any work, so that a run never prints its JSON and
-    then fails, or infers every shape and then cannot keep what it inferred."""
+    """A --plots folder that cannot be one (a file, or under a file, or under a folder that cannot
+    be written) is refused before any work, so that a run never prints its JSON and then fails; so
+    is a --cache path that cannot be a folder (a read-only cache is fine: it is read, and results it
+    cannot keep are kept in memory with a warning)."""
     from ..atomic import check_location
 
-    for option in ("plots", "cache"):
-        if getattr(args, option, None):
-            check_location(getattr(args, option), folder=True, what=f"--{option}")
+    if getattr(args, "plots", None):
+        check_location(args.plots, folder=True, what="--plots")
+    if getattr(args, "cache", None):
+        check_location(args.cache, folder=True, what="--cache", writable=False)
 
 
 def _setup(args, model_path):

@@ -35,7 +35,7 @@ def load_dataset(path: str | Path, max_hierarchies: int | None = None) -> DataSe
         if not is_grass_folder(p):
             raise GrassFormatError("folder holds no GRASS data (box_data.mat, op_data.mat, sym_data.mat)", p)
         trees = read_grass_folder(p)
-        name = p.resolve().name or p.name  # "." names the folder it is, as checkpoints record it
+        name = p.name if p.name not in ("", "..") else p.resolve().name  # "." names the folder it is
         shapes = [Shape(name=f"{name}_{i:04d}", hierarchies=[h]) for i, h in enumerate(trees)]
         ds = DataSet(shapes=shapes, name=name, source=str(p), metadata={"format": "grass-folder"})
         _attach_training_parts(ds, p)

@@ -26,6 +26,9 @@ DEFAULT_HIERARCHIES = 20
 DEFAULT_SEED = 0
 #: An expanded box must land within this fraction of the shape's extent of its part.
 EXPANSION_TOLERANCE = 0.01
+#: ... as an absolute distance for the default set's shapes (about 1.4 across): what every built
+#: hierarchy is checked with, here and by ``grass dataset check``
+HIERARCHY_TOLERANCE = EXPANSION_TOLERANCE * 1.4
 
 
 class DatasetBuildError(GrassError):
@@ -47,7 +50,7 @@ def build_shape(category: str, index: int, seed: int, hierarchies: int, split_im
                                     seed=np.random.default_rng([seed, 7, CATEGORIES.index(category), index]),
                                     split_images=split_images)
         for h in hs:
-            validate_hierarchy(h, a.boxes, EXPANSION_TOLERANCE * 1.4)
+            validate_hierarchy(h, a.boxes, HIERARCHY_TOLERANCE)
     except GrassError as e:
         raise DatasetBuildError(f"{name} ({g.subclass}): {e}") from None
     meta = {

@@ -60,7 +60,7 @@ def _checked_records(s, n: int):
             raise GeometryError(f"ground-truth symmetry {g} needs 'kind', 'vector' and 'orbits'")
         try:
             sym = _truth_symmetry(t)
-        except (KeyError, TypeError, ValueError) as e:
+        except (KeyError, TypeError, ValueError, OverflowError) as e:
             raise GeometryError(f"ground-truth symmetry {g}: {e}") from None
         groups.append((t["kind"], sym, [_index_list(o, n, f"ground-truth symmetry {g}'s orbit") for o in t["orbits"]]))
     edges = {tuple(_index_list(e, n, "a ground-truth adjacency")) for e in truth["adjacency"]}
@@ -89,17 +89,20 @@ def _holds(d, boxes) -> set[int]:
     return ok
 
 
-def evaluate_analysis(ds: DataSet, tolerance: float = 0.014) -> dict:
+def evaluate_analysis(ds: DataSet, tolerance: float | None = None) -> dict:
     """Per category: symmetry precision / recall over orbits (a group's member sets: a mirrored
     pair, a rotation's ring, a row; a detected orbit counts when a ground-truth orbit has its
     kind and parts, and the detected group's parameters map its parts onto each other within 1 %
     of their size), adjacency precision / recall / F1, the fraction of congruent part pairs whose
     fitted boxes agree within 1 % of their size, and the fraction of stored hierarchies that
-    expand back to their shape's parts (centres and sizes within ``tolerance``, as the build
-    checks). A shape with malformed structure records (ground truth, detected groups, adjacency,
+    expand back to their shape's parts (centres and sizes within ``tolerance``; default: the
+    build's own check). A shape with malformed structure records (ground truth, detected groups, adjacency,
     parts) is a GrassFormatError naming it."""
     from ..errors import GrassFormatError, HierarchyError
     from .synthesis import validate_hierarchy
+
+    if tolerance is None:  # what the build checks its hierarchies with
+        from ..procedural.dataset import HIERARCHY_TOLERANCE as tolerance
 
     acc = defaultdict(lambda: defaultdict(int))
     invalid: dict[str, list[str]] = defaultdict(list)

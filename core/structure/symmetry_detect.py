@@ -95,7 +95,7 @@ class DetectedSymmetry:
             orbits = [tuple(int(x) for x in o) for o in d["orbits"]]
         except GeometryError:
             raise
-        except (KeyError, TypeError, ValueError, AttributeError) as e:
+        except (KeyError, TypeError, ValueError, AttributeError, OverflowError) as e:
             raise GeometryError(f"malformed symmetry record ({type(e).__name__}: {e})") from None
         if parts is not None and any(not 0 <= x < parts for o in orbits for x in o):
             raise GeometryError(f"a symmetry orbit names a part the shape does not have ({parts} parts)")

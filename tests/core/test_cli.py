@@ -262,9 +262,16 @@ def test_eval_recon_on_named_shapes_with_its_threads_and_no_clash(capsys, tmp_pa
 def test_a_reader_that_stops_reading_ends_the_command_quietly(tmp_path):
     from core.assets import DEFAULT_DATASET
 
-    # the pipe's reading end is closed before the command writes (as `grass info … | head -c 1` does)
-    p = subprocess.Popen([sys.executable, "-m", "core", "info", str(DEFAULT_DATASET)], stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE)
-    p.stdout.close()
-    err = p.stderr.read().decode()
-    assert p.wait(timeout=120) == 141 and err == ""
+    import os
+
+    # the pipe's reading end is closed before the command writes (as `grass info … | true` does), with
+    # the output buffered (written at the end) and unbuffered (written as it goes)
+    for unbuffered in ("", "1"):
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+        if unbuffered:
+            env["PYTHONUNBUFFERED"] = unbuffered
+        p = subprocess.Popen([sys.executable, "-m", "core", "info", str(DEFAULT_DATASET)], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, env=env)
+        p.stdout.close()
+        err = p.stderr.read().decode()
+        assert p.wait(timeout=120) == 141 and err == "", (unbuffered, err)

@@ -247,3 +247,18 @@ def test_a_folder_is_written_whole_under_the_first_free_name(tmp_path):
         with AtomicFolder(tmp_path, ["out", "out-2"]):
             pass
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "out-2"]  # nothing half-written, no stage left
+
+
+def test_symmetry_vectors_beyond_any_order_are_typed_errors(tmp_path):
+    """A rotation's 1/k or a translation's span so small or large that k overflows is refused as
+    a bad symmetry, in a hierarchy file as anywhere."""
+    from core.symmetry import Symmetry
+
+    for v, centre in (([-1, 0, 1, 0, 0, 0, 0, 5e-324], None), ([0, 2e-9, 0, 0, 1e300, 0, 0, 0], [0, 0, 0]),
+                      ([-1, 0, 1, 0, 0, 0, 0, 1 / 65], None)):
+        with pytest.raises(GeometryError, match="limit|more than"):
+            Symmetry.from_vector(v, centre)
+    tree = {"type": "SYM", "parameters": [-1, 0, 1, 0, 0, 0, 0, 5e-324], "children": [{"type": "BOX", "box": _box(0)}]}
+    (tmp_path / "h.json").write_text(json.dumps(tree))
+    with pytest.raises(GrassFormatError, match="limit"):
+        load_boxes_json(tmp_path / "h.json")

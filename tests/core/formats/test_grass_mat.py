@@ -86,3 +86,11 @@ def test_symmetry_counts_match_raw_arrays(chair_trees, grass_chairs):
         for k, v in h.symmetry_counts().items():
             got[k] += v
     assert got == expected and sum(expected.values()) > 0
+
+
+def test_a_folder_given_as_dot_is_named_as_the_folder(grass_chairs, monkeypatch):
+    monkeypatch.chdir(grass_chairs)
+    ds = load_dataset(".")
+    assert ds.name == grass_chairs.resolve().name and ds[0].name == f"{ds.name}_0000"
+    monkeypatch.chdir(grass_chairs / "..")
+    assert load_dataset(grass_chairs.name).name == ds.name  # as the checkpoints of runs on it record it
