@@ -193,6 +193,9 @@ def run(per_category: int, stacks: bool = False) -> None:
     timer.stop()
     state["label"] = "done"
     win.close()
+    import shutil
+
+    shutil.rmtree(tmp, ignore_errors=True)  # its settings, caches, layout and screenshots
 
     print(f"GUI-thread gaps between 10 ms heartbeats (platform {app.platformName()}):")
     print(f"{'action':<58}{'longest':>9}{'> 50 ms':>9}{'> 200 ms':>10}")
