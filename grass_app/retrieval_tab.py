@@ -331,7 +331,12 @@ class RetrievalTab(QtWidgets.QWidget):
             return
         cat = self.category.currentText()
         names = {"mean": "mean of node codes", "root": "root code", "d2": "D2 (no structure)"}
-        fig = Figure(figsize=(4.2, 3.0), layout="constrained")  # (tight layout warns in a small pane)
+        if self.canvas is None:  # one figure and canvas for the tab: a category change redraws them
+            fig = Figure(figsize=(4.2, 3.0), layout="constrained")  # (tight layout warns in a small pane)
+            self.canvas = _canvas(fig)
+            self.plot_holder.addWidget(self.canvas)
+        fig = self.canvas.figure
+        fig.clear()
         ax = fig.add_subplot(1, 1, 1)
         for key, r in self.results.items():
             pc = r.per_category.get(cat)
@@ -344,12 +349,7 @@ class RetrievalTab(QtWidgets.QWidget):
         ax.set_ylabel("precision")
         ax.set_title(f"{cat}: sub-class retrieval", fontsize=10)
         ax.legend(fontsize=8, loc="lower left")
-        if self.canvas is not None:
-            self.plot_holder.removeWidget(self.canvas)
-            self.canvas.deleteLater()
-        self.canvas = _canvas(fig)
-        self.plot_holder.addWidget(self.canvas)
-        self.canvas.draw()
+        self.canvas.draw_idle()  # drawn with the next paint, once however many changes came before it
 
     # --- whole-shape query -------------------------------------------------------------------
     def _query_pos(self) -> int | None:
