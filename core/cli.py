@@ -34,7 +34,6 @@ def _parse_counts(text: str | None):
 
 def _cmd_dataset_make(args: argparse.Namespace) -> int:
     import time
-    from pathlib import Path
 
     from tqdm import tqdm
 
@@ -50,11 +49,9 @@ def _cmd_dataset_make(args: argparse.Namespace) -> int:
         bar.n = done
         bar.refresh()
 
-    if Path(args.out).is_dir():
-        raise GrassError(f"--out {args.out} is a folder: give the data set's file name, e.g. {Path(args.out) / 'shapes.npz'}")
     from .atomic import check_location
 
-    check_location(args.out, what="--out")  # before the build, not after it
+    check_location(args.out, what="--out")  # before the build, not after it (a folder, a file on the way)
     ds = make_dataset(cats, _parse_counts(args.per_category), args.hierarchies, args.seed,
                       workers=args.workers, progress=progress, split_images=args.split_images)
     bar.close()
