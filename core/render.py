@@ -1,10 +1,12 @@
 """Off-screen pictures of shapes (no Qt): part meshes beside their boxes.
 
-Uses pyvista's off-screen plotter (EGL/OSMesa where there is no X server). Imported lazily by
+Uses pyvista's off-screen plotter (EGL where there is no X server). Imported lazily by
 the commands that draw; ``import core`` never loads VTK rendering.
 """
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +42,14 @@ def box_polydata(box: OrientedBox):
     return _polydata(box.corners(), BOX_QUADS)
 
 
+def _headless_window() -> None:
+    """Without an X display, ask VTK for its EGL window straight away. VTK would try X first, print
+    "bad X server connection" and then fall back to EGL anyway; the picture is the same. A choice
+    made in the environment (VTK_DEFAULT_OPENGL_WINDOW) is kept."""
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+
+
 def render_shape(out: str | Path, meshes=None, boxes: list[OrientedBox] | None = None,
                  colors: list[int] | None = None, size=(900, 420), title: str | None = None) -> Path:
     """Write a PNG: part meshes (left) beside boxes (right); either may be None (one panel).
@@ -61,6 +71,7 @@ def render_shape(out: str | Path, meshes=None, boxes: list[OrientedBox] | None =
     if Path(out).suffix.lower() != ".png":
         raise GrassError(f"{out}: pictures are written as PNG; name the file .png")
     size = (w, h)
+    _headless_window()
     pl = pv.Plotter(off_screen=True, window_size=list(size), shape=(1, len(panels)), border=False)
     try:
         for k, (kind, items) in enumerate(panels):

@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 
@@ -145,6 +146,21 @@ def test_render_writes_a_picture(small, tmp_path):
     bad = subprocess.run([sys.executable, "-m", "core", "dataset", "render", str(path), "--index", "9999",
                           "--out", str(out)], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "out of range" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_render_without_a_display_is_quiet(small, tmp_path):
+    """No X server: the picture is drawn through EGL, without VTK's "bad X server" warning."""
+    _, path = small
+    out = tmp_path / "shape.png"
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "VTK_DEFAULT_OPENGL_WINDOW")}
+    r = subprocess.run([sys.executable, "-m", "core", "dataset", "render", str(path), "--index", "0",
+                        "--out", str(out), "--size", "200", "100"], capture_output=True, text=True, timeout=120,
+                       env=env)
+    assert r.returncode == 0, r.stderr
+    assert "X server" not in r.stderr and "WARN" not in r.stderr, r.stderr
+    from PIL import Image
+
+    assert (np.asarray(Image.open(out).convert("RGB")) < 200).any(axis=2).mean() > 0.02
 
 
 def test_shipped_default_data_set_is_reproduced_by_the_make_command():
