@@ -15,7 +15,10 @@ Choices where the paper is not explicit, made here and kept fixed:
   in both orders gives the two terms above, so each triplet contributes its entropy over the
   order of ℓ1 and ℓ2 (0 when always the same order, 1 when a coin toss). The average is over the
   triplets that occur (all three labels in at least one shape) — the paper divides by
-  C(|L|, 3), which with the two-order sum would not keep C in [0, 1];
+  C(|L|, 3), which with the two-order sum would not keep C in [0, 1]. C is 1 exactly when every
+  triplet is always in one order (or always tied). With ties (next point) a triplet's two
+  probabilities sum to less than 1 and its term can pass 1 (to 2 / (e ln 2) ≈ 1.061, both at 1/e),
+  so C can fall a little below 0 (to −0.061) for hierarchies that are inconsistent and often tie;
 * a tie h(p, ℓ1) = h(p, ℓ2) (ℓ1 and ℓ2 first reached at the same ancestor) counts for neither
   order, exactly as the indicator in the formula does; the tie fraction is reported beside C.
   So a triplet's two probabilities sum to less than 1 when some of its parts tie, and its term is
@@ -145,7 +148,10 @@ def consistency_by_category(codes: ShapeCodes, categories: list[str] | None = No
             continue
         if len({lab for t in trees for lab in t.labels}) < 3:
             continue
-        out[c] = consistency(trees)
+        try:
+            out[c] = consistency(trees)
+        except EvaluationError:  # three labels in the category, but never all three in one shape
+            continue
     if not out:
         raise EvaluationError("no category has three or more part labels to measure consistency on")
     return out

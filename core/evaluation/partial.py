@@ -166,8 +166,9 @@ def evaluate_partial(codes: ShapeCodes, ks=(1, 5, 10), include_leaves: bool = Fa
             d = cdist(x[qb], x)
             d[shape[sel][qb][:, None] == shape[sel][None, :]] = np.inf
             kk = min(kmax, len(sel) - 1)
-            top = np.argpartition(d, kk - 1, axis=1)[:, :kk] if kk < d.shape[1] else np.argsort(d, axis=1)[:, :kk]
-            top = np.take_along_axis(top, np.argsort(np.take_along_axis(d, top, 1), axis=1, kind="stable"), 1)
+            # a full stable sort, not a partition: at equal distances the lower row comes first, as
+            # find_similar_subtrees ranks them, whatever the order the shapes came in
+            top = np.argsort(d, axis=1, kind="stable")[:, :kk]
             valid = np.isfinite(np.take_along_axis(d, top, 1))
             h = (lab[sel][top] == lab[sel][qb][:, None]) & valid
             if h.shape[1] < kmax:  # fewer candidates than k: the missing ranks are misses

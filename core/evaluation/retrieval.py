@@ -126,6 +126,13 @@ def evaluate_descriptor(desc: np.ndarray, categories: list[str], subclasses: lis
     the queries ranked so far (it may raise to stop).
     """
     desc = np.asarray(desc, dtype=float)
+    if desc.ndim != 2 or len(desc) != len(categories) or len(desc) != len(subclasses):
+        raise EvaluationError(f"{name}: descriptors {desc.shape} do not match {len(categories)} shapes")
+    bad = ~np.isfinite(desc).all(axis=1)
+    if bad.any():
+        raise EvaluationError(f"{name}: {int(bad.sum())} shapes have descriptors that are not finite "
+                              f"(NaN or infinite; the first at row {int(np.argmax(bad))}); the model or the "
+                              "shapes' boxes give no usable codes for them")
     cats = np.array(categories)
     subs = np.array(subclasses)
     per = {}
@@ -138,8 +145,11 @@ def evaluate_descriptor(desc: np.ndarray, categories: list[str], subclasses: lis
             continue
         d = cdist(desc[rows], desc[rows])
         np.fill_diagonal(d, np.inf)
-        nn = np.argmin(d, axis=1)
-        acc = float(np.mean(subs[rows][nn] == subs[rows]))
+        # nearest neighbour; several equally near: the share of them of the query's sub-class (as
+        # AP ranks a tie as one cut-off), not whichever comes first in the data set
+        near = d == d.min(axis=1, keepdims=True)
+        same = subs[rows][None, :] == subs[rows][:, None]
+        acc = float(np.mean((near & same).sum(axis=1) / near.sum(axis=1)))
         aps, curves = [], []
         for qi in range(len(rows)):
             others = np.arange(len(rows)) != qi

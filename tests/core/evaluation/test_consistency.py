@@ -85,3 +85,25 @@ def test_given_trees_recover_the_parts_under_each_node(small_data):
         for t in trees:
             root = t.node_parts[t.node_depth.index(0)]
             assert root == frozenset(range(len(t.labels)))  # the root covers every part
+
+
+def test_c_can_fall_below_zero_with_ties():
+    # ((a,b),c), ((a,c),b), ((b,c),a): every centre is first with each other label once and ties once
+    bc_a = [({1}, 2), ({2}, 2), ({1, 2}, 1), ({0}, 1), ({0, 1, 2}, 0)]
+    r = consistency([tree(["a", "b", "c"], AB_C), tree(["a", "b", "c"], AC_B), tree(["a", "b", "c"], bc_a)])
+    # each triplet: ⅓ one order, ⅓ the other, ⅓ tie → entropy 2 · ⅓ log2 3 > 1
+    assert r.c == pytest.approx(1 - 2 / 3 * math.log2(3))
+    assert r.c < 0
+
+
+def test_a_category_whose_labels_never_meet_in_one_shape_is_left_out():
+    from core.evaluation.consistency import consistency_by_category
+    from tests.core.evaluation.test_partial import make_codes
+
+    # category "chair": seat, leg, back in every shape (measured); category "odd": two labels per
+    # shape, three in all — no triplet occurs in a shape, so it has no C and is left out
+    codes = make_codes([(0.0, 5.0), (0.1, 5.1), (0.2, 5.2), (0.3, 5.3)], category=["chair", "chair", "odd", "odd"])
+    codes.labels[2] = ["x", "y", "y", "x"]
+    codes.labels[3] = ["x", "z", "z", "x"]
+    out = consistency_by_category(codes)
+    assert list(out) == ["chair"] and out["chair"].c == pytest.approx(1.0)

@@ -12,15 +12,17 @@ DEPTH = [2, 3, 2, 1, 1, 0]
 
 
 def make_codes(legs_and_seat_codes, labels=LABELS, category="chair"):
-    """One shape per (legs code, seat+legs code); leaves and roots get far-away codes."""
+    """One shape per (legs code, seat+legs code); leaves and roots get far-away codes. ``category``:
+    one for every shape, or a list of one per shape."""
     s = len(legs_and_seat_codes)
+    categories = [category] * s if isinstance(category, str) else list(category)
     rows = []
     for k, (legs, seat_legs) in enumerate(legs_and_seat_codes):
         rows += [[100.0 + k], [200.0 + k], [legs], [seat_legs], [300.0 + k], [400.0 + k]]
     sub = np.array(rows, np.float32)
     n = len(PARTS)
     return ShapeCodes(
-        indices=np.arange(s), categories=[category] * s, subclasses=["x"] * s, names=[f"s{k}" for k in range(s)],
+        indices=np.arange(s), categories=categories, subclasses=["x"] * s, names=[f"s{k}" for k in range(s)],
         labels=[list(labels) for _ in range(s)], hierarchies=[None] * s, root_codes=np.zeros((s, 1)),
         root_means=np.zeros((s, 1)), mean_codes=np.zeros((s, 1)), node_offsets=np.arange(s + 1) * n,
         node_shape=np.repeat(np.arange(s), n), node_codes=sub, subtree_codes=sub,
@@ -38,6 +40,37 @@ def test_precision_at_k_on_a_hand_made_set():
     assert r.precision[2] == pytest.approx(4 / 12)
     assert r.precision[4] == pytest.approx(0.5)
     assert r.queries == 6
+
+
+def test_precision_is_averaged_over_categories_not_pooled():
+    # category a: 3 shapes, codes perfect (P@1 = 1 for its 6 queries); category b: 2 shapes whose
+    # codes are swapped (P@1 = 0 for its 4 queries). Mean over categories ½; pooled 6 / 10
+    codes = make_codes([(0.0, 5.0), (0.1, 5.1), (0.05, 5.05), (0.0, 5.0), (5.0, 0.0)],
+                       category=["a", "a", "a", "b", "b"])
+    r = evaluate_partial(codes, ks=(1,))
+    assert r.per_category["a"]["precision_at_1"] == 1.0 and r.per_category["b"]["precision_at_1"] == 0.0
+    assert r.precision[1] == pytest.approx(0.5)
+    assert r.micro[1] == pytest.approx(6 / 10)
+
+
+def test_equally_near_subtrees_rank_by_row_whatever_the_order_of_the_shapes():
+    # shape 0's legs (code 0) is as near shape 1's seat+legs (code 1, a miss, row 9) as shape 2's
+    # legs (code −1, a hit, row 14): the lower row, the miss, comes first, as find_similar_subtrees has it
+    codes = make_codes([(0.0, 50.0), (60.0, 1.0), (-1.0, 70.0)])
+    assert [m.row for m in find_similar_subtrees(codes, 2, k=1)] == [9]
+    # the legs queries: shape 0 → row 9 (miss); shape 1's legs (60) → shape 2's seat+legs (70), miss;
+    # shape 2's legs (−1) → shape 0's legs (0), hit; seat+legs: 50 → 60 (miss), 1 → 0 (miss), 70 → 60 (miss)
+    assert evaluate_partial(codes, ks=(1,)).precision[1] == pytest.approx(1 / 6)
+    # many ties (codes 0, 1, 2 only): every query's first match is the lowest row at the least distance
+    pairs = [(1, 1), (0, 0), (0, 0), (0, 0), (2, 1), (2, 1), (1, 2), (2, 1), (1, 1), (2, 0)]
+    codes = make_codes([(float(a), float(b)) for a, b in pairs])
+    rows = subtree_rows(codes)
+    hits = []
+    for q in rows:
+        others = [r for r in rows if codes.node_shape[r] != codes.node_shape[q]]
+        first = min(others, key=lambda r: (abs(codes.subtree_codes[r, 0] - codes.subtree_codes[q, 0]), r))
+        hits.append(codes.row_labels(first) == codes.row_labels(q))
+    assert evaluate_partial(codes, ks=(1,)).precision[1] == pytest.approx(np.mean(hits))
 
 
 def test_a_perfect_code_gives_precision_one():

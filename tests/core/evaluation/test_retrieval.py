@@ -116,3 +116,22 @@ def test_queries_without_a_match_count_for_accuracy_only_and_are_told_apart():
     c = r.to_json()["per_category"]["c"]
     assert c["queries"] == 4 and c["queries_with_matches"] == 2
     assert r.accuracy == pytest.approx(0.5) and r.mean_average_precision == pytest.approx(1.0)
+
+
+def test_equally_near_neighbours_share_the_credit_whatever_their_order():
+    # query 0 (x) has shapes 1 (x) and 2 (y) at the same distance: ½ right, in either order
+    desc = np.array([[0.0], [1.0], [-1.0], [10.0], [10.5]])
+    subs = ["x", "x", "y", "y", "x"]
+    a = evaluate_descriptor(desc, ["c"] * 5, subs).per_category["c"].accuracy
+    perm = [0, 2, 1, 3, 4]
+    b = evaluate_descriptor(desc[perm], ["c"] * 5, [subs[i] for i in perm]).per_category["c"].accuracy
+    # queries: 0 → {1, 2} tie: ½; 1 → 0: right; 2 → 0: wrong; 3 → 4: wrong; 4 → 3: wrong
+    assert a == b == pytest.approx((0.5 + 1 + 0 + 0 + 0) / 5)
+
+
+def test_descriptors_that_are_not_finite_are_an_error():
+    desc = np.array([[0.0], [np.nan], [5.0], [5.1]])
+    with pytest.raises(EvaluationError, match="not finite"):
+        evaluate_descriptor(desc, ["c"] * 4, ["x", "x", "y", "y"])
+    with pytest.raises(EvaluationError, match="do not match"):
+        evaluate_descriptor(np.zeros((3, 1)), ["c"] * 4, ["x", "x", "y", "y"])
