@@ -1,6 +1,7 @@
 """The Retrieval tab on a small native data set (6 shapes per category of the default set)."""
 import numpy as np
 import pytest
+from PySide6 import QtCore, QtGui
 
 from core.hierarchy import NodeType
 
@@ -37,10 +38,16 @@ def test_pr_curves_query_and_partial_matching(window, qtbot, small_dataset, tmp_
     for c in range(5):
         tab.category.setCurrentIndex(c)
         (ax,) = tab.canvas.figure.axes
-        assert len(ax.lines) == 3 and tab.category.currentText() in ax.get_title()
-        for line in ax.lines:
+        cat = tab.category.currentText()
+        assert len(ax.lines) == 3 and cat in ax.get_title()
+        for line, (key, r) in zip(ax.lines, tab.results.items()):  # each descriptor's own curve
             x, y = line.get_data()
+            pc = r.per_category[cat]
+            assert np.array_equal(x, pc.recall) and np.array_equal(y, pc.precision)
+            assert f"AP {pc.average_precision:.2f}" in line.get_label()
             assert np.all((0 <= y) & (y <= 1)) and x[0] == 0 and x[-1] == 1
+        assert [line.get_label().split(":")[0] for line in ax.lines] == ["mean of node codes", "root code",
+                                                                          "D2 (no structure)"]
     assert "accuracy" in tab.status.text()
     # a query: the shape on screen gets its ranked neighbours of the same category
     chair = next(i for i, s in enumerate(w.session.dataset) if s.category == "chair")
@@ -51,6 +58,14 @@ def test_pr_curves_query_and_partial_matching(window, qtbot, small_dataset, tmp_
     assert chair + 1 not in nb.indices.tolist()
     assert np.all(np.diff(nb.distances) >= 0)
     assert all(w.session.dataset[int(i)].category == "chair" for i in nb.indices)
+    ds = w.session.dataset
+    blank = QtGui.QColor(245, 245, 245).rgb()
+    for k in range(tab.neighbour_list.count()):  # each item shows its own shape, distance and thumbnail
+        it = tab.neighbour_list.item(k)
+        assert it.text() == f"{ds[int(nb.indices[k])].name}\n{nb.distances[k]:.3f}"
+        assert it.data(QtCore.Qt.ItemDataRole.UserRole) == int(nb.indices[k])
+        img = it.icon().pixmap(88, 88).toImage()
+        assert any(img.pixel(x, y) != blank for x in range(0, 88, 4) for y in range(0, 88, 4))
     # partial matching: select a SYM subtree, find similar ones, see them highlighted
     v = w.session.current.view
     sym = next(k for k, n in v.nodes.items() if n.type is NodeType.SYM)
@@ -62,9 +77,14 @@ def test_pr_curves_query_and_partial_matching(window, qtbot, small_dataset, tmp_
     assert tab.match_list.count() == len(tab.matches) > 0
     assert all(m.shape_index != chair + 1 for m in tab.matches)
     assert all(m.distance <= n.distance for m, n in zip(tab.matches, tab.matches[1:]))
-    for m, hl in zip(tab.matches, tab.match_highlight):
+    from core.studio import shape_structure
+
+    for k, (m, hl) in enumerate(zip(tab.matches, tab.match_highlight)):
         assert 0 < hl.sum() < len(hl)  # the matching subtree is highlighted, not the whole shape
         assert hl.sum() == len(m.parts)
+        st = shape_structure(ds[m.shape_index], index=m.shape_index, meshes=False)
+        assert sorted(set(st.view.box_part[hl].tolist())) == sorted(m.parts)  # the match's own parts
+        assert tab.match_list.item(k).text() == f"{ds[m.shape_index].name}\n{m.distance:.3f}"
     # double-click opens the match; the matches stay, to open the next
     item = tab.match_list.item(0)
     first = tab.matches[0].shape_index

@@ -14,7 +14,12 @@ def run_json(capsys, *args):
 
 def test_rules_json_and_plots(capsys, tmp_path):
     r = run_json(capsys, "rules", "--plots", tmp_path)
-    assert r["total"] == 7 and 0 <= r["passed"] <= 7 and set(r["per_rule"]) == {"M1", "M2", "G1", "G2", "G3", "A1", "A2"}
+    assert r["total"] == 7 and set(r["per_rule"]) == {"M1", "M2", "G1", "G2", "G3", "A1", "A2"}
+    # the shipped model and prior, the default search, the data's front view: what the README reports
+    got = {k: v["variants_passed"] for k, v in r["per_rule"].items()}
+    assert got == {"M1": 3, "M2": 3, "G1": 3, "G2": 3, "G3": 2, "A1": 3, "A2": 3}
+    assert [c["variant"] for c in r["per_rule"]["G3"]["cases"] if not c["passed"]] == ["columns"]
+    assert (r["passed"], r["learned_passed"], r["learned_total"]) == (6, 4, 5)
     assert (tmp_path / "rules.png").read_bytes()[:4] == b"\x89PNG"
 
 

@@ -61,6 +61,50 @@ def test_m1_check_tells_the_expected_order_from_the_other():
     assert not case.check(inferred(bad, {b[0]: {0}, b[1]: {1}, b[2]: {2}, inner: {0, 1}, bad: {0, 1, 2}}))
 
 
+def _tree(case, spec):
+    """An InferredHierarchy from a nested spec: a part index (leaf), ("ADJ", a, b), or
+    ("SYM", child, k) grouping ``child`` by the case's k-th symmetry (its parts: every orbit
+    member of the child's parts)."""
+    parts = {}
+
+    def build(x):
+        if isinstance(x, int):
+            n = BoxNode(case.boxes[x], part=x)
+            parts[n] = {x}
+        elif x[0] == "ADJ":
+            a, b = build(x[1]), build(x[2])
+            n = AdjNode(a, b)
+            parts[n] = parts[a] | parts[b]
+        else:
+            c = build(x[1])
+            det = case.symmetries[x[2]]
+            n = SymNode(c, det.symmetry)
+            parts[n] = set().union(*[set(o) for o in det.orbits if set(o) & parts[c]]) | parts[c]
+        return n
+
+    return inferred(build(spec), parts)
+
+
+# per rule, on its first variant: the tree the rule expects, and one it does not
+RULE_TREES = {
+    "M1": (("ADJ", 0, ("SYM", 1, 0)), ("ADJ", ("ADJ", 0, 1), 2)),
+    "M2": (("ADJ", 0, ("SYM", ("ADJ", 1, 3), 0)), ("ADJ", ("ADJ", 0, ("SYM", 1, 0)), ("SYM", 3, 0))),
+    "G1": (("ADJ", 0, ("SYM", 1, 0)), ("ADJ", ("ADJ", 0, ("SYM", 1, 1)), 2)),  # translation / reflection pair
+    "G2": (("ADJ", 0, ("SYM", 1, 1)), ("ADJ", 0, ("SYM", 1, 0))),  # reflection / translation
+    "G3": (("SYM", ("SYM", 0, 0), 1), ("SYM", ("SYM", 0, 1), 0)),  # near pairs first / far pairs first
+    "A1": (("ADJ", ("ADJ", 0, 1), 2), ("ADJ", ("ADJ", 0, 2), 1)),
+    "A2": (("ADJ", ("ADJ", 0, 1), 2), ("ADJ", 0, ("ADJ", 1, 2))),
+}
+
+
+@pytest.mark.parametrize("rule", RULES)
+def test_each_rule_check_tells_the_expected_order_from_another(rule):
+    case = next(c for c in rule_cases() if c.rule == rule)
+    good, bad = RULE_TREES[rule]
+    assert case.check(_tree(case, good)), rule
+    assert not case.check(_tree(case, bad)), rule
+
+
 def test_a_forced_arrangement_passes_with_a_real_model(ae_model):
     # two mirrored boxes, not touching: the only merge there is, is the symmetry
     boxes = [box(-0.4, 0, 0.2, 0.5), box(0.4, 0, 0.2, 0.5)]
@@ -85,8 +129,8 @@ def test_run_rules_reports_every_rule(ae_model):
                                                       "narrow top", "weak right"}]
     res = run_rules(ae_model, cases)
     assert res["total"] == 7 and set(res["per_rule"]) == set(RULES)
-    assert 0 <= res["passed"] <= 7
-    assert all(isinstance(v["passed"], bool) for v in res["per_rule"].values())
+    assert res["passed"] == sum(v["passed"] for v in res["per_rule"].values())
+    assert all(v["passed"] == (v["variants_passed"] == v["variants"] == 1) for v in res["per_rule"].values())
     assert np.all([len(v["cases"]) == 1 for v in res["per_rule"].values()])
 
 
