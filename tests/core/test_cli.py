@@ -200,6 +200,16 @@ def test_export_shape_samples_and_data_sets(grass_chairs, tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir()) == ["codes.npy"] + [f"sample_{i}.{e}" for i in range(3)
                                                                      for e in ("glb", "json")]
     assert np.load(out / "codes.npy").shape == (3, 80)
+    from core.assets import DEFAULT_MODEL
+    from core.segmented import load_boxes_json
+    from core.studio import Studio
+
+    want = Studio.load(DEFAULT_MODEL).sample(3, 7)  # the seed reaches the sampler; each file is its own sample
+    assert np.allclose(np.load(out / "codes.npy"), np.stack([s.code for s in want]), atol=1e-6)
+    for i, s in enumerate(want):
+        got = load_boxes_json(out / f"sample_{i}.json")
+        assert len(got) == len(s.view.boxes)
+        assert np.allclose([b.center for b in got], [b.center for b in s.view.boxes], atol=1e-5)
     assert main(["export", "samples", "--out", str(out), "--count", "3"]) == 2  # never into an existing folder
     assert "exists" in capsys.readouterr().err
     assert main(["export", "samples", "--out", str(tmp_path / "none"), "--count", "0"]) == 2

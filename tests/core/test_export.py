@@ -72,7 +72,7 @@ def test_unwritable_target_is_a_typed_error(tmp_path):
             target = ro / "x.glb"
         with pytest.raises(GrassWriteError, match="x.glb"):
             export_meshes(target, boxes_as_meshes(_h().expanded_boxes()))
-        with pytest.raises(OSError):  # GrassWriteError is an OSError too
+        with pytest.raises(GrassWriteError, match="x.json"):  # (an OSError too, for callers that catch those)
             export_hierarchy_json(target.with_suffix(".json"), _h())
     finally:
         os.chmod(ro, 0o700)

@@ -78,6 +78,28 @@ def test_inferred_hierarchy_is_valid_and_json_lists_members(checkpoint):
     js = hierarchy_json(inf)
     assert js["type"] in ("ADJ", "SYM")
     assert sorted(_leaves(js)) == sorted(leaf.part for leaf in inf.hierarchy.leaves())
+    syms = []
+
+    def walk(n):
+        if n["type"] == "SYM":
+            syms.append(n)
+        for c in n.get("children", []):
+            walk(c)
+
+    walk(js)
+    assert syms  # chair 8 has mirrored legs and arms
+    orbits = [set(o) for s in a.symmetries for o in s.orbits]
+    for n in syms:  # a group's members: its generator's leaves and images of them under the analysis' symmetries
+        gen = set(_leaves(n))
+        reach = set(gen)
+        while True:  # (nested groups: images of images)
+            more = reach.union(*[o for o in orbits if o & reach])
+            if more == reach:
+                break
+            reach = more
+        assert gen < set(n["members"]) <= reach
+    # every part is a leaf or a member of some group
+    assert set(_leaves(js)) | set().union(*[set(n["members"]) for n in syms]) == set(range(len(a.boxes)))
 
 
 def test_json_boxes_and_glb_inputs(checkpoint, tmp_path):
@@ -89,6 +111,19 @@ def test_json_boxes_and_glb_inputs(checkpoint, tmp_path):
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert r.stdout.count("BOX") >= 1
+    r = subprocess.run([sys.executable, "-m", "core", "infer", str(tmp_path / "layout.json"), "--model", str(checkpoint),
+                        "--json"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    js = json.loads(r.stdout)
+    js = js.get("hierarchy", js)
+    covered, stack = set(), [js]
+    while stack:  # every box of the layout is a leaf or a member of a group
+        n = stack.pop()
+        if n["type"] == "BOX":
+            covered.add(n["part"])
+        covered |= set(n.get("members", []))
+        stack += n.get("children", [])
+    assert covered == set(range(len(boxes)))
     scene = trimesh.Scene()
     for i, m in enumerate(g.meshes):
         scene.add_geometry(m, node_name=f"part{i}")

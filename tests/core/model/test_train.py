@@ -183,7 +183,9 @@ def test_checkpoint_format_versions(tmp_path):
         load_checkpoint(tmp_path / "bad.pt")
     save_checkpoint(tmp_path / "same.pt", dict(shipped, format_version=CHECKPOINT_VERSION))
     model, _ = load_model(tmp_path / "same.pt")
-    assert model is not None
+    ref, _ = load_model(DEFAULT_MODEL)  # the same weights as the checkpoint it was copied from
+    a, b = model.state_dict(), ref.state_dict()
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
 
 
 def test_damaged_weights_and_configs_are_refused_by_name(tmp_path):

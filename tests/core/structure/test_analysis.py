@@ -5,7 +5,7 @@ import pytest
 import trimesh
 
 from core.box import OrientedBox, boxes_from_array
-from core.errors import GeometryError
+from core.errors import GeometryError, HierarchyError
 from core.formats import read_training_data
 from core.hierarchy import Hierarchy, NodeType
 from core.procedural import generate
@@ -161,8 +161,33 @@ def test_validation_catches_a_wrong_hierarchy():
     g = generate("chair", 3, seed=0)
     a = analyze_meshes(g.meshes)
     h = synthesize_hierarchies(a.boxes, a.adjacency, a.symmetries, 1, seed=0)[0]
-    with pytest.raises(Exception, match="expands to"):
+    with pytest.raises(HierarchyError, match="expands to"):
         validate_hierarchy(h, a.boxes[:-1], 1e-3)
+    validate_hierarchy(h, a.boxes, 1e-3)  # the right parts pass
+
+
+def test_validation_checks_place_size_and_parts():
+    from core.hierarchy import AdjNode, BoxNode
+
+    B = OrientedBox.axis_aligned
+    boxes = [B([0, 0, 0], [1.0, 0.2, 0.2]), B([0, 0.3, 0], [0.2, 0.4, 0.2]), B([0.5, 0.3, 0], [0.2, 0.4, 0.3])]
+
+    def tree(bs, parts=(0, 1, 2)):
+        leaves = [BoxNode(b, part=p) for b, p in zip(bs, parts)]
+        return Hierarchy(AdjNode(AdjNode(leaves[0], leaves[1]), leaves[2]))
+
+    validate_hierarchy(tree(boxes), boxes, 1e-3)
+    moved = boxes[:2] + [B([0.5 + 2e-3, 0.3, 0], [0.2, 0.4, 0.3])]  # one part 2 × the tolerance away
+    with pytest.raises(HierarchyError, match="lies 0.0020 from its part"):
+        validate_hierarchy(tree(moved), boxes, 1e-3)
+    validate_hierarchy(tree(moved), boxes, 3e-3)  # within a looser tolerance
+    grown = boxes[:2] + [B([0.5, 0.3, 0], [0.2, 0.4, 0.35])]
+    with pytest.raises(HierarchyError, match="differs in size"):
+        validate_hierarchy(tree(grown), boxes, 1e-3)
+    twins = [boxes[0], boxes[0], boxes[2]]  # two equal parts, but the tree names the first twice
+    validate_hierarchy(tree(twins), twins, 1e-3)
+    with pytest.raises(HierarchyError, match="a part is a leaf twice"):
+        validate_hierarchy(tree(twins, (0, 0, 2)), twins, 1e-3)
 
 
 def test_disconnected_parts_are_reported():
