@@ -268,6 +268,14 @@ def test_import_obj_then_export_glb_json_and_screenshots(window, qtbot, tmp_path
     np.testing.assert_allclose(sorted(float(m.area) for m in meshes), want, rtol=1e-4)  # GLB stores float32
     d = json.loads(w.export_hierarchy(tmp_path / "h.json").read_text())
     assert d["type"] in ("ADJ", "SYM")
+    from core.segmented import load_boxes_json
+
+    back = load_boxes_json(tmp_path / "h.json")  # the whole hierarchy: every box of the view, read back
+    assert len(back) == len(v.boxes)
+    from scipy.spatial.distance import cdist
+
+    dist = cdist([b.center for b in back], [b.center for b in v.boxes])  # (the JSON keeps 6 decimals)
+    assert dist.min(axis=0).max() < 1e-5 and dist.min(axis=1).max() < 1e-5
     # both viewports as PNG
     from PIL import Image
 
@@ -279,7 +287,11 @@ def test_import_obj_then_export_glb_json_and_screenshots(window, qtbot, tmp_path
         with Image.open(p) as im:
             arr = np.asarray(im.convert("RGB"))
         assert arr.shape[0] > 100 and (arr < 200).any()  # something is drawn on white
-    assert Image.open(tmp_path / "shape.png").size[0] < Image.open(tmp_path / "both.png").size[0]
+    sizes = {k: Image.open(tmp_path / f"{k}.png").size for k in ("shape", "hierarchy", "both")}
+    assert sizes["shape"][0] < sizes["both"][0] and sizes["hierarchy"][0] < sizes["both"][0]
+    pix = {k: np.asarray(Image.open(tmp_path / f"{k}.png").convert("RGB")) for k in ("shape", "hierarchy")}
+    assert pix["shape"].shape != pix["hierarchy"].shape or np.abs(
+        pix["shape"].astype(int) - pix["hierarchy"].astype(int)).mean() > 1  # two different views
     # as end point A it keeps a fitted code, also after another model is loaded (fitted anew)
     w.session.set_a(s)
     assert s.code_fitted

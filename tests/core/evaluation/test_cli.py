@@ -122,10 +122,19 @@ def test_consistency_uses_a_split_recorded_in_the_checkpoint(capsys, small_data,
     assert r["split"] != "the split recorded in the checkpoint" and "fresh procedural" in r["split"]
 
 
-def test_consistency_with_held_out_data(capsys, small_data):
+def test_consistency_with_held_out_data(capsys, small_data, tmp_path):
     r = run_json(capsys, "consistency", "--data", small_data, "--test-data", small_data, "--categories", "candelabra")
     assert r["train"] == pytest.approx(r["test"])  # the same shapes on both sides
     assert r["split"].startswith("held-out shapes from")
+    # two different sets of candelabra: each one's C is the same as training shapes and as held-out ones
+    ds = load_dataset(small_data)
+    cand = [s for s in ds.shapes if s.category == "candelabra"]
+    for name, part in (("a", cand[:3]), ("b", cand[3:])):
+        save_dataset(DataSet(shapes=part, name=name, metadata=ds.metadata), tmp_path / f"{name}.npz")
+    ab = run_json(capsys, "consistency", "--data", tmp_path / "a.npz", "--test-data", tmp_path / "b.npz")
+    ba = run_json(capsys, "consistency", "--data", tmp_path / "b.npz", "--test-data", tmp_path / "a.npz")
+    assert ab["test"] == pytest.approx(ba["train"]) and ab["train"] == pytest.approx(ba["test"])
+    assert ab["train"] != pytest.approx(ab["test"])  # two sets, two figures
 
 
 def test_rules_in_another_plane(capsys):

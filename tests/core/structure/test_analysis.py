@@ -284,13 +284,17 @@ def test_translation_rows_neither_drift_nor_overflow():
 
 
 def test_reflection_pairs_hold_under_the_plane_reported():
-    # two mirrored pairs whose planes differ by 5°: each pair is a reflection of its own
+    # two mirrored pairs whose planes differ by 5°: within the detection's tolerance one plane may
+    # serve both, but every pair it names must hold under the plane it reports (not a mean of the two)
     cube = P.box([0.1, 0.1, 0.1])
     meshes = [P.place(cube, None, [-0.4, 0.0, 0.0]), P.place(cube, None, [0.4, 0.0, 0.0])]
     t = np.radians(5.0)
     d = np.array([np.cos(t), np.sin(t), 0.0])
     meshes += [P.place(cube, None, list(-0.4 * d + [0, 0, 0.5])), P.place(cube, None, list(0.4 * d + [0, 0, 0.5]))]
     a = analyze_boxes([fit for fit in analyze_meshes(meshes).boxes])
+    refl = [s for s in a.symmetries if s.kind == "reflection"]
+    assert refl and {p for s in refl for o in s.orbits for p in o} == {0, 1, 2, 3}
+    assert any((0, 1) in s.orbits for s in refl) and any((2, 3) in s.orbits for s in refl)
     for s in a.symmetries:
         if s.kind == "reflection":
             r, tr = s.symmetry.transforms()[1]
