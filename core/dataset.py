@@ -78,6 +78,10 @@ class DataSet:
     source: str | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
     extras: dict[str, np.ndarray] = field(default_factory=dict)
+    #: the content digest of ``source`` as it was read (:func:`core.digest.path_digest`; set by
+    #: :func:`core.formats.load_dataset`): caches key the data set by it, not by the file as it is
+    #: later, which may have been replaced or removed since. None for a data set made in memory.
+    digest: str | None = field(default=None, compare=False, repr=False)
 
     def __len__(self) -> int:
         return len(self.shapes)

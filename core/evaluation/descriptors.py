@@ -290,18 +290,25 @@ def resolved_search(search: dict | None, checkpoint: str | Path) -> dict:
 
 def cache_key(model_path: str | Path, data_path: str | Path, indices: list[int] | None, what: str = "codes",
               search: dict | None = None, scorer_path: str | Path | None = None,
-              model_digest: str | None = None) -> str:
+              model_digest: str | None = None, data_digest: str | None = None) -> str:
     """The key of a cached result: what it is, the code version, the search settings, the
     scorer's and the model's content (``model_digest``: the digest of the checkpoint as it was
     loaded, when the caller computes with an already loaded model; default: the file's now) and
-    the data set's (a file or a folder, see :func:`~core.digest.path_digest`) and the selection."""
+    the data set's (``data_digest``: as it was loaded, :attr:`DataSet.digest`; default: the file's or
+    folder's now, see :func:`~core.digest.path_digest`) and the selection."""
     h = hashlib.sha1()
     h.update(f"{what}/{CACHE_VERSION}/{_code_version()}/".encode())
     h.update(repr(sorted(search_settings(search).items())).encode())
     if scorer_path is not None:
         h.update(f"scorer/{file_digest(scorer_path)}/".encode())
     h.update((model_digest or file_digest(model_path)).encode())
-    h.update(path_digest(data_path).encode())
+    if data_digest is None:
+        try:
+            data_digest = path_digest(data_path)
+        except OSError as e:
+            raise EvaluationError(f"{data_path}: the data set cannot be read ({e.strerror or e}); "
+                                  "open it again") from None
+    h.update(data_digest.encode())
     h.update(repr(None if indices is None else list(map(int, indices))).encode())
     return h.hexdigest()[:20]
 
@@ -392,7 +399,8 @@ def shape_codes(model_path: str | Path, data_path: str | Path, indices: list[int
     uses the node prior beside the scoring checkpoint when there is one
     (:func:`~core.model.prior.default_prior`)."""
     search = resolved_search(search, scorer_path if scorer_path is not None else model_path)
-    key = cache_key(model_path, data_path, indices, search=search, scorer_path=scorer_path, model_digest=model_digest)
+    key = cache_key(model_path, data_path, indices, search=search, scorer_path=scorer_path, model_digest=model_digest,
+                    data_digest=None if ds is None else ds.digest)
 
     def compute():
         m = model

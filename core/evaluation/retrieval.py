@@ -256,5 +256,6 @@ def retrieval_results(model_path, data_path, indices: list[int] | None = None, c
                             progress=(lambda d, t: progress(d, t, "D2 descriptors")) if progress else None)
         return run_retrieval(codes, d2, progress)
 
-    key = cache_key(model_path, data_path, indices, "retrieval", search=search, model_digest=model_digest)
+    key = cache_key(model_path, data_path, indices, "retrieval", search=search, model_digest=model_digest,
+                    data_digest=ds.digest)
     return codes, cached(key, compute, cache_dir)

@@ -31,6 +31,24 @@ def load_dataset(path: str | Path, max_hierarchies: int | None = None) -> DataSe
     p = Path(path)
     if not p.exists():
         raise GrassFormatError("no such file or folder", p)
+    from ..digest import path_digest
+
+    try:
+        before = path_digest(p)
+    except OSError as e:
+        raise GrassFormatError(f"cannot be read ({e.strerror or e})", p) from None
+    ds = _load(p, max_hierarchies)
+    try:
+        after = path_digest(p)
+    except OSError:
+        after = None
+    if after != before:  # replaced or edited while it was read: what was read may be neither version
+        raise GrassFormatError("changed while it was being read; open it again once it is written", p)
+    ds.digest = before
+    return ds
+
+
+def _load(p: Path, max_hierarchies: int | None) -> DataSet:
     if p.is_dir():
         if not is_grass_folder(p):
             raise GrassFormatError("folder holds no GRASS data (box_data.mat, op_data.mat, sym_data.mat)", p)

@@ -160,3 +160,54 @@ def test_a_scorer_infers_and_the_model_encodes(ae_model, small, small_data, smal
     assert D.cache_key(DEFAULT_MODEL, small_data, idx, scorer_path=small_scorer) != D.cache_key(
         DEFAULT_MODEL, small_data, idx)
     assert len(list(tmp_path.glob("*.pkl"))) == 1
+
+
+def test_a_data_set_is_keyed_as_it_was_loaded_not_as_its_file_is_now(ae_model, small_data, tmp_path):
+    import shutil
+
+    from core.assets import DEFAULT_MODEL
+    from core.digest import path_digest
+    from core.formats import save_dataset
+
+    f = tmp_path / "d.npz"
+    shutil.copy(small_data, f)
+    ds = load_dataset(f)
+    assert ds.digest == path_digest(f)
+    other = load_dataset(small_data)
+    other.shapes = other.shapes[6:9]  # the file is replaced by another data set while ds is open
+    save_dataset(other, f)
+    idx = [0, 3]
+    a = D.shape_codes(DEFAULT_MODEL, f, idx, cache_dir=tmp_path / "c", model=ae_model, ds=ds)
+    assert a.names == [ds[0].name, ds[3].name]
+    fresh = load_dataset(f)  # the new file opened: another key, so the old data set's codes are not its
+    assert fresh.digest != ds.digest
+    b = D.shape_codes(DEFAULT_MODEL, f, [0, 2], cache_dir=tmp_path / "c", model=ae_model, ds=fresh)
+    assert b.names == [fresh[0].name, fresh[2].name] and b.names[0] != a.names[0]
+    # the file removed: the data set in memory is still keyed (here read back from the disk cache)
+    f.unlink()
+    D.clear_memory_cache()
+    c = D.shape_codes(DEFAULT_MODEL, f, idx, cache_dir=tmp_path / "c", model=ae_model, ds=ds)
+    assert np.array_equal(c.node_codes, a.node_codes)
+    with pytest.raises(D.EvaluationError, match="cannot be read"):  # nothing loaded: a typed error
+        D.cache_key(DEFAULT_MODEL, f, idx)
+
+
+def test_a_file_that_changes_while_it_is_read_is_refused(small_data, tmp_path, monkeypatch):
+    import shutil
+
+    import core.formats as F
+    from core.errors import GrassFormatError
+
+    f = tmp_path / "d.npz"
+    shutil.copy(small_data, f)
+    real = F._load
+
+    def written_meanwhile(p, m):
+        out = real(p, m)
+        with open(p, "ab") as fh:  # another program appends to the file while it is being read
+            fh.write(b"\0")
+        return out
+
+    monkeypatch.setattr(F, "_load", written_meanwhile)
+    with pytest.raises(GrassFormatError, match="changed while it was being read"):
+        F.load_dataset(f)
