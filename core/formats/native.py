@@ -138,9 +138,19 @@ def load_native(path: str | Path, max_hierarchies: int | None = None) -> DataSet
     path = Path(path)
     if not path.is_file():
         raise GrassFormatError("file not found", path)
+    import zipfile
+
+    if not zipfile.is_zipfile(path):
+        raise GrassFormatError("not a GRASS Studio data set (.npz): not a zip archive (damaged, cut short, or "
+                               "another kind of file)", path)
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
+    except ValueError as e:
+        if "pickle" in str(e):  # numpy's message suggests loading it unsafely; GRASS Studio never writes objects
+            raise GrassFormatError("not a GRASS Studio data set (.npz): it holds Python objects, which a data set "
+                                   "never does (refused: reading them could run code)", path) from None
+        raise GrassFormatError(f"not a GRASS Studio data set (.npz) ({type(e).__name__}: {e})", path) from None
     except Exception as e:
         raise GrassFormatError(f"not a GRASS Studio data set (.npz) ({type(e).__name__}: {e})", path) from None
     missing = [k for k in _REQUIRED if k not in arrays]

@@ -48,9 +48,18 @@ def load_checkpoint(path: str | Path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: checkpoint not found")
+    import pickle
+    import zipfile
+
+    if not zipfile.is_zipfile(path):
+        raise CheckpointError(f"{path}: not a GRASS Studio checkpoint (not a PyTorch zip archive: damaged, cut "
+                              "short, or another kind of file)")
     try:
         # tensors and plain containers only: a checkpoint from elsewhere cannot run code on load
         state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError:  # torch's message suggests loading it unsafely: never
+        raise CheckpointError(f"{path}: not a GRASS Studio checkpoint: it holds Python objects besides tensors "
+                              "and plain values (refused: loading them could run code)") from None
     except Exception as e:
         raise CheckpointError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from None
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT or "model" not in state:

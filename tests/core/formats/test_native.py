@@ -68,7 +68,8 @@ def _schema(path):
 
 
 @pytest.mark.parametrize("corrupt, msg", [
-    (lambda p: p.write_bytes(b"garbage"), "not a GRASS Studio data set"),
+    (lambda p: p.write_bytes(b"garbage"), "not a GRASS Studio data set .*not a zip archive"),
+    (lambda p: _rewrite(p, schema=np.array([{"x": 1}], dtype=object)), "holds Python objects.*could run code"),
     (lambda p: _rewrite(p, schema=None), "missing array"),
     (lambda p: _rewrite(p, schema=np.array("{not json")), "not valid JSON"),
     (lambda p: _rewrite(p, schema=np.array(json.dumps({**_schema(p), "format": "other"}))), "not a grass-studio-dataset"),

@@ -76,15 +76,16 @@ def test_bad_checkpoints_raise_typed_errors(tmp_path, chairs):
     with pytest.raises(CheckpointError, match="not found"):
         load_model(tmp_path / "none.pt")
     (tmp_path / "junk.pt").write_bytes(b"garbage")
-    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+    with pytest.raises(CheckpointError, match="not a PyTorch zip archive"):
         load_model(tmp_path / "junk.pt")
     class Payload:  # a pickle that would run code when loaded is refused, not run
         def __reduce__(self):
             return (print, ("this ran on load",))
 
     torch.save({"format": "grass-studio-ae", "model": {}, "x": Payload()}, tmp_path / "evil.pt")
-    with pytest.raises(CheckpointError, match="not a readable checkpoint"):
+    with pytest.raises(CheckpointError, match="refused: loading them could run code") as e:
         load_model(tmp_path / "evil.pt")
+    assert "weights_only" not in str(e.value)  # no advice to load it unsafely
     torch.save({"hello": 1}, tmp_path / "other.pt")
     with pytest.raises(CheckpointError, match="not a GRASS Studio"):
         load_model(tmp_path / "other.pt")
