@@ -311,6 +311,9 @@ class MainWindow(QtWidgets.QMainWindow):
             self._model_failed.add(gen)
             newest = gen == self._generation["model"]
             self._settle_model()
+            if self.session.studio is None and all(
+                    g in self._model_failed for g in range(self._model_adopted + 1, self._generation["model"] + 1)):
+                self.session.set_model_error(message)  # nothing left loading: the controls say so
             if not newest:
                 return
             waiting = len(self._pending_imports)

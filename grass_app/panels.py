@@ -181,7 +181,7 @@ class InterpolationPanel(QtWidgets.QWidget):
         s = self.session
         for b in (self.set_a_btn, self.set_b_btn):
             b.setEnabled(s.studio is not None)
-            b.setToolTip("" if s.studio is not None else "needs the model: it is loading")
+            b.setToolTip("" if s.studio is not None else s.model_missing_text())
         self.a_label.setText(f"A: {s.a.name}" if s.a else "A: —")
         self.b_label.setText(f"B: {s.b.name}" if s.b else "B: —")
         ok = s.can_interpolate()
@@ -348,11 +348,17 @@ class SamplingPanel(QtWidgets.QWidget):
         self.gallery.itemClicked.connect(lambda it: self._on_pick(self.gallery.row(it)))
         self.to_a.clicked.connect(lambda: self._send(session.set_a))
         self.to_b.clicked.connect(lambda: self._send(session.set_b))
-        session.model_changed.connect(lambda: self.sample_btn.setEnabled(session.studio is not None))
+        session.model_changed.connect(self._on_model)
         session.samples_changed.connect(self._on_samples)
         session.current_changed.connect(self._on_current)
         self._task = None
         self.error = None  # set by the window
+        self._on_model()
+
+    def _on_model(self) -> None:
+        ok = self.session.studio is not None
+        self.sample_btn.setEnabled(ok)
+        self.sample_btn.setToolTip("" if ok else self.session.model_missing_text())
 
     def sample(self) -> None:
         studio = self.session.studio

@@ -45,12 +45,28 @@ class Session(QtCore.QObject):
         self.color_mode = "part"  # or "label"
         self.group_depth = 1
         self._cache: OrderedDict[int, Structure] = OrderedDict()
+        #: why there is no model, once every request to load one has failed (None: loading, or loaded)
+        self.model_error: str | None = None
 
     # --- model and data set ------------------------------------------------------------------
+    def model_missing_text(self) -> str:
+        """What a control that needs the model says while there is none."""
+        if self.model_error is not None:
+            return "needs a model: none could be loaded; load one with File → Load model… (Ctrl+M)"
+        return "needs the model: it is loading"
+
+    def set_model_error(self, message: str) -> None:
+        """Every request to load a model failed and none is loaded: say so instead of "loading"."""
+        if self.studio is None:
+            self.model_error = message
+            self.model_changed.emit()
+            self.ab_changed.emit()
+
     def set_studio(self, studio: Studio) -> None:
         """A new model: codes of shapes are re-encoded on demand; samples and decoded structures
         belong to the old model and are dropped."""
         self.studio = studio
+        self.model_error = None
         self._cache.clear()
         for s in [self.a, self.b, self.current, *self.imported]:
             if s is not None and s.source in ("dataset", "imported"):
@@ -144,6 +160,9 @@ class Session(QtCore.QObject):
         """The structure's root code, encoding it now if needed (a few milliseconds)."""
         if s.code is None:
             if self.studio is None:
+                if self.model_error is not None:
+                    raise ModelNotReadyError("no model is loaded (the last one could not be loaded): load one with "
+                                             "File → Load model… (Ctrl+M)")
                 raise ModelNotReadyError("the model is still loading; try again in a moment")
             s.code = self.studio.encode([s.hierarchy])[0]
         return s.code

@@ -427,3 +427,32 @@ def test_an_exception_in_any_slot_becomes_a_dialog(window, qtbot, monkeypatch):
     with qtbot.waitSignal(window.error_shown, timeout=5_000) as err:
         button.click()
     assert "KeyError" in err.args[0] and "seed" in err.args[0] and before == [KeyError]
+
+
+def test_when_no_model_can_be_loaded_the_controls_say_so(qtbot, tmp_path):
+    from grass_app.main import MainWindow
+    from core.errors import ModelNotReadyError
+
+    bad = tmp_path / "random.pt"
+    bad.write_bytes(b"not a checkpoint")
+    w = MainWindow(model_path=bad)
+    qtbot.addWidget(w)
+    try:
+        assert "it is loading" in w.interp.set_a_btn.toolTip()  # before: still loading
+        with qtbot.waitSignal(w.load_failed, timeout=60_000):
+            w.show()
+        assert w.session.studio is None and w.session.model_error is not None
+        for b in (w.interp.set_a_btn, w.interp.set_b_btn, w.sampling.sample_btn):
+            assert not b.isEnabled() and "none could be loaded" in b.toolTip() and "Load model" in b.toolTip()
+        from core.assets import DEFAULT_DATASET
+
+        with qtbot.waitSignal(w.dataset_loaded, timeout=60_000):
+            w.open_path(DEFAULT_DATASET)
+        with pytest.raises(ModelNotReadyError, match="no model is loaded"):
+            w.session.code_of(w.session.current)
+        with qtbot.waitSignal(w.model_loaded, timeout=60_000):  # a good one: the controls are back
+            w.load_model(None)
+        assert w.session.model_error is None and w.interp.set_a_btn.isEnabled()
+        assert w.interp.set_a_btn.toolTip() == "" and w.sampling.sample_btn.isEnabled()
+    finally:
+        w.close()
