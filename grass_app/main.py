@@ -62,6 +62,9 @@ class MainWindow(QtWidgets.QMainWindow):
         self._pending_imports: list[Path] = []
         self._generation = {"model": 0, "dataset": 0}  # the newest request of each kind wins
         self._model_failed: set[int] = set()  # model requests that failed: they replace no earlier one
+        self._dataset_failed: set[int] = set()  # the same for data sets
+        self._dataset_loaded: dict = {}
+        self._dataset_adopted = 0
         self._model_loaded: dict = {}  # model requests that loaded, waiting on a newer one still loading
         self._model_adopted = 0  # the request whose model the session holds
         if path is not None:
@@ -382,21 +385,44 @@ class MainWindow(QtWidgets.QMainWindow):
             return ds
 
         def done(ds):
-            if gen != self._generation["dataset"]:
-                return  # the user opened another data set meanwhile
-            self._remember(path, recent=True)
-            self.session.set_dataset(ds)
-            self.statusBar().showMessage(f"{ds.name}: {len(ds)} shapes", 5000)
-            if len(ds):
-                self.browser.select_index(0)
-            self.dataset_loaded.emit(ds)
-            QtCore.QTimer.singleShot(0, self._start_model)
+            if gen > self._dataset_adopted:  # (older than the one shown: dropped)
+                self._dataset_loaded[gen] = (path, ds)
+                self._settle_dataset()
 
         def failed(message):
+            self._dataset_failed.add(gen)
             self._on_failed(message)
+            self._settle_dataset()
             QtCore.QTimer.singleShot(0, self._start_model)
 
         self.runner.start(work, f"Opening {path.name}", on_done=done, on_error=failed)
+
+    def _settle_dataset(self) -> None:
+        """Show the newest data set request that loaded, once every newer one has failed (two files
+        dropped at once, the second broken: the first opens)."""
+        for g in range(self._generation["dataset"], self._dataset_adopted, -1):
+            if g in self._dataset_failed:
+                continue
+            got = self._dataset_loaded.get(g)
+            if got is None:
+                return  # still loading: it may yet win
+            self._dataset_adopted = g
+            self._dataset_loaded = {k: v for k, v in self._dataset_loaded.items() if k > g}
+            self._show_dataset(*got)
+            return
+
+    def _show_dataset(self, path: Path, ds) -> None:
+        self._remember(path, recent=True)
+        self.session.set_dataset(ds)
+        self.statusBar().showMessage(f"{ds.name}: {len(ds)} shapes", 5000)
+        if len(ds):
+            self.browser.select_index(0)
+        self.dataset_loaded.emit(ds)
+        note = ds.metadata.get("parts_note")
+        if note:  # opened, but without something the folder seemed to offer
+            self.show_error(f"{path}: opened without the flat part boxes ({note}). The shapes show their "
+                            "hierarchies' boxes; inferring new hierarchies needs the parts.")
+        QtCore.QTimer.singleShot(0, self._start_model)
 
     def _on_failed(self, message: str) -> None:
         self.show_error(message)
@@ -429,7 +455,10 @@ class MainWindow(QtWidgets.QMainWindow):
             self.statusBar().showMessage(f"imported {path.name}: {len(s.view)} boxes", 5000)
             self.imported.emit(s)
 
-        self.runner.start(work, f"Importing {path.name}", on_done=done, on_error=self._on_failed)
+        def failed(message):  # several files dropped at once: each message says which file it is about
+            self._on_failed(message if path.name in message else f"{path}: {message}")
+
+        self.runner.start(work, f"Importing {path.name}", on_done=done, on_error=failed)
 
     # --- drag and drop -------------------------------------------------------------------------
     def dragEnterEvent(self, event) -> None:

@@ -456,3 +456,40 @@ def test_when_no_model_can_be_loaded_the_controls_say_so(qtbot, tmp_path):
         assert w.interp.set_a_btn.toolTip() == "" and w.sampling.sample_btn.isEnabled()
     finally:
         w.close()
+
+
+def test_two_data_sets_dropped_the_second_broken_the_first_opens(window, qtbot, tmp_path):
+    from core.assets import DEFAULT_DATASET
+
+    w = window
+    bad = tmp_path / "broken.npz"
+    bad.write_bytes(b"not a data set")
+    with qtbot.waitSignal(w.dataset_loaded, timeout=60_000) as got:
+        w.open_path(DEFAULT_DATASET)
+        w.open_path(bad)  # newer, and it fails: the good one is shown, not dropped
+    assert got.args[0] is w.session.dataset and len(w.session.dataset) == 1000
+    assert "broken.npz" in w.error_dialog.text()
+    w.error_dialog.accept()
+    # a mesh whose part cannot be fitted (all its vertices one point): the message names the file
+    point = tmp_path / "point.obj"
+    point.write_text("v 0 0 0\nv 0 0 0\nv 0 0 0\nf 1 2 3\n")
+    with qtbot.waitSignal(w.load_failed, timeout=30_000) as blocker:
+        w.import_path(point)
+    assert "point.obj" in blocker.args[0]
+
+
+def test_a_grass_folder_whose_parts_file_is_broken_says_so(window, qtbot, tmp_path, grass_chairs):
+    import shutil
+
+    w = window
+    folder = tmp_path / "chairs"
+    folder.mkdir()
+    for f in grass_chairs.glob("*.mat"):
+        if not f.name.startswith("trainingData"):
+            shutil.copy(f, folder / f.name)
+    (folder / "trainingData_chair.mat").write_bytes(b"not a mat file")
+    with qtbot.waitSignal(w.dataset_loaded, timeout=60_000):
+        w.open_path(folder)
+    assert len(w.session.dataset) == 300
+    assert w.error_dialog is not None and "without the flat part boxes" in w.error_dialog.text()
+    assert "trainingData_chair.mat" in w.error_dialog.text() or "parts not attached" in w.error_dialog.text()
