@@ -295,6 +295,8 @@ def _cmd_train_prior(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else prior_path(mpath)
     if out.resolve() == Path(mpath).resolve():
         raise GrassError(f"--out {out} is the checkpoint itself: name the prior's own file (default: {prior_path(mpath)})")
+    if out.resolve() == Path(args.data).resolve():
+        raise GrassError(f"--out {out} is the data set itself: name the prior's own file (default: {prior_path(mpath)})")
     from .atomic import check_location
 
     check_location(out, what="--out")  # before the co-inference (minutes), not after it
@@ -440,9 +442,12 @@ def _cmd_export_dataset(args: argparse.Namespace) -> int:
     from .dataset import DataSet
     from .formats import load_dataset, save_dataset, write_grass_folder
 
+    out = Path(args.out)
+    if out.resolve() == Path(args.path).resolve():
+        raise GrassError(f"--out {out} is the data set being exported: name a new file or folder (the data set is "
+                         "left as it is)")
     ds = load_dataset(args.path)
     idx = _indices(args.indices, len(ds)) if args.indices else list(range(len(ds)))
-    out = Path(args.out)
     if out.suffix.lower() == ".npz":
         meta, name, extras = dict(ds.metadata), ds.name, dict(ds.extras)
         if "format" in meta:
@@ -490,7 +495,12 @@ def _cmd_eval_recon(args: argparse.Namespace) -> int:
         from .model.train import load_checkpoint, recorded_split, split_shapes
 
         state = load_checkpoint(_model_path(args.model))
-        rec = recorded_split(state, ds)
+        from .model.train import CheckpointError
+
+        try:
+            rec = recorded_split(state, ds)
+        except CheckpointError as e:
+            raise CheckpointError(f"{_model_path(args.model)}: {e}") from None
         if rec is not None:
             idx = rec.validation
         elif state.get("split") is not None:

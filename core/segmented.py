@@ -36,6 +36,9 @@ def load_boxes_json(path: str | Path) -> list[OrientedBox]:
         raise GrassFormatError("not a box layout (JSON nested too deeply)", path) from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
         raise GrassFormatError(f"not a readable JSON file ({e})", path) from None
+    except ValueError as e:  # (an integer of thousands of digits: Python refuses to convert it)
+        why = "a number with thousands of digits" if "digits" in str(e) else str(e).splitlines()[0][:100]
+        raise GrassFormatError(f"not a box layout ({why})", path) from None
     if isinstance(data, dict) and "type" in data and "boxes" not in data:
         boxes = [b.to_vector() for b in _hierarchy_from_json(data, path).expanded_boxes()]
     else:

@@ -349,9 +349,11 @@ _lock = threading.Lock()
 _key_locks: dict[str, threading.Lock] = {}
 
 
-def cached(key: str, compute: Callable[[], object], cache_dir: str | Path | None = None):
+def cached(key: str, compute: Callable[[], object], cache_dir: str | Path | None = None,
+           expect: type | tuple[type, ...] = object):
     """The value for ``key`` from memory, else from ``cache_dir/key.pkl``, else ``compute()``
-    (stored in both). One computation per key at a time across threads."""
+    (stored in both). One computation per key at a time across threads. A file that holds no
+    ``expect`` (another kind of object under the key's name) is recomputed too."""
     with _lock:
         if key in _memory:
             return _memory[key]
@@ -366,6 +368,8 @@ def cached(key: str, compute: Callable[[], object], cache_dir: str | Path | None
             try:
                 value = _read_cache(path)
             except Exception:  # a stale, truncated or foreign cache file is recomputed (and replaced)
+                value = None
+            if not isinstance(value, expect):
                 value = None
         if value is None:
             value = compute()
@@ -420,4 +424,4 @@ def shape_codes(model_path: str | Path, data_path: str | Path, indices: list[int
             sc, _ = load_model(scorer_path)
         return compute_codes(m, d, indices, progress, search, sc)
 
-    return cached(key, compute, cache_dir)
+    return cached(key, compute, cache_dir, expect=ShapeCodes)

@@ -258,4 +258,4 @@ def retrieval_results(model_path, data_path, indices: list[int] | None = None, c
 
     key = cache_key(model_path, data_path, indices, "retrieval", search=search, model_digest=model_digest,
                     data_digest=ds.digest)
-    return codes, cached(key, compute, cache_dir)
+    return codes, cached(key, compute, cache_dir, expect=dict)

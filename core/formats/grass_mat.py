@@ -229,6 +229,8 @@ def _numeric(x, name: str, rows: int | None = None, cols: int | None = None) -> 
 
 def _training_record(rec) -> tuple[np.ndarray, Hierarchy]:
     parts = _numeric(rec["boxes"], "boxes", rows=12).T
+    if not len(parts):
+        raise HierarchyError("field 'boxes' holds no part boxes (a shape has at least one part)")
     try:
         boxes_from_array(parts)  # valid boxes (lengths ≥ 0, independent axes), not just numbers
     except GeometryError as e:

@@ -22,7 +22,7 @@ import torch
 
 from ..atomic import atomic_path, atomic_write_text
 from ..dataset import DataSet
-from ..errors import GrassError
+from ..errors import GrassError, GrassWriteError
 from .augment import augment_batch
 from .config import TrainConfig
 from .grassae import GrassAE
@@ -39,9 +39,14 @@ class CheckpointError(GrassError):
 
 
 def save_checkpoint(path: str | Path, state: dict) -> None:
-    """Write a checkpoint atomically (temp file, then rename)."""
+    """Write a checkpoint atomically (temp file, then rename); GrassWriteError when it cannot be
+    written (torch reports a full disk as a RuntimeError, not an OSError)."""
     with atomic_path(path) as tmp:
-        torch.save(state, tmp)
+        try:
+            torch.save(state, tmp)
+        except RuntimeError as e:
+            raise GrassWriteError(f"{path}: the checkpoint could not be written (the disk may be full: "
+                                  f"{str(e).splitlines()[0][:120]})") from None
 
 
 def load_checkpoint(path: str | Path) -> dict:
@@ -150,7 +155,15 @@ def recorded_split(state: dict, ds: DataSet) -> Split | None:
         return None
     if records_other_data(state, ds):
         return None  # (a record without "data" predates it: trusted as it is)
-    return Split([int(i) for i in rec["train"]], [int(i) for i in rec["validation"]])
+    try:
+        train, val = [int(i) for i in rec["train"]], [int(i) for i in rec["validation"]]
+    except (TypeError, ValueError):
+        raise CheckpointError("damaged checkpoint: its recorded split holds other values than shape indices") from None
+    bad = [i for i in train + val if not 0 <= i < len(ds)]
+    if bad:
+        raise CheckpointError(f"damaged checkpoint: its recorded split names shape {bad[0]}, but the data set "
+                              f"{ds.name or ''} has {len(ds)} shapes")
+    return Split(train, val)
 
 
 def records_other_data(state: dict, ds: DataSet) -> bool:

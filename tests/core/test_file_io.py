@@ -262,3 +262,74 @@ def test_symmetry_vectors_beyond_any_order_are_typed_errors(tmp_path):
     (tmp_path / "h.json").write_text(json.dumps(tree))
     with pytest.raises(GrassFormatError, match="limit"):
         load_boxes_json(tmp_path / "h.json")
+
+
+def test_outputs_never_replace_their_inputs(tmp_path, capsys):
+    import shutil
+
+    from core.assets import DEFAULT_DATASET, DEFAULT_MODEL
+
+    data = tmp_path / "d.npz"
+    shutil.copy(DEFAULT_DATASET, data)
+    before = data.read_bytes()
+    assert main(["train", "prior", "--model", str(DEFAULT_MODEL), "--data", str(data), "--indices", "0:2",
+                 "--rounds", "1", "--sweeps", "0", "--quiet", "--out", str(data)]) == 2
+    assert "is the data set itself" in capsys.readouterr().err
+    assert main(["export", "dataset", str(data), "--out", str(data), "--indices", "0:2"]) == 2
+    assert "is the data set being exported" in capsys.readouterr().err
+    assert data.read_bytes() == before
+
+
+def test_a_json_number_too_long_to_read_is_a_typed_error(tmp_path):
+    p = tmp_path / "huge.json"
+    p.write_text('{"boxes": [[' + "9" * 5000 + ", 0, 0, 1, 1, 1, 1, 0, 0, 0, 1, 0]]}")
+    with pytest.raises(GrassFormatError, match="thousands of digits"):
+        load_boxes_json(p)
+
+
+def test_a_checkpoint_that_cannot_be_written_is_a_typed_error(tmp_path, monkeypatch):
+    import torch
+
+    from core.model.train import save_checkpoint
+
+    def full(obj, f, *a, **k):  # torch reports a full disk as a RuntimeError from its zip writer
+        raise RuntimeError("[enforce fail at inline_container.cc:672] . unexpected pos 64 vs 0")
+
+    monkeypatch.setattr(torch, "save", full)
+    (tmp_path / "last.pt").write_bytes(b"the earlier checkpoint")
+    with pytest.raises(GrassWriteError, match="could not be written"):
+        save_checkpoint(tmp_path / "last.pt", {"x": 1})
+    assert (tmp_path / "last.pt").read_bytes() == b"the earlier checkpoint"
+    assert [p.name for p in tmp_path.iterdir()] == ["last.pt"]
+
+
+def test_a_recorded_split_outside_the_data_set_is_a_typed_error(tmp_path, capsys):
+    from core.assets import DEFAULT_DATASET, DEFAULT_MODEL
+    from core.model.train import CheckpointError, load_checkpoint, recorded_split, save_checkpoint
+
+    ds = load_dataset(DEFAULT_DATASET, max_hierarchies=1)
+    state = load_checkpoint(DEFAULT_MODEL)
+    state["split"] = {"train": [0, 10 ** 9], "validation": [-5],
+                      "data": {"name": ds.name, "shapes": len(ds)}}
+    with pytest.raises(CheckpointError, match="names shape 1000000000"):
+        recorded_split(state, ds)
+    save_checkpoint(tmp_path / "bad.pt", state)
+    assert main(["eval", "recon", "--model", str(tmp_path / "bad.pt"), "--data", str(DEFAULT_DATASET),
+                 "--held-out", "--refine", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "bad.pt" in err and "recorded split" in err and "Traceback" not in err
+
+
+def test_a_cache_file_of_another_kind_is_recomputed(tmp_path):
+    import pickle
+
+    from core.evaluation import descriptors as D
+
+    calls = []
+    (tmp_path / "k.pkl").write_bytes(pickle.dumps([1, 2]))  # a list where ShapeCodes belong
+    D.clear_memory_cache()
+    out = D.cached("k", lambda: calls.append(1) or {"fresh": 1}, tmp_path, expect=dict)
+    assert out == {"fresh": 1} and calls == [1]
+    D.clear_memory_cache()
+    assert D.cached("k", lambda: calls.append(1) or {}, tmp_path, expect=dict) == {"fresh": 1}  # rewritten
+    assert calls == [1]

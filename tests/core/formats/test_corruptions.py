@@ -315,9 +315,15 @@ def t_zero_part_axis(data, path):
     return "box 0: first box axis is zero", 6
 
 
+def t_no_parts(data, path):
+    _rec(data, 1)["boxes"] = np.zeros((0, 0))  # MATLAB's []: a shape of no parts, under a tree of leaves
+    _save_training(path, data)
+    return "holds no part boxes", 1
+
+
 @pytest.mark.parametrize("corrupt", [t_no_data, t_not_struct, t_bad_child, t_two_parents, t_missing_symparam,
                                      t_text_symparam, t_complex_symparam, t_nan_leaf, t_negative_part_length,
-                                     t_zero_part_axis],
+                                     t_zero_part_axis, t_no_parts],
                          ids=lambda c: c.__name__[2:])
 def test_corrupt_training_data_raises_typed_error(records, tmp_path, corrupt):
     path = tmp_path / "trainingData_chair.mat"
