@@ -297,6 +297,8 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
             b = augment_batch(b, aug_rng, cfg.augment_scale, cfg.augment_shift, cfg.augment_turns,
                               cfg.augment_tilts)
             losses = net(b, cfg.loss)
+            if not _all_finite(losses["total"].detach(), world):
+                _diverged(out, epoch, cfg, "the loss")
             opt.zero_grad(set_to_none=True)
             losses["total"].backward()
             opt.step()
@@ -308,6 +310,8 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
         if bar is not None:
             bar.close()
         sched.step()
+        if not _all_finite(torch.stack([p.detach().abs().max() for p in model.parameters()]).max(), world):
+            _diverged(out, epoch, cfg, "the weights")  # (never saved: the last good checkpoint stays)
         rec = {"epoch": epoch + 1, "seconds": time.perf_counter() - t0}
         rec.update({f"train_{k}": v / max(len(batches), 1) for k, v in sums.items()})
         if val_plans:
@@ -338,6 +342,28 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
     if state is None:  # nothing left to train: hand back what was there
         state = load_checkpoint(out / "last.pt")
     return state
+
+
+class TrainingDivergedError(GrassError):
+    """The loss or the weights stopped being finite numbers: training is stopped, and the
+    checkpoint of the last epoch that ended finite is kept as it was."""
+
+
+def _all_finite(x: torch.Tensor, world: int) -> bool:
+    """``x`` finite on every process (one all-reduce with several, so that all stop together)."""
+    bad = torch.tensor(0.0 if bool(torch.isfinite(x).all()) else 1.0)
+    if world > 1:
+        import torch.distributed as dist
+
+        dist.all_reduce(bad, op=dist.ReduceOp.MAX)
+    return bool(bad.item() == 0.0)
+
+
+def _diverged(out: Path, epoch: int, cfg: TrainConfig, what: str):
+    kept = (f"{out / 'last.pt'} (epoch {epoch}) is kept as it was" if epoch > 0 and (out / "last.pt").is_file()
+            else "no checkpoint was written")
+    raise TrainingDivergedError(f"training diverged in epoch {epoch + 1}: {what} stopped being finite numbers; {kept}. "
+                                f"Train again with a lower --lr (now {cfg.lr:g}) into a new folder")
 
 
 @torch.no_grad()

@@ -205,3 +205,21 @@ def test_damaged_weights_and_configs_are_refused_by_name(tmp_path):
     save_checkpoint(tmp_path / "cfg.pt", dict(shipped, config=json.dumps(cfg)))
     with pytest.raises(CheckpointError, match="max_nodes -5"):
         load_model(tmp_path / "cfg.pt")
+
+
+def test_training_that_diverges_stops_and_keeps_the_last_finite_checkpoint(chairs, tmp_path):
+    from dataclasses import replace
+
+    from core.model.train import TrainingDivergedError
+
+    split = Split(list(range(16)), [])
+    cfg = replace(_cfg(4), lr=1e30)  # steps so large that the loss is no number within an epoch or two
+    with pytest.raises(TrainingDivergedError, match="diverged in epoch .*lower --lr") as e:
+        train(chairs, cfg, tmp_path / "run", split=split, progress=False)
+    last = tmp_path / "run" / "last.pt"
+    if "is kept" in str(e.value):
+        model, _ = load_model(last)  # what is kept loads: its weights are finite
+        state = load_checkpoint(last)
+        assert state["epoch"] < 4 and all(torch.isfinite(v).all() for v in state["model"].values())
+    else:
+        assert not last.exists()
