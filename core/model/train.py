@@ -89,8 +89,28 @@ def load_model(path: str | Path) -> tuple[GrassAE, TrainConfig]:
         bad = [f"{k} {v!r}" for k, v, lo, hi in limits if not isinstance(v, int) or not lo <= v <= hi]
         if bad:
             raise CheckpointError(f"{path}: damaged checkpoint: its model config has {', '.join(bad)}")
+        loss = cfg.loss
+        weights = {k: v for k, v in vars(loss).items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        odd = [f"{k} {v!r}" for k, v in weights.items() if not (np.isfinite(v) and v >= 0)]
+        if odd:
+            raise CheckpointError(f"{path}: damaged checkpoint: its loss weights have {', '.join(odd)}")
         model = GrassAE(cfg.model)
-        model.load_state_dict(state["model"])
+        weights_in = state["model"]
+        if not isinstance(weights_in, dict):
+            raise CheckpointError(f"{path}: damaged checkpoint: its weights are not a table of tensors")
+        mine = model.state_dict()
+        missing = sorted(set(mine) - set(weights_in))
+        extra = sorted(set(weights_in) - set(mine))
+        wrong = [k for k in mine if k in weights_in and hasattr(weights_in[k], "shape")
+                 and tuple(weights_in[k].shape) != tuple(mine[k].shape)]
+        if missing or extra or wrong:  # one line, not torch's list of every tensor
+            why = (f"{wrong[0]} is {tuple(weights_in[wrong[0]].shape)} where the config "
+                   f"(feature size {m.feature_size}, hidden size {m.hidden_size}) makes it {tuple(mine[wrong[0]].shape)}"
+                   if wrong else f"{len(missing)} tensors missing, {len(extra)} unknown ("
+                                 f"{(missing or extra)[0]})")
+            raise CheckpointError(f"{path}: checkpoint's weights do not match its own config: {why}"
+                                  f"{f' (and {len(wrong) - 1} more)' if len(wrong) > 1 else ''}")
+        model.load_state_dict(weights_in)
         model.score_box_frame = float(cfg.loss.box_frame)
         extent = state.get("shape_extent")
         if extent is not None:

@@ -93,8 +93,9 @@ def test_bad_checkpoints_raise_typed_errors(tmp_path, chairs):
     state = load_checkpoint(tmp_path / "run" / "last.pt")
     state["config"] = state["config"].replace('"feature_size": 80', '"feature_size": 64')
     torch.save(state, tmp_path / "mismatch.pt")
-    with pytest.raises(CheckpointError, match="does not match"):
+    with pytest.raises(CheckpointError, match=r"weights do not match its own config: .*\(feature size 64") as e:
         load_model(tmp_path / "mismatch.pt")
+    assert "\n" not in str(e.value) and "size mismatch" not in str(e.value)  # one line, not torch's list
     state = load_checkpoint(tmp_path / "run" / "last.pt")
     cfg = json.loads(state["config"])
     cfg["loss"]["box_frame"] = "abc"
@@ -102,6 +103,11 @@ def test_bad_checkpoints_raise_typed_errors(tmp_path, chairs):
     torch.save(state, tmp_path / "frame.pt")
     with pytest.raises(CheckpointError, match="does not match"):
         load_model(tmp_path / "frame.pt")
+    cfg["loss"]["box_frame"] = float("nan")  # a number, but no weight: the scores would all be NaN
+    state["config"] = json.dumps(cfg)
+    torch.save(state, tmp_path / "nan_frame.pt")
+    with pytest.raises(CheckpointError, match="loss weights have box_frame nan"):
+        load_model(tmp_path / "nan_frame.pt")
     # --resume from a last.pt another version wrote (here: without its scheduler): a typed error
     state = load_checkpoint(tmp_path / "run" / "last.pt")
     del state["scheduler"]
