@@ -140,8 +140,8 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
         ("--epochs", args.epochs, args.epochs >= 1), ("--batch-size", args.batch_size, args.batch_size >= 1),
         ("--lr", args.lr, math.isfinite(args.lr) and args.lr > 0),
         ("--hierarchies-per-shape", args.hierarchies_per_shape, args.hierarchies_per_shape >= 0),
-        ("--feature-size", args.feature_size, args.feature_size >= 1),
-        ("--hidden-size", args.hidden_size, args.hidden_size >= 1),
+        ("--feature-size", args.feature_size, 1 <= args.feature_size <= MAX_LAYER),
+        ("--hidden-size", args.hidden_size, 1 <= args.hidden_size <= MAX_LAYER),
         ("--val-fraction", args.val_fraction, 0.0 <= args.val_fraction < 1.0),
         ("--kl-weight", args.kl_weight, math.isfinite(args.kl_weight) and args.kl_weight >= 0),
         ("--subtree-weight", args.subtree_weight, math.isfinite(args.subtree_weight) and args.subtree_weight >= 0),
@@ -485,8 +485,8 @@ def _cmd_eval_recon(args: argparse.Namespace) -> int:
     from .model.evaluate import eval_recon
     from .model.train import load_model
 
-    if args.refine < 0:
-        raise GrassError(f"--refine must be ≥ 0, got {args.refine}")
+    if not 0 <= args.refine <= MAX_REFINE:
+        raise GrassError(f"--refine must be 0 to {MAX_REFINE} steps, got {args.refine}")
     torch.set_num_threads(max(1, args.threads))
     model, cfg = load_model(_model_path(args.model))
     ds = load_dataset(args.data)
@@ -543,7 +543,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--per-category", help="shapes per category: N, or chair=500,bike=200,… (default: the paper's)")
     p.add_argument("--hierarchies", type=int, default=20, help="training hierarchies per shape (default 20)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=None, help="processes (default: CPU count, at most 4)")
+    p.add_argument("--workers", type=positive_int, default=None, help="processes (default: CPU count, at most 4)")
     p.add_argument("--split-images", action="store_true",
                    help="let a symmetry group an assembly while its image is still apart when synthesising "
                         "training hierarchies (symmetry groups over assemblies become several times as common)")
@@ -580,7 +580,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--val-fraction", type=float, default=0.0, help="shapes held out for validation (best.pt)")
     p.add_argument("--hierarchies-per-shape", type=int, default=0,
                    help="hierarchies of each shape used per epoch, drawn anew every epoch (default 0: all)")
-    p.add_argument("--val-group", type=int, default=1,
+    p.add_argument("--val-group", type=positive_int, default=1,
                    help="hold out runs of this many consecutive shapes together (20 for the GRASS release's variants)")
     p.add_argument("--indices", help="train on shapes A:B only")
     p.add_argument("--val-rest", action="store_true", help="with --indices: validate on the other shapes")
@@ -599,7 +599,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init", help="start from this checkpoint's model weights (fine-tuning; not a resume)")
     p.add_argument("--extra-data", help="another data set whose shapes are all added to training")
     p.add_argument("--extra-categories", help="with --extra-data: only these categories (comma-separated)")
-    p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's, the CPU count)")
+    p.add_argument("--threads", type=thread_count, default=None, help="torch threads (default: torch's, the CPU count)")
     p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_train_ae)
@@ -624,7 +624,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--symmetric", action=argparse.BooleanOptionalAction, default=None,
                    help="co-infer with the symmetry-preserving search (default: as the evaluations search, on); "
                         "a prior is for the search it was built with")
-    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    p.add_argument("--threads", type=thread_count, default=2, help="torch threads (default 2)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_train_prior)
 
@@ -633,7 +633,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 "or JSON: {\"boxes\": [[12 numbers], …]}, or a hierarchy as grass export and "
                                 "grass infer --json write it (its expanded boxes are the parts)")
     p.add_argument("--model", help="checkpoint (default: the pretrained one in assets/)")
-    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    p.add_argument("--threads", type=thread_count, default=2, help="torch threads (default 2)")
     p.add_argument("--symmetric", action="store_true",
                    help="symmetry groups before the assemblies that would break them (Wang et al.'s M1 and M2, "
                         "as the §7 evaluations search); default: the beam search's best reconstruction alone")
@@ -652,7 +652,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--refine", type=int, default=100, metavar="STEPS",
                    help="gradient steps fitting each root code to its shape, networks fixed (default 100; "
                         "0: the encoder's latent mean as it is)")
-    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    p.add_argument("--threads", type=thread_count, default=2, help="torch threads (default 2)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_eval_recon)
     from .evaluation.cli import add_eval_commands
@@ -676,7 +676,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spread", type=float, default=1.0,
                    help="standard deviation of the sampled codes (default 1: the VAE prior)")
     p.add_argument("--format", default="glb", choices=("glb", "obj", "ply", "stl"), help="mesh format (default glb)")
-    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    p.add_argument("--threads", type=thread_count, default=2, help="torch threads (default 2)")
     p.set_defaults(func=_cmd_export_samples)
     p = xsub.add_parser("dataset", help="convert a data set: to a native .npz or to a GRASS folder")
     p.add_argument("path", help="data set (GRASS folder, trainingData .mat or native .npz)")
@@ -709,6 +709,32 @@ def _stdout_gone() -> bool:
     return gone
 
 
+MAX_THREADS = 1024
+MAX_LAYER = 100_000  # what load_model accepts of a checkpoint's feature and hidden sizes
+MAX_REFINE = 10_000
+
+
+def thread_count(text: str) -> int:
+    """argparse type of ``--threads``: a whole number of threads, 1 to MAX_THREADS."""
+    return positive_int(text, MAX_THREADS)
+
+
+def positive_int(text: str, most: int | None = None) -> int:
+    """argparse type: a whole number ≥ 1 (and ≤ ``most``)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a whole number, got {text!r}") from None
+    if v < 1 or (most is not None and v > most):
+        raise argparse.ArgumentTypeError(f"1 to {most}, got {v}" if most else f"at least 1, got {v}")
+    return v
+
+
+def _out_of_memory(e: BaseException) -> bool:
+    return isinstance(e, MemoryError) or (isinstance(e, RuntimeError) and any(
+        w in str(e) for w in ("can't allocate memory", "Out of memory", "out of memory", "not enough memory")))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -730,6 +756,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except (MemoryError, RuntimeError) as e:
+        if not _out_of_memory(e):
+            raise
+        print(f"grass {args.command}: error: not enough memory for this run ({str(e).splitlines()[0][:100]}); "
+              "choose smaller sizes or counts", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

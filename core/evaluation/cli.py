@@ -22,7 +22,9 @@ def _common(p: argparse.ArgumentParser, data: bool = True) -> None:
                                       "the shapes face"))
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plots", metavar="DIR", help="write PNG figures to DIR")
-    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    from ..cli import thread_count
+
+    p.add_argument("--threads", type=thread_count, default=2, help="torch threads (default 2)")
     if data:
         p.add_argument("--per-category", type=int, help="only the first N shapes of each category")
         p.add_argument("--categories", help="only these categories (comma-separated)")
@@ -613,6 +615,10 @@ def _cmd_partial(args, model_path) -> int:
     return 0
 
 
+MAX_POINTS = 8192  # per structure (grass eval recon samples 2048)
+MAX_SETS = 10_000  # samples or references: their distance matrices grow with the square
+
+
 def _cmd_generation(args, model_path) -> int:
     import numpy as np
 
@@ -620,11 +626,14 @@ def _cmd_generation(args, model_path) -> int:
     from .generation import GEN_POINTS, evaluate_generation, generation_figure
 
     bad = [f"{name} {v}" for name, v, ok in (("--seed", args.seed, args.seed >= 0),
-                                               ("--points", args.points, args.points is None or args.points >= 1),
-                                               ("--samples", args.samples, args.samples >= 2),
-                                               ("--references", args.references, args.references >= 2)) if not ok]
+                                               ("--points", args.points,
+                                                args.points is None or 1 <= args.points <= MAX_POINTS),
+                                               ("--samples", args.samples, 2 <= args.samples <= MAX_SETS),
+                                               ("--references", args.references, 2 <= args.references <= MAX_SETS))
+           if not ok]
     if bad:
-        raise GrassError(f"out of range: {', '.join(bad)} (a seed ≥ 0, at least 1 point, 2 samples and 2 references)")
+        raise GrassError(f"out of range: {', '.join(bad)} (a seed ≥ 0, 1 to {MAX_POINTS} points, 2 to {MAX_SETS} "
+                         "samples and references)")
     mpath, model, cfg, dpath, ds = _load(args, model_path)
     sel = _selection(args, ds)
     rec = recorded_split(mpath, ds)

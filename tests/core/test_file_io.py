@@ -333,3 +333,40 @@ def test_a_cache_file_of_another_kind_is_recomputed(tmp_path):
     D.clear_memory_cache()
     assert D.cached("k", lambda: calls.append(1) or {}, tmp_path, expect=dict) == {"fresh": 1}  # rewritten
     assert calls == [1]
+
+
+def test_counts_and_sizes_out_of_range_are_refused_before_any_work(tmp_path, capsys):
+    from core.assets import DEFAULT_DATASET
+
+    for argv, what in ((["infer", "x.json", "--threads", "0"], "--threads: 1 to 1024"),
+                       (["eval", "rules", "--threads", "-3"], "--threads: 1 to 1024"),
+                       (["dataset", "make", "--out", str(tmp_path / "d"), "--workers", "0"], "--workers: at least 1"),
+                       (["train", "ae", "--data", str(DEFAULT_DATASET), "--out", str(tmp_path / "r"),
+                         "--val-group", "-3"], "--val-group: at least 1")):
+        with pytest.raises(SystemExit) as e:  # argparse: exit 2 with the option named
+            main(argv)
+        assert e.value.code == 2 and what in capsys.readouterr().err
+    for argv, what in ((["train", "ae", "--data", str(DEFAULT_DATASET), "--out", str(tmp_path / "r"),
+                         "--feature-size", str(10 ** 8)], "--feature-size 100000000"),
+                       (["eval", "generation", "--samples", str(10 ** 8)], "--samples 100000000"),
+                       (["eval", "generation", "--points", str(10 ** 9)], "--points 1000000000"),
+                       (["eval", "recon", "--data", str(DEFAULT_DATASET), "--refine", str(10 ** 11)], "--refine")):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert what in err and "Traceback" not in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_running_out_of_memory_is_a_message_not_a_traceback(tmp_path, capsys, monkeypatch):
+    import core.model.train as T
+    from core.assets import DEFAULT_DATASET
+
+    def no_memory(*a, **k):
+        raise RuntimeError("[enforce fail at alloc_cpu.cpp:117] DefaultCPUAllocator: can't allocate memory: "
+                           "you tried to allocate 40000000000 bytes.")
+
+    monkeypatch.setattr(T, "train", no_memory)
+    assert main(["train", "ae", "--data", str(DEFAULT_DATASET), "--out", str(tmp_path / "r"), "--epochs", "1",
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "not enough memory for this run" in err and "Traceback" not in err
