@@ -25,6 +25,11 @@ from .errors import GeometryError, HierarchyError
 from .symmetry import Symmetry, SymmetryKind, generator_center
 
 
+
+#: the most boxes a structure may expand to, read from a file or decoded (nested symmetry groups
+#: multiply boxes, not nodes); the default data set's shapes have at most 21, the GRASS chairs 28
+MAX_EXPANDED_BOXES = 1024
+
 class NodeType(IntEnum):
     BOX = 0
     ADJ = 1
@@ -260,7 +265,17 @@ class Hierarchy:
                 raise HierarchyError(f"op {pos}: unknown op code {op} (expected 0 BOX, 1 ADJ, 2 SYM)")
         if len(stack) != 1:
             raise HierarchyError(f"ops leave {len(stack)} nodes on the stack; a tree has exactly one root")
-        return cls(stack[0])
+        h = cls(stack[0])
+        h.check_size()
+        return h
+
+    def check_size(self) -> None:
+        """HierarchyError when the tree expands to more than MAX_EXPANDED_BOXES boxes (nested
+        symmetry groups multiply: a few bytes of file can describe millions)."""
+        n = self.expanded_count()
+        if n > MAX_EXPANDED_BOXES:
+            raise HierarchyError(f"the hierarchy expands to {n} boxes (nested symmetry groups multiply them); "
+                                 f"GRASS Studio takes structures of up to {MAX_EXPANDED_BOXES} boxes")
 
     def to_ops(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(ops (T,) int16, leaf boxes (L, 12), symmetry vectors (S, 8)) in post-order."""

@@ -58,8 +58,6 @@ def load_boxes_json(path: str | Path) -> list[OrientedBox]:
     return out
 
 
-#: a hierarchy file's expanded boxes beyond this are refused (nested groups multiply)
-MAX_EXPANDED = 100_000
 
 
 def _hierarchy_from_json(data: dict, path: Path):
@@ -97,8 +95,6 @@ def _hierarchy_from_json(data: dict, path: Path):
         h = Hierarchy.from_ops(np.array(ops), np.array(boxes), np.array(syms))
     except (HierarchyError, GeometryError) as e:
         raise GrassFormatError(f"not a valid hierarchy ({e})", path) from None
-    if h.expanded_count() > MAX_EXPANDED:
-        raise GrassFormatError(f"the hierarchy expands to {h.expanded_count()} boxes, more than {MAX_EXPANDED}", path)
     return h
 
 

@@ -291,4 +291,6 @@ def _training_record(rec) -> tuple[np.ndarray, Hierarchy]:
     unused = [i + 1 for i in range(t - 1) if not used[i]]
     if unused:
         raise HierarchyError(f"treekids nodes {unused[:5]} are not connected to the root (row {t})")
-    return parts, Hierarchy(nodes[-1])
+    h = Hierarchy(nodes[-1])
+    h.check_size()
+    return parts, h

@@ -19,7 +19,9 @@ from torch import nn
 from torch.nn import functional as F
 
 from ..errors import GrassError
-from ..hierarchy import AdjNode, BoxNode, Hierarchy, SymNode
+# MAX_EXPANDED_BOXES: free decoding's most boxes per tree (nested symmetry groups multiply boxes, not
+# nodes: 96 nodes with folds up to 12 could make tens of thousands), the limit of files too
+from ..hierarchy import MAX_EXPANDED_BOXES, AdjNode, BoxNode, Hierarchy, SymNode
 from .config import LossWeights, ModelConfig
 from .params import MAX_DECODED_FOLD, decoded_folds, param_to_box, param_to_symmetry
 from .plan import ADJ, BOX, SYM, Batch
@@ -64,10 +66,6 @@ def symmetry_score_error(pred: torch.Tensor, target: torch.Tensor) -> torch.Tens
     return d2.sum(1)
 
 
-#: free decoding: the most boxes a decoded tree may expand to (nested symmetry groups multiply
-#: boxes, not nodes: 96 nodes with folds up to 12 could make tens of thousands); the default data
-#: set's shapes have at most a few dozen
-MAX_EXPANDED_BOXES = 1024
 #: the longest extent of the default data set's shapes (centred, 1.4): the shipped model's scale
 DEFAULT_SHAPE_EXTENT = 1.4
 

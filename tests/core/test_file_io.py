@@ -370,3 +370,30 @@ def test_running_out_of_memory_is_a_message_not_a_traceback(tmp_path, capsys, mo
                  "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "not enough memory for this run" in err and "Traceback" not in err
+
+
+def test_a_structure_of_too_many_boxes_is_refused_when_read(tmp_path):
+    """A few bytes of nested symmetry groups can describe millions of boxes: files are refused past
+    MAX_EXPANDED_BOXES (the app would freeze drawing them), whatever the format."""
+    from core.box import OrientedBox
+    from core.hierarchy import MAX_EXPANDED_BOXES, BoxNode, Hierarchy, SymNode
+    from core.symmetry import Symmetry
+
+    node = BoxNode(OrientedBox.axis_aligned([0, 0, 0], [0.01, 0.01, 0.01]))
+    for axis, k in ((0, 64), (1, 64), (2, 8)):  # 64 × 64 × 8 = 32768 boxes
+        step = np.zeros(3)
+        step[axis] = 0.02
+        node = SymNode(node, Symmetry.translation(step, k))
+    big = Hierarchy(node)
+    assert big.expanded_count() == 32768 > MAX_EXPANDED_BOXES
+    save_dataset(DataSet([Shape(name="big", hierarchies=[big])], name="big"), tmp_path / "big.npz")
+    with pytest.raises(GrassFormatError, match="expands to 32768 boxes"):
+        load_dataset(tmp_path / "big.npz")
+    write_grass_folder([big], tmp_path / "grass")
+    with pytest.raises(GrassFormatError, match="expands to 32768 boxes"):
+        load_dataset(tmp_path / "grass")
+    from core.export import export_hierarchy_json
+
+    export_hierarchy_json(tmp_path / "big.json", big)
+    with pytest.raises(GrassFormatError, match="expands to 32768 boxes"):
+        load_boxes_json(tmp_path / "big.json")
