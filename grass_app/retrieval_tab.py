@@ -255,14 +255,24 @@ class RetrievalTab(QtWidgets.QWidget):
             import matplotlib.figure  # noqa: F401  when the curves are drawn: a few hundred ms the first time)
 
             from core.evaluation.retrieval import retrieval_results
+            from core.model.prior import PriorError
 
             def progress(done, total, stage):
                 ctx.check()
                 ctx.progress(done, total, stage)
 
-            return ds, studio, retrieval_results(studio.path, ds.source, indices, cache_dir=cache_dir,
-                                                 model=studio.model, ds=ds, progress=progress,
-                                                 model_digest=studio.digest)
+            def run(search=None):
+                return retrieval_results(studio.path, ds.source, indices, cache_dir=cache_dir, model=studio.model,
+                                         ds=ds, progress=progress, model_digest=studio.digest, search=search)
+
+            try:
+                return ds, studio, run(), None
+            except PriorError:  # a prior file that is stale or broken: index without it, and say so
+                from core.model.prior import prior_path
+
+                note = (f"indexed without the node prior: {prior_path(studio.path).name} could not be used "
+                        "(rebuild it with grass train prior)")
+                return ds, studio, run({"prior": None}), note
 
         self.compute_btn.setEnabled(False)
         self.status.setText("Indexing…")
@@ -294,7 +304,7 @@ class RetrievalTab(QtWidgets.QWidget):
             self.error(message)
 
     def _on_computed(self, result) -> None:
-        ds, studio, (codes, results) = result
+        ds, studio, (codes, results), note = result
         if ds is not self.session.dataset or studio is not self.session.studio:
             return  # indexed for a data set or model that has been replaced meanwhile
         self._task = None
@@ -313,6 +323,8 @@ class RetrievalTab(QtWidgets.QWidget):
         parts = [f"{len(codes)} shapes indexed",
                  f"nearest-neighbour sub-class accuracy {mean.accuracy:.1%}",
                  f"mAP {mean.mean_average_precision:.3f}"]
+        if note:
+            parts.append(note)
         if codes.failed:
             names = ", ".join(self.session.dataset[i].name for i, _ in codes.failed[:3])
             parts.append(f"{len(codes.failed)} shapes could not be inferred ({names}"

@@ -232,19 +232,21 @@ def save_figure(fig, path) -> None:
 
 def retrieval_results(model_path, data_path, indices: list[int] | None = None, cache_dir=None, model=None,
                       ds=None, progress: Callable[[int, int, str], None] | None = None,
-                      model_digest: str | None = None) -> tuple["ShapeCodes", dict[str, RetrievalResult]]:
+                      model_digest: str | None = None,
+                      search: dict | None = None) -> tuple["ShapeCodes", dict[str, RetrievalResult]]:
     """For the app's worker thread: the shapes' codes and the leave-one-out results of the three
     descriptors ("mean", "root", "d2"), cached per model and data-set content and selection.
     ``progress(done, total, stage)`` through every stage (inference, D2, ranking; it may raise to
     stop); ``model_digest``: the digest of ``model`` as loaded (see
-    :func:`~core.evaluation.descriptors.cache_key`)."""
+    :func:`~core.evaluation.descriptors.cache_key`); ``search``: settings of the search (default: the
+    evaluations', with the node prior beside the checkpoint; ``{"prior": None}``: without it)."""
     from .descriptors import cache_key, cached, resolved_search, shape_codes
 
     if ds is None:
         from ..formats import load_dataset
 
         ds = load_dataset(data_path)
-    search = resolved_search(None, model_path)
+    search = resolved_search(search, model_path)
     infer = (lambda d, t: progress(d, t, "inferring hierarchies")) if progress else None
     codes = shape_codes(model_path, data_path, indices, cache_dir=cache_dir, model=model, ds=ds, progress=infer,
                         search=search, model_digest=model_digest)

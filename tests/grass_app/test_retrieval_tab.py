@@ -155,3 +155,26 @@ def test_a_data_set_without_subclasses_gets_a_dialog_before_any_work(window, qtb
     with qtbot.waitSignal(w.error_shown, timeout=5_000) as err:
         w.retrieval.compute_btn.click()
     assert "sub-class" in err.args[0] and w.retrieval._task is None  # no indexing started
+
+
+def test_a_prior_that_cannot_be_used_is_left_out_and_the_tab_says_so(window, qtbot, small_dataset, tmp_path):
+    import shutil
+
+    from core.assets import DEFAULT_MODEL
+
+    w = window
+    model = tmp_path / "m.pt"
+    shutil.copy(DEFAULT_MODEL, model)
+    (tmp_path / "m.prior.npz").write_bytes(b"not a prior")  # beside the checkpoint, but broken
+    with qtbot.waitSignal(w.model_loaded, timeout=60_000):
+        w.load_model(model)
+    tab = w.retrieval
+    tab.cache_dir = str(tmp_path / "cache")
+    with qtbot.waitSignal(w.dataset_loaded, timeout=60_000):
+        w.open_path(small_dataset)
+    w.tabs.setCurrentWidget(tab)
+    with qtbot.waitSignal(tab.computed, timeout=240_000):
+        tab.compute_btn.click()
+    assert tab.results is not None and len(tab.codes) == 30
+    assert "without the node prior" in tab.status.text() and "grass train prior" in tab.status.text()
+    assert w.error_dialog is None or not w.error_dialog.isVisible()
