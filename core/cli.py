@@ -358,12 +358,19 @@ def _cmd_infer(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads))
     model, _ = load_model(_model_path(args.model))
     path = Path(args.path)
-    if path.suffix.lower() == ".json":
-        a = analyze_boxes(load_boxes_json(path))
-    else:
-        meshes, _names = load_parts(path)
-        a = analyze_meshes(meshes)
-    inferred = infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, symmetric=args.symmetric)
+    from .errors import GeometryError, HierarchyError
+
+    try:  # (a reading error names the file itself; what the analysis and the search refuse, here)
+        if path.suffix.lower() == ".json":
+            a = analyze_boxes(load_boxes_json(path))
+        else:
+            meshes, _names = load_parts(path)
+            a = analyze_meshes(meshes)
+        inferred = infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, symmetric=args.symmetric)
+    except (GeometryError, HierarchyError) as e:
+        if str(path) in str(e):
+            raise
+        raise type(e)(f"{path}: {e}") from None
     if args.json:
         json.dump(hierarchy_json(inferred), sys.stdout)
         sys.stdout.write("\n")

@@ -177,7 +177,11 @@ def load_parts(path: str | Path) -> tuple[list[trimesh.Trimesh], list[str]]:
         meshes = [m for _, m in named]
     else:
         try:
-            loaded = trimesh.load(str(path), process=False)
+            import warnings
+
+            with warnings.catch_warnings():  # NaN or huge coordinates: numpy's cast warnings inside trimesh;
+                warnings.simplefilter("ignore", RuntimeWarning)  # the values are checked below, with a message
+                loaded = trimesh.load(str(path), process=False)
         except Exception as e:
             raise GrassFormatError(f"not a readable {suffix[1:].upper()} file ({type(e).__name__}: {e})", path) from None
         if isinstance(loaded, trimesh.Scene):
@@ -205,6 +209,8 @@ def load_parts(path: str | Path) -> tuple[list[trimesh.Trimesh], list[str]]:
         f = np.asarray(m.faces)
         if len(f) and (f.min() < 0 or f.max() >= len(m.vertices)):
             raise GrassFormatError("a face refers to a vertex that does not exist", path)
+        if not np.isfinite(np.asarray(m.vertices, float)).all():  # (before welding, which would warn on them)
+            raise GrassFormatError("the mesh has non-finite (NaN or infinite) vertex coordinates", path)
     whole = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0].copy()
     whole.merge_vertices()  # STL stores each triangle's own corners: weld them before splitting
     comps = whole.split(only_watertight=False)

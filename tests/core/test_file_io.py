@@ -397,3 +397,22 @@ def test_a_structure_of_too_many_boxes_is_refused_when_read(tmp_path):
     export_hierarchy_json(tmp_path / "big.json", big)
     with pytest.raises(GrassFormatError, match="expands to 32768 boxes"):
         load_boxes_json(tmp_path / "big.json")
+
+
+def test_a_mesh_with_nan_vertices_is_refused_quietly_and_infer_names_the_file(tmp_path, capsys):
+    import warnings
+
+    m = trimesh.creation.box()
+    v = m.vertices.copy()
+    v[0, 0] = np.nan
+    trimesh.Trimesh(v, m.faces, process=False).export(tmp_path / "nan.stl")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(GrassFormatError, match="non-finite"):
+            load_parts(tmp_path / "nan.stl")
+    assert not [w for w in caught if issubclass(w.category, RuntimeWarning)]
+    apart = tmp_path / "apart.json"  # two boxes far apart: no hierarchy joins them
+    apart.write_text(json.dumps({"boxes": [[0, 0, 0, .1, .1, .1, 1, 0, 0, 0, 1, 0], [5, 0, 0, .1, .1, .2, 1, 0, 0, 0, 1, 0]]}))
+    assert main(["infer", str(apart), "--threads", "1"]) == 2
+    err = capsys.readouterr().err
+    assert str(apart) in err and "not one component" in err
