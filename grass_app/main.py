@@ -193,7 +193,12 @@ class MainWindow(QtWidgets.QMainWindow):
         self.resize(size if isinstance(size, QtCore.QSize) and size.isValid() else QtCore.QSize(1400, 860))
         pos = self.settings.value("window/pos")
         if isinstance(pos, QtCore.QPoint):
-            self.move(pos)
+            # only where a screen still shows the window's top-left corner (a monitor unplugged since,
+            # a damaged setting): elsewhere the window manager places it
+            screens = [s.availableGeometry() for s in QtGui.QGuiApplication.screens()]
+            corner = QtCore.QRect(pos, QtCore.QSize(120, 60))  # the title bar's grip
+            if any(g.intersects(corner) for g in screens):
+                self.move(pos)
         state = self.settings.value("window/state")
         if state is not None:
             self.restoreState(state)

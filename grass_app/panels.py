@@ -282,8 +282,16 @@ class InterpolationPanel(QtWidgets.QWidget):
                     ctx.check()
                     img = paint_boxes(st.view.boxes, structure_colors(st), 320)
                     names.append(f"frame_{i:03d}.png")
-                    if not img.save(str(f.stage / names[-1]), "PNG"):
-                        raise GrassWriteError(f"{folder / names[-1]}: could not be written")
+                    data = QtCore.QByteArray()
+                    buf = QtCore.QBuffer(data)
+                    buf.open(QtCore.QIODevice.OpenModeFlag.WriteOnly)
+                    if not img.save(buf, "PNG"):
+                        raise GrassWriteError(f"frame {i + 1} of the strip could not be encoded as PNG")
+                    buf.close()
+                    try:  # (written by Python, so that a refusal says why: a full disk, a folder gone)
+                        (f.stage / names[-1]).write_bytes(data.data())
+                    except OSError as e:
+                        raise GrassWriteError(f"{folder}: the strip could not be written ({e.strerror or e})") from None
                     ctx.progress(i + 1, n + 1, "frames")
                 frames = [Image.open(f.stage / x).convert("P", palette=Image.Palette.ADAPTIVE) for x in names]
                 try:

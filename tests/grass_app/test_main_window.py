@@ -493,3 +493,25 @@ def test_a_grass_folder_whose_parts_file_is_broken_says_so(window, qtbot, tmp_pa
     assert len(w.session.dataset) == 300
     assert w.error_dialog is not None and "without the flat part boxes" in w.error_dialog.text()
     assert "trainingData_chair.mat" in w.error_dialog.text() or "parts not attached" in w.error_dialog.text()
+
+
+def test_a_saved_position_off_every_screen_is_not_used(qtbot):
+    from grass_app.main import MainWindow, settings
+
+    st = settings()
+    st.setValue("window/pos", QtCore.QPoint(-99999, -99999))  # a monitor unplugged since, a damaged file
+    st.sync()
+    w = MainWindow()
+    qtbot.addWidget(w)
+    try:
+        screens = [s.availableGeometry() for s in QtGui.QGuiApplication.screens()]
+        assert any(g.intersects(QtCore.QRect(w.pos(), QtCore.QSize(120, 60))) for g in screens)
+        st.setValue("window/pos", QtCore.QPoint(30, 40))  # on the screen: kept
+        st.sync()
+        w2 = MainWindow()
+        qtbot.addWidget(w2)
+        assert w2.pos() == QtCore.QPoint(30, 40)
+        w2.close()
+    finally:
+        st.remove("window/pos")
+        w.close()
