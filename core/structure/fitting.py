@@ -108,6 +108,23 @@ def _min_area_rotation(p2: np.ndarray, u: np.ndarray, v: np.ndarray) -> float:
     return float(tied[0])
 
 
+#: the most convex-hull vertices the minimum-volume search looks at (its time grows with hull faces ×
+#: vertices: a 655k-vertex sphere took a minute); beyond, an even sample of them chooses the axes
+#: (the extents are still measured on every vertex)
+HULL_SAMPLE = 4096
+
+
+def _hull_sample(verts: np.ndarray) -> np.ndarray:
+    if len(verts) <= HULL_SAMPLE:
+        return verts
+    from scipy.spatial import ConvexHull
+
+    hull = ConvexHull(verts).vertices
+    if len(hull) <= HULL_SAMPLE:
+        return verts[hull]
+    return verts[hull[np.linspace(0, len(hull) - 1, HULL_SAMPLE).astype(int)]]
+
+
 def fit_box(mesh: trimesh.Trimesh) -> OrientedBox:
     """The canonical oriented box of a part mesh (see the module docstring)."""
     validate_mesh(mesh)
@@ -123,7 +140,7 @@ def fit_box(mesh: trimesh.Trimesh) -> OrientedBox:
     tie12 = abs(w[2] - w[1]) <= TIE * scale
     if tie01 and tie12:
         try:
-            t, _ = trimesh.bounds.oriented_bounds(verts)
+            t, _ = trimesh.bounds.oriented_bounds(_hull_sample(verts))
             axes = np.asarray(t)[:3, :3]
         except Exception:
             axes = np.eye(3)

@@ -65,3 +65,18 @@ def test_flat_part_gives_a_zero_thickness_box():
 def test_bad_meshes_raise_geometry_error(mesh, msg):
     with pytest.raises(GeometryError, match=msg):
         fit_box(mesh)
+
+
+def test_a_dense_sphere_is_fitted_from_a_sample_of_its_hull():
+    import trimesh
+
+    from core.structure import fitting
+
+    m = trimesh.creation.icosphere(subdivisions=6)  # 40962 vertices, every one on the hull
+    sample = fitting._hull_sample(np.asarray(m.vertices))
+    assert len(sample) == fitting.HULL_SAMPLE
+    assert np.allclose(np.linalg.norm(sample, axis=1), 1.0)  # hull vertices only
+    b = fitting.fit_box(m)
+    assert np.allclose(b.lengths, 2.0, atol=0.02)  # the extents are measured on every vertex
+    small = trimesh.creation.icosphere(subdivisions=2)  # few vertices: all of them, as before
+    assert len(fitting._hull_sample(np.asarray(small.vertices))) == len(small.vertices)
