@@ -92,24 +92,30 @@ def structure_view(h: Hierarchy, parts: np.ndarray | list[OrientedBox] | None = 
         elif n.type is NodeType.BOX:
             info.part = n.part
         nodes[info.key] = info
-    # expansion carrying (box, generator?, path from this node down)
-    result: dict[int, list[tuple[OrientedBox, bool, tuple[int, ...]]]] = {}
+    # each node's path from the root, built once top-down: a box's path is its leaf's (copies made
+    # by a symmetry share their generator's), so deep trees cost no copy of a path per box and level
+    node_path: dict[int, tuple[int, ...]] = {key[id(h.root)]: (key[id(h.root)],)}
+    for n in reversed(order):  # parents before children
+        for c in n.children:
+            node_path[key[id(c)]] = node_path[key[id(n)]] + (key[id(c)],)
+    # expansion carrying (box, generator?, leaf key)
+    result: dict[int, list[tuple[OrientedBox, bool, int]]] = {}
     for n in order:
         k = key[id(n)]
         if n.type is NodeType.BOX:
-            result[k] = [(n.box, True, (k,))]
+            result[k] = [(n.box, True, k)]
         elif n.type is NodeType.ADJ:
-            result[k] = [(b, g, (k,) + p) for b, g, p in result.pop(key[id(n.left)]) + result.pop(key[id(n.right)])]
+            result[k] = result.pop(key[id(n.left)]) + result.pop(key[id(n.right)])
         else:
             inner = result.pop(key[id(n.child)])
             out = []
             for j, (r, t) in enumerate(n.symmetry.transforms()):
-                for b, g, p in inner:
-                    out.append((b if j == 0 else b.transformed(r, t), g and j == 0, (k,) + p))
+                for b, g, leaf in inner:
+                    out.append((b if j == 0 else b.transformed(r, t), g and j == 0, leaf))
             result[k] = out
     items = result[key[id(h.root)]]
     view = StructureView(h, [b for b, _, _ in items], np.array([g for _, g, _ in items], bool),
-                         [p for _, _, p in items], nodes, key[id(h.root)])
+                         [node_path[leaf] for _, _, leaf in items], nodes, key[id(h.root)])
     if parts is not None:
         view.box_part = match_parts(view.boxes, parts)
     else:

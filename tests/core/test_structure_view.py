@@ -57,3 +57,18 @@ def test_default_shapes_match_all_their_parts():
         got = np.array([v.boxes[k].center for k in range(len(v))])
         want = s.parts[v.box_part, :3]
         assert np.abs(got - want).max() < 0.05
+
+
+def test_paths_of_a_deep_chain_run_from_the_root_to_each_leaf():
+    from core.box import OrientedBox
+    from core.hierarchy import AdjNode, BoxNode, Hierarchy
+
+    n = BoxNode(OrientedBox.axis_aligned([0, 0, 0], [0.1, 0.1, 0.1]))
+    for i in range(1, 300):  # ((((b0, b1), b2), …), b299): depth 299
+        n = AdjNode(n, BoxNode(OrientedBox.axis_aligned([0.1 * i, 0, 0], [0.1, 0.1, 0.1])))
+    v = structure_view(Hierarchy(n))
+    assert v.max_depth() == 299
+    for i, p in enumerate(v.paths):
+        assert p[0] == v.root and v.nodes[p[-1]].type.name == "BOX"
+        assert all(p[j + 1] in v.nodes[p[j]].children for j in range(len(p) - 1))  # each step a child
+        assert len(p) == (301 - i if i else 300)  # b0 sits deepest, beside b1 (depth 299)
