@@ -34,6 +34,7 @@ def _parse_counts(text: str | None):
 
 def _cmd_dataset_make(args: argparse.Namespace) -> int:
     import time
+    from pathlib import Path
 
     from tqdm import tqdm
 
@@ -52,6 +53,9 @@ def _cmd_dataset_make(args: argparse.Namespace) -> int:
     from .atomic import check_location
 
     check_location(args.out, what="--out")  # before the build, not after it (a folder, a file on the way)
+    out = Path(args.out)
+    if out.suffix.lower() != ".npz":  # and where save_dataset will write it
+        check_location(out.with_name(out.name + ".npz"), what="--out")
     ds = make_dataset(cats, _parse_counts(args.per_category), args.hierarchies, args.seed,
                       workers=args.workers, progress=progress, split_images=args.split_images)
     bar.close()

@@ -73,6 +73,9 @@ def test_training_settings_out_of_range_and_misplaced_outputs_exit_2(grass_chair
     assert "is a file, not a folder" in capsys.readouterr().err
     assert main(["dataset", "make", "--out", str(tmp_path), "--per-category", "1"]) == 2
     assert "is a folder" in capsys.readouterr().err and not (tmp_path.parent / f"{tmp_path.name}.npz").exists()
+    (tmp_path / "d.npz").mkdir()  # --out d, where d.npz (what it writes) is a folder: refused before the build
+    assert main(["dataset", "make", "--out", str(tmp_path / "d"), "--per-category", "1", "--quiet"]) == 2
+    assert "d.npz is a folder" in capsys.readouterr().err
 
 
 def test_a_prior_for_a_checkpoint_trained_on_other_data_is_refused(grass_chairs, tmp_path, capsys):
