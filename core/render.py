@@ -47,7 +47,10 @@ def _headless_window() -> None:
     "bad X server connection" and then fall back to EGL anyway; the picture is the same. A choice
     made in the environment (VTK_DEFAULT_OPENGL_WINDOW) is kept."""
     if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
-        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+        import ctypes.util
+
+        if ctypes.util.find_library("EGL"):  # (without EGL, VTK's own fallback goes on to OSMesa)
+            os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
 
 def render_shape(out: str | Path, meshes=None, boxes: list[OrientedBox] | None = None,

@@ -255,13 +255,17 @@ class MainWindow(QtWidgets.QMainWindow):
         except Exception as e:  # a slot's exception must not reach Qt
             self.show_error(f"unexpected error: {type(e).__name__}: {e}\n\n{traceback.format_exc()}")
 
-    def show_error(self, message: str) -> None:
+    def show_error(self, message: str, warning: bool = False) -> None:
+        """A message box (non-blocking). ``warning``: something worked, with a caveat the user should
+        know (a folder opened without its parts): the same box, but not an error (``error_shown``
+        is not emitted, so ``--check`` still passes)."""
         if self.error_dialog is not None and self.error_dialog.isVisible():
             # another error while one is shown (several bad files dropped at once): add it, so
             # that none is lost behind the next
             self.error_dialog.setText(f"{self.error_dialog.text()}\n\n{message}")
             self.statusBar().showMessage(message.splitlines()[0][:120], 8000)
-            self.error_shown.emit(message)
+            if not warning:
+                self.error_shown.emit(message)
             return
         box = QtWidgets.QMessageBox(QtWidgets.QMessageBox.Icon.Warning, "GRASS Studio", message,
                                     QtWidgets.QMessageBox.StandardButton.Ok, self)
@@ -272,7 +276,8 @@ class MainWindow(QtWidgets.QMainWindow):
         box.open()  # not exec(): the event loop keeps running
         self.error_dialog = box
         self.statusBar().showMessage(message.splitlines()[0][:120], 8000)
-        self.error_shown.emit(message)
+        if not warning:
+            self.error_shown.emit(message)
 
     # --- work indicator ----------------------------------------------------------------------
     def _on_tasks(self) -> None:
@@ -301,6 +306,7 @@ class MainWindow(QtWidgets.QMainWindow):
         loads while a newer request is pending waits for it, and is taken if that one fails."""
         self._model_started = True
         gen = self._next("model")
+        self.session.clear_model_error()  # loading again: the controls say "loading", not "none could be"
 
         def work(ctx):
             import torch
@@ -426,7 +432,7 @@ class MainWindow(QtWidgets.QMainWindow):
         note = ds.metadata.get("parts_note")
         if note:  # opened, but without something the folder seemed to offer
             self.show_error(f"{path}: opened without the flat part boxes ({note}). The shapes show their "
-                            "hierarchies' boxes; inferring new hierarchies needs the parts.")
+                            "hierarchies' boxes; inferring new hierarchies needs the parts.", warning=True)
         QtCore.QTimer.singleShot(0, self._start_model)
 
     def _on_failed(self, message: str) -> None:

@@ -62,6 +62,12 @@ class Session(QtCore.QObject):
             self.model_changed.emit()
             self.ab_changed.emit()
 
+    def clear_model_error(self) -> None:
+        if self.model_error is not None:
+            self.model_error = None
+            self.model_changed.emit()
+            self.ab_changed.emit()
+
     def set_studio(self, studio: Studio) -> None:
         """A new model: codes of shapes are re-encoded on demand; samples and decoded structures
         belong to the old model and are dropped."""

@@ -277,14 +277,15 @@ def search_settings(search: dict | None = None) -> dict:
     return out
 
 
-def resolved_search(search: dict | None, checkpoint: str | Path) -> dict:
+def resolved_search(search: dict | None, checkpoint: str | Path, model_digest: str | None = None) -> dict:
     """:func:`search_settings`, with the node prior beside ``checkpoint`` (the one that scores the
-    search; :func:`~core.model.prior.default_prior`) unless ``search`` says ``"prior"``."""
+    search; :func:`~core.model.prior.default_prior`, ``model_digest``: the checkpoint's as it was
+    loaded) unless ``search`` says ``"prior"``."""
     search = dict(search or {})
     if "prior" not in search:
         from ..model.prior import default_prior
 
-        search["prior"] = default_prior(checkpoint)
+        search["prior"] = default_prior(checkpoint, model_digest)
     return search_settings(search)
 
 
@@ -402,7 +403,8 @@ def shape_codes(model_path: str | Path, data_path: str | Path, indices: list[int
     :func:`cache_key`). Unless ``search`` says ``"prior"`` (a NodePrior or None), the search
     uses the node prior beside the scoring checkpoint when there is one
     (:func:`~core.model.prior.default_prior`)."""
-    search = resolved_search(search, scorer_path if scorer_path is not None else model_path)
+    search = resolved_search(search, scorer_path if scorer_path is not None else model_path,
+                             None if scorer_path is not None else model_digest)
     key = cache_key(model_path, data_path, indices, search=search, scorer_path=scorer_path, model_digest=model_digest,
                     data_digest=None if ds is None else ds.digest)
 

@@ -246,7 +246,7 @@ def retrieval_results(model_path, data_path, indices: list[int] | None = None, c
         from ..formats import load_dataset
 
         ds = load_dataset(data_path)
-    search = resolved_search(search, model_path)
+    search = resolved_search(search, model_path, model_digest)
     infer = (lambda d, t: progress(d, t, "inferring hierarchies")) if progress else None
     codes = shape_codes(model_path, data_path, indices, cache_dir=cache_dir, model=model, ds=ds, progress=infer,
                         search=search, model_digest=model_digest)

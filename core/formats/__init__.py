@@ -31,21 +31,38 @@ def load_dataset(path: str | Path, max_hierarchies: int | None = None) -> DataSe
     p = Path(path)
     if not p.exists():
         raise GrassFormatError("no such file or folder", p)
+    if p.is_dir() and not is_grass_folder(p):  # (refused before anything is read)
+        raise GrassFormatError("folder holds no GRASS data (box_data.mat, op_data.mat, sym_data.mat)", p)
+    if p.is_file() and p.suffix.lower() not in (".mat", ".npz") and not is_native(p):
+        raise GrassFormatError("unknown data-set format (expected a GRASS folder, a trainingData .mat or a .npz)", p)
     from ..digest import path_digest
 
+    stamp = _stamp(p)
     try:
-        before = path_digest(p)
-    except OSError as e:
-        raise GrassFormatError(f"cannot be read ({e.strerror or e})", p) from None
+        digest = path_digest(p)
+    except OSError:  # (e.g. an unreadable file beside a GRASS folder's own): caches key it by path then
+        digest = None
     ds = _load(p, max_hierarchies)
-    try:
-        after = path_digest(p)
-    except OSError:
-        after = None
-    if after != before:  # replaced or edited while it was read: what was read may be neither version
+    if _stamp(p) != stamp:  # replaced or edited while it was read: what was read may be neither version
         raise GrassFormatError("changed while it was being read; open it again once it is written", p)
-    ds.digest = before
+    ds.digest = digest
     return ds
+
+
+def _stamp(p: Path) -> tuple:
+    """Size and modification time of a data-set file, or of a folder's data files (what
+    :func:`~core.digest.path_digest` reads): cheap to compare before and after reading."""
+    from ..digest import DATA_FILES
+
+    files = [p] if p.is_file() else sorted({q for pat in DATA_FILES for q in p.glob(pat)})
+    out = []
+    for f in files:
+        try:
+            st = f.stat()
+            out.append((f.name, st.st_size, st.st_mtime_ns))
+        except OSError:
+            out.append((f.name, None, None))
+    return tuple(out)
 
 
 def _load(p: Path, max_hierarchies: int | None) -> DataSet:

@@ -170,10 +170,12 @@ def save_prior(prior: NodePrior, path: str | Path) -> None:
             np.savez(f, codes=prior.codes, meta=np.array(text))
 
 
-def load_prior(path: str | Path, model_path: str | Path | None = None, code_size: int | None = None) -> NodePrior:
+def load_prior(path: str | Path, model_path: str | Path | None = None, code_size: int | None = None,
+               model_digest: str | None = None) -> NodePrior:
     """The prior stored at ``path``; PriorError when it is missing or malformed, when
-    ``model_path`` is given and the prior was built from another checkpoint, or when its codes do
-    not have ``code_size`` entries."""
+    ``model_path`` is given and the prior was built from another checkpoint (``model_digest``: the
+    checkpoint's digest as it was loaded; default: the file's now), or when its codes do not have
+    ``code_size`` entries."""
     path = Path(path)
     if not path.is_file():
         raise PriorError(f"{path}: node prior not found (build one with: grass train prior --model CKPT)")
@@ -196,7 +198,7 @@ def load_prior(path: str | Path, model_path: str | Path | None = None, code_size
         raise PriorError(f"{path}: {e}") from None
     except Exception as e:  # missing keys, wrong types, values out of range
         raise PriorError(f"{path}: malformed node-prior metadata ({type(e).__name__}: {e})") from None
-    if model_path is not None and prior.model_digest != file_digest(model_path):
+    if model_path is not None and prior.model_digest != (model_digest or _digest_now(model_path, path)):
         raise PriorError(f"{path}: this node prior was built for another checkpoint than {model_path}; "
                          f"rebuild it with: grass train prior --model {model_path}, or pass --prior none")
     if code_size is not None and prior.code_size != code_size:
@@ -204,13 +206,22 @@ def load_prior(path: str | Path, model_path: str | Path | None = None, code_size
     return prior
 
 
-def default_prior(model_path: str | Path | None) -> NodePrior | None:
+def default_prior(model_path: str | Path | None, model_digest: str | None = None) -> NodePrior | None:
     """The prior beside the checkpoint (:func:`prior_path`) when there is one, else None.
-    A prior file that is there but does not load (or belongs to another checkpoint) raises."""
+    A prior file that is there but does not load (or belongs to another checkpoint: ``model_digest``
+    as for :func:`load_prior`) raises."""
     if model_path is None:
         return None
     p = prior_path(model_path)
-    return load_prior(p, model_path) if p.is_file() else None
+    return load_prior(p, model_path, model_digest=model_digest) if p.is_file() else None
+
+
+def _digest_now(model_path, prior_file) -> str:
+    try:
+        return file_digest(model_path)
+    except OSError as e:
+        raise PriorError(f"{prior_file}: cannot tell which checkpoint it belongs to: {model_path} cannot be read "
+                         f"({e.strerror or e})") from None
 
 
 def _internal_codes(model, hierarchies) -> np.ndarray:

@@ -62,9 +62,11 @@ def load_checkpoint(path: str | Path) -> dict:
     try:
         # tensors and plain containers only: a checkpoint from elsewhere cannot run code on load
         state = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError:  # torch's message suggests loading it unsafely: never
-        raise CheckpointError(f"{path}: not a GRASS Studio checkpoint: it holds Python objects besides tensors "
-                              "and plain values (refused: loading them could run code)") from None
+    except pickle.UnpicklingError as e:  # torch's message suggests loading it unsafely: never
+        if "Unsupported global" in str(e):
+            raise CheckpointError(f"{path}: not a GRASS Studio checkpoint: it holds Python objects besides tensors "
+                                  "and plain values (refused: loading them could run code)") from None
+        raise CheckpointError(f"{path}: damaged checkpoint (its contents cannot be read back)") from None
     except Exception as e:
         raise CheckpointError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from None
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT or "model" not in state:
@@ -180,6 +182,8 @@ def recorded_split(state: dict, ds: DataSet) -> Split | None:
     except (TypeError, ValueError):
         raise CheckpointError("damaged checkpoint: its recorded split holds other values than shape indices") from None
     bad = [i for i in train + val if not 0 <= i < len(ds)]
+    if bad and not isinstance(rec.get("data"), dict):
+        return None  # a record from before splits named their data set: it indexes another one
     if bad:
         raise CheckpointError(f"damaged checkpoint: its recorded split names shape {bad[0]}, but the data set "
                               f"{ds.name or ''} has {len(ds)} shapes")

@@ -313,6 +313,8 @@ def test_a_recorded_split_outside_the_data_set_is_a_typed_error(tmp_path, capsys
                       "data": {"name": ds.name, "shapes": len(ds)}}
     with pytest.raises(CheckpointError, match="names shape 1000000000"):
         recorded_split(state, ds)
+    legacy = {"train": [0, 10 ** 9], "validation": [-5]}  # from before records named their data set:
+    assert recorded_split(dict(state, split=legacy), ds) is None  # read as another data set's, not damaged
     save_checkpoint(tmp_path / "bad.pt", state)
     assert main(["eval", "recon", "--model", str(tmp_path / "bad.pt"), "--data", str(DEFAULT_DATASET),
                  "--held-out", "--refine", "0"]) == 2
@@ -416,3 +418,26 @@ def test_a_mesh_with_nan_vertices_is_refused_quietly_and_infer_names_the_file(tm
     assert main(["infer", str(apart), "--threads", "1"]) == 2
     err = capsys.readouterr().err
     assert str(apart) in err and "not one component" in err
+
+
+def test_a_prior_is_matched_to_the_checkpoint_as_it_was_loaded(tmp_path):
+    """The app loads a checkpoint, then the file is replaced or removed: the prior beside it is
+    still matched to the weights in memory, not to whatever the file holds now."""
+    import shutil
+
+    from core.assets import DEFAULT_MODEL
+    from core.digest import file_digest
+    from core.model.prior import PriorError, default_prior, prior_path
+
+    m = tmp_path / "m.pt"
+    shutil.copy(DEFAULT_MODEL, m)
+    shutil.copy(prior_path(DEFAULT_MODEL), prior_path(m))
+    loaded = file_digest(m)
+    m.write_bytes(b"retrained since")  # replaced
+    assert default_prior(m, loaded) is not None
+    with pytest.raises(PriorError, match="another checkpoint"):  # without the digest: the file as it is now
+        default_prior(m)
+    m.unlink()  # removed
+    assert default_prior(m, loaded) is not None
+    with pytest.raises(PriorError, match="cannot be read"):
+        default_prior(m)

@@ -452,6 +452,7 @@ def test_when_no_model_can_be_loaded_the_controls_say_so(qtbot, tmp_path):
             w.session.code_of(w.session.current)
         with qtbot.waitSignal(w.model_loaded, timeout=60_000):  # a good one: the controls are back
             w.load_model(None)
+            assert "it is loading" in w.interp.set_a_btn.toolTip()  # meanwhile: loading, not "none could be"
         assert w.session.model_error is None and w.interp.set_a_btn.isEnabled()
         assert w.interp.set_a_btn.toolTip() == "" and w.sampling.sample_btn.isEnabled()
     finally:
@@ -493,6 +494,15 @@ def test_a_grass_folder_whose_parts_file_is_broken_says_so(window, qtbot, tmp_pa
     assert len(w.session.dataset) == 300
     assert w.error_dialog is not None and "without the flat part boxes" in w.error_dialog.text()
     assert "trainingData_chair.mat" in w.error_dialog.text() or "parts not attached" in w.error_dialog.text()
+    w.error_dialog.accept()
+    # a warning, not an error: `grass-studio --check` still passes on such a folder
+    import subprocess
+    import sys
+
+    env = dict(__import__("os").environ, XDG_CONFIG_HOME=str(tmp_path), XDG_CACHE_HOME=str(tmp_path))
+    r = subprocess.run([sys.executable, "-m", "grass_app", str(folder), "--check"], capture_output=True, text=True,
+                       timeout=180, env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
 
 
 def test_a_saved_position_off_every_screen_is_not_used(qtbot):
@@ -513,5 +523,5 @@ def test_a_saved_position_off_every_screen_is_not_used(qtbot):
         assert w2.pos() == QtCore.QPoint(30, 40)
         w2.close()
     finally:
+        w.close()  # (it saves its position as it closes: removed after)
         st.remove("window/pos")
-        w.close()

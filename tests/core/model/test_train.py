@@ -86,6 +86,20 @@ def test_bad_checkpoints_raise_typed_errors(tmp_path, chairs):
     with pytest.raises(CheckpointError, match="refused: loading them could run code") as e:
         load_model(tmp_path / "evil.pt")
     assert "weights_only" not in str(e.value)  # no advice to load it unsafely
+    import zipfile
+
+    good = tmp_path / "good.pt"
+    torch.save({"format": "grass-studio-ae", "model": {}, "numbers": list(range(50))}, good)
+    damaged = tmp_path / "damaged.pt"  # a zip as torch writes it, its pickle stream garbled
+    with zipfile.ZipFile(good) as zin, zipfile.ZipFile(damaged, "w", zipfile.ZIP_STORED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename.endswith("data.pkl"):
+                data = data[:2] + bytes([218]) * 20 + data[22:]
+            zout.writestr(item, data)
+    with pytest.raises(CheckpointError, match="damaged checkpoint") as e:
+        load_model(damaged)
+    assert "could run code" not in str(e.value)
     torch.save({"hello": 1}, tmp_path / "other.pt")
     with pytest.raises(CheckpointError, match="not a GRASS Studio"):
         load_model(tmp_path / "other.pt")
