@@ -23,7 +23,7 @@ from .panels import HierarchyPanel, InterpolationPanel, SamplingPanel
 from .retrieval_tab import RetrievalTab
 from .session import Session
 from .viewports import Viewports
-from .workers import TaskRunner
+from .workers import Requests, TaskRunner
 
 ORG, APP = "GRASS Studio", "grass-studio"
 DATASET_FILTER = "Data sets (*.npz *.mat);;All files (*)"
@@ -60,13 +60,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self._closing = False
         self.runner = TaskRunner(self, guard=self._safe)  # callbacks' errors become dialogs
         self._pending_imports: list[Path] = []
-        self._generation = {"model": 0, "dataset": 0}  # the newest request of each kind wins
-        self._model_failed: set[int] = set()  # model requests that failed: they replace no earlier one
-        self._dataset_failed: set[int] = set()  # the same for data sets
-        self._dataset_loaded: dict = {}
-        self._dataset_adopted = 0
-        self._model_loaded: dict = {}  # model requests that loaded, waiting on a newer one still loading
-        self._model_adopted = 0  # the request whose model the session holds
+        # the newest request of each kind that succeeds wins (workers.Requests)
+        self._requests = {"model": Requests(), "dataset": Requests()}
         if path is not None:
             self.open_path(path)  # its result arrives through the event loop, after __init__
         self.error_dialog: QtWidgets.QMessageBox | None = None
@@ -298,8 +293,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
     # --- model -------------------------------------------------------------------------------
     def _next(self, kind: str) -> int:
-        self._generation[kind] += 1
-        return self._generation[kind]
+        return self._requests[kind].start()
 
     def load_model(self, path: str | Path | None) -> None:
         """Load a checkpoint in a worker. The newest request that loads wins: a model that
@@ -316,17 +310,15 @@ class MainWindow(QtWidgets.QMainWindow):
             torch.set_num_threads(1)
             return Studio.load(path)
 
+        requests = self._requests["model"]
+
         def done(studio):
-            if gen > self._model_adopted:  # (an older request than the one taken is dropped)
-                self._model_loaded[gen] = studio
-                self._settle_model()
+            self._take_model(requests.succeeded(gen, studio))
 
         def failed(message):
-            self._model_failed.add(gen)
-            newest = gen == self._generation["model"]
-            self._settle_model()
-            if self.session.studio is None and all(
-                    g in self._model_failed for g in range(self._model_adopted + 1, self._generation["model"] + 1)):
+            newest = gen == requests.latest
+            self._take_model(requests.failed(gen))
+            if self.session.studio is None and not requests.pending():
                 self.session.set_model_error(message)  # nothing left loading: the controls say so
             if not newest:
                 return
@@ -340,23 +332,16 @@ class MainWindow(QtWidgets.QMainWindow):
         # does not stop it either, it only makes its result wait on that one
         self.runner.start(work, "Loading the model", on_done=done, on_error=failed, cancellable=False)
 
-    def _settle_model(self) -> None:
-        """Take the newest model request that loaded, once every newer one has failed."""
-        for g in range(self._generation["model"], self._model_adopted, -1):
-            if g in self._model_failed:
-                continue  # failed: look at the request before it
-            studio = self._model_loaded.get(g)
-            if studio is None:
-                return  # still loading: it may yet win
-            self._model_adopted = g
-            self._model_loaded = {k: v for k, v in self._model_loaded.items() if k > g}
-            self.session.set_studio(studio)
-            self.statusBar().showMessage(f"model {studio.path.name} loaded", 4000)
-            self.model_loaded.emit(studio)
-            pending, self._pending_imports = self._pending_imports, []
-            for p in pending:
-                self.import_path(p)
+    def _take_model(self, studio) -> None:
+        """Use the model that won (:class:`~grass_app.workers.Requests`; None: none yet)."""
+        if studio is None:
             return
+        self.session.set_studio(studio)
+        self.statusBar().showMessage(f"model {studio.path.name} loaded", 4000)
+        self.model_loaded.emit(studio)
+        pending, self._pending_imports = self._pending_imports, []
+        for p in pending:
+            self.import_path(p)
 
     def _ask_model(self) -> None:
         path, _ = QtWidgets.QFileDialog.getOpenFileName(self, "Load model", self.last_folder(),
@@ -395,34 +380,23 @@ class MainWindow(QtWidgets.QMainWindow):
 
             return ds
 
-        def done(ds):
-            if gen > self._dataset_adopted:  # (older than the one shown: dropped)
-                self._dataset_loaded[gen] = (path, ds)
-                self._settle_dataset()
+        requests = self._requests["dataset"]
+
+        def done(ds):  # (two files dropped at once, the second broken: the first is shown)
+            self._show_dataset(requests.succeeded(gen, (path, ds)))
 
         def failed(message):
-            self._dataset_failed.add(gen)
             self._on_failed(message)
-            self._settle_dataset()
+            self._show_dataset(requests.failed(gen))
             QtCore.QTimer.singleShot(0, self._start_model)
 
         self.runner.start(work, f"Opening {path.name}", on_done=done, on_error=failed)
 
-    def _settle_dataset(self) -> None:
-        """Show the newest data set request that loaded, once every newer one has failed (two files
-        dropped at once, the second broken: the first opens)."""
-        for g in range(self._generation["dataset"], self._dataset_adopted, -1):
-            if g in self._dataset_failed:
-                continue
-            got = self._dataset_loaded.get(g)
-            if got is None:
-                return  # still loading: it may yet win
-            self._dataset_adopted = g
-            self._dataset_loaded = {k: v for k, v in self._dataset_loaded.items() if k > g}
-            self._show_dataset(*got)
+    def _show_dataset(self, got) -> None:
+        """Show the data set that won (:class:`~grass_app.workers.Requests`; None: none yet)."""
+        if got is None:
             return
-
-    def _show_dataset(self, path: Path, ds) -> None:
+        path, ds = got
         self._remember(path, recent=True)
         self.session.set_dataset(ds)
         self.statusBar().showMessage(f"{ds.name}: {len(ds)} shapes", 5000)

@@ -17,6 +17,51 @@ from PySide6 import QtCore
 from core.errors import GrassError
 
 
+class Requests:
+    """Numbered requests of one kind (open a data set, load a model) that may finish in any order:
+    the newest that succeeds wins. A result that arrives while a newer request is still pending
+    waits for it, and is taken if that one fails; one older than the result taken is dropped."""
+
+    def __init__(self) -> None:
+        self.latest = 0  # the newest request's number
+        self.adopted = 0  # the number of the result taken
+        self._failed: set[int] = set()
+        self._done: dict[int, Any] = {}
+
+    def start(self) -> int:
+        self.latest += 1
+        return self.latest
+
+    def succeeded(self, n: int, result) -> Any | None:
+        """Record ``result`` of request ``n``; the result to take now, if any (see :meth:`settle`)."""
+        if n > self.adopted:
+            self._done[n] = result
+        return self.settle()
+
+    def failed(self, n: int) -> Any | None:
+        """Record that request ``n`` failed; the result to take now, if any (an older one that waited)."""
+        self._failed.add(n)
+        return self.settle()
+
+    def settle(self) -> Any | None:
+        """The newest result that succeeded once every newer request has failed (it is then taken:
+        :attr:`adopted`), or None (nothing new, or a newer request still pending)."""
+        for n in range(self.latest, self.adopted, -1):
+            if n in self._failed:
+                continue  # failed: look at the request before it
+            if n not in self._done:
+                return None  # still pending: it may yet win
+            self.adopted = n
+            result = self._done[n]
+            self._done = {k: v for k, v in self._done.items() if k > n}
+            return result
+        return None
+
+    def pending(self) -> bool:
+        """Whether a request newer than the result taken neither failed nor succeeded yet."""
+        return any(n not in self._failed and n not in self._done for n in range(self.adopted + 1, self.latest + 1))
+
+
 class Cancelled(Exception):
     """Raised inside a task (by ``ctx.check()``) to stop it early."""
 

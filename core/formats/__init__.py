@@ -66,9 +66,8 @@ def _stamp(p: Path) -> tuple:
 
 
 def _load(p: Path, max_hierarchies: int | None) -> DataSet:
+    """The data set at ``p``, a GRASS folder or a file :func:`load_dataset` has seen to be one."""
     if p.is_dir():
-        if not is_grass_folder(p):
-            raise GrassFormatError("folder holds no GRASS data (box_data.mat, op_data.mat, sym_data.mat)", p)
         trees = read_grass_folder(p)
         name = p.name if p.name not in ("", "..") else p.resolve().name  # "." names the folder it is
         shapes = [Shape(name=f"{name}_{i:04d}", hierarchies=[h]) for i, h in enumerate(trees)]

@@ -64,3 +64,20 @@ def test_cancel_stops_the_newest_task_shown_and_nothing_else(qtbot):
     qtbot.waitUntil(lambda: len(got) + len(cancelled) == 3, timeout=10_000)
     assert cancelled == ["sampling"] and sorted(got) == ["prefetch", "thumbnails"]
     assert runner.shutdown()
+
+
+def test_requests_the_newest_that_succeeds_wins():
+    from grass_app.workers import Requests
+
+    r = Requests()
+    a, b, c = r.start(), r.start(), r.start()
+    assert r.succeeded(a, "A") is None and r.pending()  # b and c still pending: A waits
+    assert r.failed(c) is None  # b still pending
+    assert r.succeeded(b, "B") == "B" and r.adopted == b  # the newest left: taken
+    assert not r.pending() and r.settle() is None  # nothing new to take
+    d, e = r.start(), r.start()
+    assert r.succeeded(d, "D") is None  # e pending
+    assert r.failed(e) == "D"  # e failed: the one before it, which waited, is taken
+    assert r.succeeded(a, "late A") is None and r.adopted == d  # older than the one taken: dropped
+    f = r.start()
+    assert r.failed(f) is None and not r.pending() and r.adopted == d  # all failed: D stays
