@@ -42,6 +42,8 @@ def _cmd_dataset_make(args: argparse.Namespace) -> int:
     from .procedural.dataset import make_dataset
 
     cats = [c.strip() for c in args.categories.split(",")] if args.categories else None
+    if cats is not None and not all(cats):
+        raise GrassError(f"--categories wants names separated by commas (e.g. chair,bike), got {args.categories!r}")
     t0 = time.perf_counter()
     bar = tqdm(total=0, unit="shape", disable=args.quiet, file=sys.stderr)
 
@@ -179,6 +181,8 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
                          "(its best.pt and last.pt would be mixed with the new run's)")
     torch.set_num_threads(max(1, args.threads or torch.get_num_threads()))
     ds = load_dataset(args.data)
+    if not len(ds):
+        raise GrassError(f"{args.data}: the data set holds no shapes to train on")
     from .model.config import LossWeights, ModelConfig
 
     cfg = TrainConfig(model=ModelConfig(feature_size=args.feature_size, hidden_size=args.hidden_size),
@@ -501,6 +505,8 @@ def _cmd_eval_recon(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, args.threads))
     model, cfg = load_model(_model_path(args.model))
     ds = load_dataset(args.data)
+    if not len(ds):
+        raise GrassError(f"{args.data}: the data set holds no shapes")
     idx = _indices(args.indices, len(ds)) if args.indices else list(range(len(ds)))
     if args.held_out:  # the shapes the checkpoint's run held out for validation
         from .model.train import load_checkpoint, recorded_split, split_shapes

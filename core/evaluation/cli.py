@@ -254,6 +254,8 @@ def _load(args, model_path):
     mpath, model, cfg = _setup(args, model_path)
     dpath = _data_path(args)
     ds = load_dataset(dpath)
+    if not len(ds):
+        raise GrassError(f"{dpath}: the data set holds no shapes")
     return mpath, model, cfg, dpath, ds
 
 
@@ -399,7 +401,10 @@ def _split_note(cfg, ds, args, mpath=None):
     if args.test_data:
         from ..formats import load_dataset
 
-        return None, load_dataset(args.test_data), f"held-out shapes from {args.test_data}"
+        test = load_dataset(args.test_data)
+        if not len(test):
+            raise GrassError(f"--test-data {args.test_data}: the data set holds no shapes")
+        return None, test, f"held-out shapes from {args.test_data}"
     if cfg.validation_fraction and not other:
         sp = split_shapes(ds, cfg.validation_fraction, cfg.seed)
         return sp.train, sp.validation, (f"the checkpoint's validation split (fraction {cfg.validation_fraction}, "

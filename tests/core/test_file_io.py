@@ -213,6 +213,8 @@ def test_render_and_make_refuse_bad_settings(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.npz"]  # nothing written, no temporary left
     assert main(["dataset", "make", "--out", str(tmp_path / "m.npz"), "--per-category", "chiar=1", "--quiet"]) == 2
     assert "'chiar'" in capsys.readouterr().err and not (tmp_path / "m.npz").exists()
+    assert main(["dataset", "make", "--out", str(tmp_path / "m.npz"), "--categories", ",", "--quiet"]) == 2
+    assert "names separated by commas" in capsys.readouterr().err
 
 
 def test_errors_are_grass_errors():
@@ -441,3 +443,15 @@ def test_a_prior_is_matched_to_the_checkpoint_as_it_was_loaded(tmp_path):
     assert default_prior(m, loaded) is not None
     with pytest.raises(PriorError, match="cannot be read"):
         default_prior(m)
+
+
+def test_an_empty_data_set_is_named_as_such(tmp_path, capsys):
+    from core.assets import DEFAULT_DATASET
+
+    empty = save_dataset(DataSet([], name="empty"), tmp_path / "empty.npz")
+    for argv in (["train", "ae", "--data", str(empty), "--out", str(tmp_path / "r"), "--quiet"],
+                 ["eval", "consistency", "--data", str(empty)],
+                 ["eval", "consistency", "--data", str(DEFAULT_DATASET), "--test-data", str(empty)],
+                 ["eval", "recon", "--data", str(empty)]):
+        assert main(argv) == 2
+        assert "holds no shapes" in capsys.readouterr().err, argv
