@@ -193,6 +193,12 @@ class AtomicFolder:
                     return
                 raise GrassWriteError(f"{self.parent}: {', '.join(self.names[:3])}"
                                       f"{' …' if len(self.names) > 3 else ''} already exist")
+            if isinstance(value, OSError) and self.stage is not None and str(self.stage) in str(value):
+                # a write into the hidden staging folder failed (a full disk): name the folder the
+                # user asked for, not the staging one, which is removed now
+                raise GrassWriteError(str(value).replace(str(self.stage), str(self.parent / self.names[0]))) from None
+        except GrassWriteError:
+            raise  # (already says what and where)
         except OSError as e:
             raise GrassWriteError(f"{self.parent}: the folder could not be written ({e.strerror or e})") from None
         finally:

@@ -245,9 +245,14 @@ def test_a_folder_is_written_whole_under_the_first_free_name(tmp_path):
         with AtomicFolder(tmp_path, ["new"]) as g:
             (g.stage / "half.txt").write_text("x")
             raise RuntimeError("stopped half-way")
-    with pytest.raises(GrassWriteError, match="already exist"):
+    with pytest.raises(GrassWriteError, match="already exist") as e:
         with AtomicFolder(tmp_path, ["out", "out-2"]):
             pass
+    assert "could not be written" not in str(e.value)  # said once, not wrapped in a second message
+    with pytest.raises(GrassWriteError) as e:  # a write into the staging folder fails (a full disk)
+        with AtomicFolder(tmp_path, ["samples"]) as g:
+            raise GrassWriteError(f"{g.stage / 'sample_0.glb'}: could not be written (No space left on device)")
+    assert str(e.value) == f"{tmp_path / 'samples' / 'sample_0.glb'}: could not be written (No space left on device)"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "out-2"]  # nothing half-written, no stage left
 
 
