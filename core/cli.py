@@ -512,12 +512,7 @@ def _cmd_eval_recon(args: argparse.Namespace) -> int:
         from .model.train import load_checkpoint, recorded_split, split_shapes
 
         state = load_checkpoint(_model_path(args.model))
-        from .model.train import CheckpointError
-
-        try:
-            rec = recorded_split(state, ds)
-        except CheckpointError as e:
-            raise CheckpointError(f"{_model_path(args.model)}: {e}") from None
+        rec = recorded_split(state, ds, _model_path(args.model))
         if rec is not None:
             idx = rec.validation
         elif state.get("split") is not None:

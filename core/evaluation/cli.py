@@ -374,12 +374,7 @@ def recorded_split(model_path, ds=None):
         if isinstance(sp, dict) and "train" in sp and "validation" in sp:
             return [int(i) for i in sp["train"]], [int(i) for i in sp["validation"]]
         return None
-    from ..model.train import CheckpointError
-
-    try:
-        sp = _recorded(state, ds)
-    except CheckpointError as e:
-        raise CheckpointError(f"{model_path}: {e}") from None
+    sp = _recorded(state, ds, model_path)
     return None if sp is None else (sp.train, sp.validation)
 
 

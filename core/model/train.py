@@ -169,9 +169,11 @@ def split_record(ds: DataSet, split: Split, primary: int | None = None, extra: d
     return rec
 
 
-def recorded_split(state: dict, ds: DataSet) -> Split | None:
+def recorded_split(state: dict, ds: DataSet, where: str | Path | None = None) -> Split | None:
     """The split a checkpoint's run used, if ``ds`` is the data set it indexes; else None (no
-    record, or the model was trained on another data set)."""
+    record, or the model was trained on another data set). ``where``: the checkpoint's path, for
+    the message of a damaged record."""
+    at = f"{where}: " if where is not None else ""
     rec = state.get("split")
     if not isinstance(rec, dict) or "train" not in rec or "validation" not in rec:
         return None
@@ -180,12 +182,12 @@ def recorded_split(state: dict, ds: DataSet) -> Split | None:
     try:
         train, val = [int(i) for i in rec["train"]], [int(i) for i in rec["validation"]]
     except (TypeError, ValueError):
-        raise CheckpointError("damaged checkpoint: its recorded split holds other values than shape indices") from None
+        raise CheckpointError(f"{at}damaged checkpoint: its recorded split holds other values than shape indices") from None
     bad = [i for i in train + val if not 0 <= i < len(ds)]
     if bad and not isinstance(rec.get("data"), dict):
         return None  # a record from before splits named their data set: it indexes another one
     if bad:
-        raise CheckpointError(f"damaged checkpoint: its recorded split names shape {bad[0]}, but the data set "
+        raise CheckpointError(f"{at}damaged checkpoint: its recorded split names shape {bad[0]}, but the data set "
                               f"{ds.name or ''} has {len(ds)} shapes")
     return Split(train, val)
 
@@ -321,8 +323,6 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
             b = augment_batch(b, aug_rng, cfg.augment_scale, cfg.augment_shift, cfg.augment_turns,
                               cfg.augment_tilts)
             losses = net(b, cfg.loss)
-            if not _all_finite(losses["total"].detach(), world):
-                _diverged(out, epoch, cfg, "the loss")
             opt.zero_grad(set_to_none=True)
             losses["total"].backward()
             opt.step()
@@ -334,8 +334,10 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
         if bar is not None:
             bar.close()
         sched.step()
-        if not _all_finite(torch.stack([p.detach().abs().max() for p in model.parameters()]).max(), world):
-            _diverged(out, epoch, cfg, "the weights")  # (never saved: the last good checkpoint stays)
+        # once per epoch, before anything is saved: a loss that is no number makes the weights none too
+        worst = torch.stack([p.detach().abs().max() for p in model.parameters()]).max()
+        if not _all_finite(torch.stack([worst, torch.tensor(sums.get("total", 0.0))]), world):
+            _diverged(out, epoch, cfg)  # (never saved: the last good checkpoint stays)
         rec = {"epoch": epoch + 1, "seconds": time.perf_counter() - t0}
         rec.update({f"train_{k}": v / max(len(batches), 1) for k, v in sums.items()})
         if val_plans:
@@ -383,10 +385,11 @@ def _all_finite(x: torch.Tensor, world: int) -> bool:
     return bool(bad.item() == 0.0)
 
 
-def _diverged(out: Path, epoch: int, cfg: TrainConfig, what: str):
+def _diverged(out: Path, epoch: int, cfg: TrainConfig):
     kept = (f"{out / 'last.pt'} (epoch {epoch}) is kept as it was" if epoch > 0 and (out / "last.pt").is_file()
             else "no checkpoint was written")
-    raise TrainingDivergedError(f"training diverged in epoch {epoch + 1}: {what} stopped being finite numbers; {kept}. "
+    raise TrainingDivergedError(f"training diverged in epoch {epoch + 1}: the loss and the weights stopped being "
+                                f"finite numbers; {kept}. "
                                 f"Train again with a lower --lr (now {cfg.lr:g}) into a new folder")
 
 
