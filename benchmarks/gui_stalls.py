@@ -4,7 +4,8 @@ when there is no display).
 A 10 ms timer on the GUI thread records the gap between its firings while a script does what a
 user does — open the default data set, step through shapes, set A and B, drag the slider, play,
 sample, pick samples, select hierarchy nodes, import a box layout, take screenshots, index a few
-shapes in the Retrieval tab, query and find similar subtrees. For each action it prints the
+shapes in the Retrieval tab, query and find similar subtrees, then open, show and select nodes of
+two shapes of 1024 boxes (the most a structure may expand to). For each action it prints the
 longest gap (a frame is 16 ms; the rule is that no work longer than one runs on this thread) and
 how many gaps passed 50 and 200 ms. Part of every gap is rendering under the machine's OpenGL
 (software GL under Xvfb), which has to run on this thread.
@@ -46,6 +47,11 @@ def main() -> None:
     try:
         run(args.per_category, args.stacks)
     finally:
+        from PySide6 import QtWidgets
+
+        app = QtWidgets.QApplication.instance()
+        if app is not None:
+            app.shutdown()  # (before its X server goes, not at exit: that reads as a broken connection)
         if display is not None:
             display.stop()
 
@@ -190,6 +196,20 @@ def run(per_category: int, stacks: bool = False) -> None:
         tab.matched.connect(lambda: matched.append(1))
         win.hierarchy.select_key(sym)
         action("retrieval: find similar subtrees", tab.find_similar, cond=lambda: matched)
+    big = tmp / "big.npz"
+    save_big_dataset(big)
+    action("open a data set of two 1024-box shapes", lambda: win.open_path(big),
+           cond=lambda: win.session.current is not None and len(win.session.current.view) == 1024)
+    action("browser: the other 1024-box shape", lambda: win.browser.select_index(1),
+           cond=lambda: win.session.current is not None and win.session.current.name == "chain")
+
+    def big_nodes():
+        keys = [k for k, n in win.session.current.view.nodes.items() if n.type is not NodeType.BOX][::97][:6]
+        for k in keys:
+            win.hierarchy.select_key(k)
+            QTest.qWait(100)
+
+    action("hierarchy: select 6 nodes of the 1024-box shape, 100 ms apart", big_nodes)
     timer.stop()
     state["label"] = "done"
     win.close()
@@ -205,6 +225,34 @@ def run(per_category: int, stacks: bool = False) -> None:
         print(f"{label:<58}{max(g):>7.0f} ms{sum(x > 50 for x in g):>9}{sum(x > 200 for x in g):>10}")
         for chain, n in where.get(label, Counter()).most_common(3):
             print(f"    {5 * n:>5} ms in  {chain}")
+
+
+def save_big_dataset(path: Path) -> None:
+    """Two shapes of 1024 boxes each (the most a structure may expand to): "rows", 32 boxes in
+    adjacency each repeated 32 times by a translation, and "chain", 1024 distinct boxes merged in
+    pairs."""
+    import numpy as np
+
+    from core.box import OrientedBox
+    from core.dataset import DataSet, Shape
+    from core.formats import save_dataset
+    from core.hierarchy import AdjNode, BoxNode, Hierarchy, SymNode
+    from core.symmetry import Symmetry
+
+    def box(x, y, z, s=0.012):
+        return BoxNode(OrientedBox.axis_aligned([x, y, z], [s, s, s]))
+
+    def pairs(nodes):
+        while len(nodes) > 1:
+            nodes = [AdjNode(nodes[i], nodes[i + 1]) if i + 1 < len(nodes) else nodes[i]
+                     for i in range(0, len(nodes), 2)]
+        return nodes[0]
+
+    rows = [SymNode(box(-0.5, -0.5 + j / 32, 0.0), Symmetry.translation(np.array([1 / 32, 0.0, 0.0]), 32))
+            for j in range(32)]
+    chain = [box(-0.5 + (i % 32) / 32, -0.5 + (i // 32) / 32, 0.02 * np.sin(i)) for i in range(1024)]
+    save_dataset(DataSet([Shape(name="rows", hierarchies=[Hierarchy(pairs(rows))]),
+                          Shape(name="chain", hierarchies=[Hierarchy(pairs(chain))])], name="big"), path)
 
 
 if __name__ == "__main__":

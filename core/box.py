@@ -174,6 +174,15 @@ class OrientedBox:
         a1 = r @ self.axes[1]
         return OrientedBox(r @ self.center + t, self.lengths, orthonormal_frame(a0, a1))
 
+    @classmethod
+    def _checked(cls, center: np.ndarray, lengths: np.ndarray, axes: np.ndarray) -> "OrientedBox":
+        """A box from parts already checked and made read-only (see :func:`transformed_boxes`)."""
+        box = object.__new__(cls)
+        object.__setattr__(box, "center", center)
+        object.__setattr__(box, "lengths", lengths)
+        object.__setattr__(box, "axes", axes)
+        return box
+
     def mesh(self) -> tuple[np.ndarray, np.ndarray]:
         """Triangle mesh: vertices (8, 3) = :meth:`corners`, faces (12, 3) = :data:`BOX_FACES`."""
         return self.corners(), BOX_FACES.copy()
@@ -278,3 +287,27 @@ def boxes_from_array(arr) -> list[OrientedBox]:
 def boxes_to_array(boxes) -> np.ndarray:
     """Sequence of boxes → (N, 12) array."""
     return np.array([b.to_vector() for b in boxes], dtype=float).reshape(-1, 12)
+
+
+def transformed_boxes(boxes: list[OrientedBox], transforms) -> list[OrientedBox]:
+    """``[b.transformed(r, t) for r, t in transforms for b in boxes]`` computed for all of them at
+    once (the same boxes up to rounding: each image's frame is re-orthonormalised the same way),
+    for expanding symmetry groups of many boxes. ``transforms``: (R (3, 3) orthogonal, t (3,)) pairs."""
+    if not boxes or not len(transforms):
+        return []
+    r = np.array([np.asarray(m, dtype=float) for m, _ in transforms])
+    t = np.array([_as_vec(v, 3, "translation") for _, v in transforms])
+    if r.shape[1:] != (3, 3) or not np.allclose(r @ r.transpose(0, 2, 1), np.eye(3), atol=1e-6):
+        raise GeometryError("transform must be an orthogonal (3, 3) matrix")
+    axes = np.array([b.axes for b in boxes])  # (n, 3, 3)
+    centers = np.einsum("jab,nb->jna", r, np.array([b.center for b in boxes])) + t[:, None]  # (J, n, 3)
+    a0 = np.einsum("jab,nb->jna", r, axes[:, 0])
+    a1 = np.einsum("jab,nb->jna", r, axes[:, 1])
+    e0 = a0 / np.linalg.norm(a0, axis=2, keepdims=True)  # (unit rows of a valid box: never zero)
+    a1 = a1 - np.sum(a1 * e0, axis=2, keepdims=True) * e0
+    e1 = a1 / np.linalg.norm(a1, axis=2, keepdims=True)
+    frames = np.stack([e0, e1, np.cross(e0, e1)], axis=2)  # (J, n, 3, 3)
+    centers.setflags(write=False)
+    frames.setflags(write=False)
+    return [OrientedBox._checked(centers[j, i], b.lengths, frames[j, i])
+            for j in range(len(r)) for i, b in enumerate(boxes)]

@@ -380,6 +380,9 @@ def _cmd_infer(args: argparse.Namespace) -> int:
             raise
         raise type(e)(f"{path}: {e}") from None
     if args.json:
+        from .hierarchy import allow_json_nesting
+
+        allow_json_nesting()
         json.dump(hierarchy_json(inferred), sys.stdout)
         sys.stdout.write("\n")
     else:

@@ -69,38 +69,44 @@ def export_meshes(path: str | Path, meshes, names: list[str] | None = None) -> P
     return path
 
 
-def hierarchy_dict(h: Hierarchy, box_part: np.ndarray | None = None) -> dict:
+def hierarchy_dict(h: Hierarchy, box_part: np.ndarray | None = None, node_parts: dict | None = None) -> dict:
     """Nested JSON-ready dict: nodes have ``type`` and ``children``; BOX leaves ``box`` (12-D) and
     ``part`` when known; SYM nodes ``symmetry`` (kind), ``fold``, ``parameters`` (8-D GRASS
-    vector) and, when ``box_part`` (per expanded box, as :func:`core.structure_view.structure_view`
-    gives it) is known, ``members``: every part the group covers."""
+    vector) and ``members``, every part the group covers, when that is known: from ``box_part``
+    (per expanded box, as :func:`core.structure_view.structure_view` gives it) or from
+    ``node_parts`` ({id(node): parts}, as hierarchy inference records it). Built bottom-up, not
+    by recursion, so that however deep a hierarchy is it is written."""
     from .structure_view import structure_view
 
     view = structure_view(h)
     if box_part is not None:
         view.box_part = np.asarray(box_part, np.int64)
     order = h.post_order()
-
-    def build(k: int) -> dict:
-        node, info = order[k], view.nodes[k]
+    built: dict[int, dict] = {}
+    for k, node in enumerate(order):  # (post order: children before their parent)
+        info = view.nodes[k]
         if info.type is NodeType.BOX:
             out = {"type": "BOX", "box": node.box.to_vector().round(6).tolist()}
             if node.part is not None:
                 out["part"] = int(node.part)
-            return out
-        out = {"type": info.type.name, "children": [build(c) for c in info.children]}
-        if info.type is NodeType.SYM:
-            out.update({"symmetry": info.kind, "fold": info.fold,
-                        "parameters": np.round(node.vector(), 6).tolist()})
-            if box_part is not None:
-                out["members"] = view.parts_of(k).tolist()
-        return out
-
-    return build(view.root)
+        else:
+            out = {"type": info.type.name, "children": [built.pop(c) for c in info.children]}
+            if info.type is NodeType.SYM:
+                out.update({"symmetry": info.kind, "fold": info.fold,
+                            "parameters": np.round(node.vector(), 6).tolist()})
+                if node_parts is not None and id(node) in node_parts:
+                    out["members"] = sorted(int(q) for q in node_parts[id(node)])
+                elif box_part is not None:
+                    out["members"] = view.parts_of(k).tolist()
+        built[k] = out
+    return built[view.root]
 
 
 def export_hierarchy_json(path: str | Path, h: Hierarchy, box_part: np.ndarray | None = None) -> Path:
     """Write :func:`hierarchy_dict` as JSON (atomically)."""
+    from .hierarchy import allow_json_nesting
+
     path = Path(path)
+    allow_json_nesting()
     atomic_write_text(path, json.dumps(hierarchy_dict(h, box_part), indent=1))
     return path

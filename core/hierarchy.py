@@ -30,6 +30,16 @@ from .symmetry import Symmetry, SymmetryKind, generator_center
 #: multiply boxes, not nodes); the default data set's shapes have at most 21, the GRASS chairs 28
 MAX_EXPANDED_BOXES = 1024
 
+
+def allow_json_nesting() -> None:
+    """Raise Python's recursion limit (never lower it) so that JSON of the deepest hierarchy a
+    structure may have — a chain of MAX_EXPANDED_BOXES leaves, two nesting levels per node — can be
+    written and read back by :mod:`json`, which checks its nesting against that limit. Deeper
+    JSON still fails with RecursionError, which readers turn into a format error."""
+    import sys
+
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 4 * MAX_EXPANDED_BOXES + 1000))
+
 class NodeType(IntEnum):
     BOX = 0
     ADJ = 1

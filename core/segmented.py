@@ -30,6 +30,9 @@ def load_boxes_json(path: str | Path) -> list[OrientedBox]:
     path = Path(path)
     if not path.is_file():  # (a folder, a pipe that would block, a missing file)
         raise GrassFormatError("file not found" if not path.exists() else "not a regular file", path)
+    from .hierarchy import allow_json_nesting
+
+    allow_json_nesting()  # (a hierarchy written by export_hierarchy_json may nest thousands deep)
     try:
         data = json.loads(path.read_text())
     except RecursionError:

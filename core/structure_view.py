@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from .box import OrientedBox
+from .box import OrientedBox, transformed_boxes
 from .hierarchy import Hierarchy, NodeType
 
 
@@ -108,11 +108,8 @@ def structure_view(h: Hierarchy, parts: np.ndarray | list[OrientedBox] | None = 
             result[k] = result.pop(key[id(n.left)]) + result.pop(key[id(n.right)])
         else:
             inner = result.pop(key[id(n.child)])
-            out = []
-            for j, (r, t) in enumerate(n.symmetry.transforms()):
-                for b, g, leaf in inner:
-                    out.append((b if j == 0 else b.transformed(r, t), g and j == 0, leaf))
-            result[k] = out
+            images = transformed_boxes([b for b, _, _ in inner], n.symmetry.transforms()[1:])  # (all at once)
+            result[k] = inner + [(b, False, leaf) for b, (_, _, leaf) in zip(images, inner * (n.symmetry.fold - 1))]
     items = result[key[id(h.root)]]
     view = StructureView(h, [b for b, _, _ in items], np.array([g for _, g, _ in items], bool),
                          [node_path[leaf] for _, _, leaf in items], nodes, key[id(h.root)])

@@ -3,8 +3,9 @@
 One ``QtInteractor(shape=(1, 2))`` with one shared camera. Each kind of scene item has a small
 adapter that owns its actors and updates them in place:
 
-* :class:`BoxPool` — one actor per box, reused from frame to frame (a box is always 8 corners and
-  6 quads, so a new structure only moves points and recolours), which keeps interpolation live;
+* :class:`BoxPool` — all boxes of a view in a few actors (opaque faces, translucent faces, edges
+  per line width), each one PolyData rebuilt in place with per-cell colours, so that drawing a
+  structure costs the same few actors whatever its number of boxes, which keeps interpolation live;
 * :class:`PartMeshes` — one actor per part mesh of the current shape.
 
 Left: part meshes coloured by part or by semantic label; for structures without part geometry
@@ -26,7 +27,6 @@ from core.studio import Structure
 
 from .session import Session
 
-_QUAD_FACES = np.hstack([np.full((6, 1), 4), BOX_QUADS]).ravel()
 _GREY = np.array([0.75, 0.75, 0.75])
 _HIGHLIGHT_EDGE = np.array([0.9, 0.1, 0.1])
 
@@ -35,59 +35,164 @@ def palette(i: int) -> np.ndarray:
     return PALETTE[int(i) % len(PALETTE)]
 
 
+def _box_edges() -> np.ndarray:
+    """(12, 2) corner indices of a box's edges, from its quads."""
+    pairs = {tuple(sorted((int(q[i]), int(q[(i + 1) % 4])))) for q in BOX_QUADS for i in range(4)}
+    return np.array(sorted(pairs), np.int64)
+
+
+_EDGES = _box_edges()
+
+
+def _rgba(colors: np.ndarray, opacity: np.ndarray, per: int) -> np.ndarray:
+    """(E·per, 4) uint8 cell colours: each box's colour and opacity repeated for its ``per`` cells."""
+    c = np.clip(np.hstack([np.asarray(colors, float).reshape(-1, 3), np.asarray(opacity, float).reshape(-1, 1)]), 0, 1)
+    return np.repeat(np.round(255 * c).astype(np.uint8), per, axis=0)
+
+
+class _Cells:
+    """One actor drawing many boxes' faces (quads) or edges (lines) from one PolyData, coloured per
+    cell (RGBA, so each box keeps its own colour and opacity)."""
+
+    def __init__(self, plotter, col: int, lines: bool, width: float = 1.0):
+        import pyvista as pv
+        import vtk
+
+        self.lines = lines
+        self.per = 12 if lines else 6  # cells per box
+        self.pd = pv.PolyData()
+        mapper = vtk.vtkPolyDataMapper()
+        mapper.SetInputData(self.pd)
+        mapper.SetScalarModeToUseCellData()
+        mapper.SetColorModeToDirectScalars()
+        mapper.ScalarVisibilityOn()
+        self.actor = vtk.vtkActor()
+        self.actor.SetMapper(mapper)
+        self.actor.GetProperty().SetLineWidth(width)
+        self.actor.SetPickable(not lines)  # a click picks a box's face, never its edge
+        self.actor.SetVisibility(False)
+        plotter.subplot(0, col)
+        plotter.renderer.AddActor(self.actor)
+        self.boxes = np.zeros(0, np.int64)  # which box each group of ``per`` cells draws
+
+    def set(self, corners: np.ndarray, rgba: np.ndarray, boxes: np.ndarray) -> None:
+        """corners (n, 8, 3) and (n·per, 4) colours of boxes ``boxes`` (their indices in the pool)."""
+        import vtk
+        from vtk.util.numpy_support import numpy_to_vtk
+
+        n = len(corners)
+        self.boxes = np.asarray(boxes, np.int64)
+        if n == 0:
+            self.actor.SetVisibility(False)
+            return
+        first = (8 * np.arange(n, dtype=np.int64))[:, None, None]
+        conn = first + (_EDGES if self.lines else BOX_QUADS)[None]  # (n, per, 2 or 4)
+        width = conn.shape[2]
+        cells = np.hstack([np.full((n * self.per, 1), width, np.int64), conn.reshape(-1, width)]).ravel()
+        self.pd.points = np.asarray(corners, float).reshape(-1, 3)
+        arr = vtk.vtkCellArray()
+        arr.ImportLegacyFormat(numpy_to_vtk(cells, deep=True, array_type=vtk.VTK_ID_TYPE))
+        if self.lines:
+            self.pd.SetPolys(vtk.vtkCellArray())
+            self.pd.SetLines(arr)
+        else:
+            self.pd.SetLines(vtk.vtkCellArray())
+            self.pd.SetPolys(arr)
+        colors = numpy_to_vtk(np.ascontiguousarray(rgba), deep=True)
+        colors.SetName("rgba")
+        self.pd.GetCellData().SetScalars(colors)
+        self.pd.Modified()
+        self.actor.SetVisibility(True)
+
+    def hide(self) -> None:
+        self.actor.SetVisibility(False)
+        self.boxes = np.zeros(0, np.int64)
+
+    def count(self) -> int:
+        return len(self.boxes) if self.actor.GetVisibility() else 0
+
+
 class BoxPool:
-    """Box actors in one renderer, reused: ``show(boxes, colors, opacity, edges)``."""
+    """Boxes in one renderer as a few actors whatever their number: opaque faces, translucent faces,
+    and edges (one actor per line width), each one PolyData coloured per cell, rebuilt in place by
+    ``show(boxes, colors, opacity, edges)`` — a 1024-box structure is drawn and recoloured as
+    quickly as a 10-box one. ``actors()`` are the face actors a click can pick;
+    :meth:`box_at` maps a picked (actor, cell) back to the box."""
 
     def __init__(self, plotter, col: int):
         self.plotter = plotter
         self.col = col
-        self.items: list[tuple[object, object]] = []  # (PolyData, actor)
+        self.opaque = _Cells(plotter, col, lines=False)
+        self.clear = _Cells(plotter, col, lines=False)
+        self.edges: dict[float, _Cells] = {}
         self.count = 0
-
-    def _grow(self, n: int) -> None:
-        import pyvista as pv
-
-        self.plotter.subplot(0, self.col)
-        while len(self.items) < n:
-            pd = pv.PolyData(np.zeros((8, 3)), _QUAD_FACES.copy())
-            actor = self.plotter.add_mesh(pd, color="white", show_edges=True, edge_color="black",
-                                          line_width=1.0, reset_camera=False, render=False, pickable=True)
-            self.items.append((pd, actor))
+        self._corners = np.zeros((0, 8, 3))
 
     def show(self, corners: np.ndarray, colors: np.ndarray, opacity: np.ndarray,
              edge_colors: np.ndarray | None = None, edge_width: np.ndarray | None = None) -> None:
         """corners (E, 8, 3); colors (E, 3); opacity (E,); edge colours (E, 3), widths (E,)."""
+        corners = np.asarray(corners, float).reshape(-1, 8, 3)
         n = len(corners)
-        self._grow(n)
-        for i, (pd, actor) in enumerate(self.items):
-            if i < n:
-                pd.points = corners[i]
-                prop = actor.prop
-                prop.color = tuple(colors[i])
-                prop.opacity = float(opacity[i])
-                prop.edge_color = tuple(edge_colors[i]) if edge_colors is not None else (0, 0, 0)
-                prop.line_width = float(edge_width[i]) if edge_width is not None else 1.0
-                actor.SetVisibility(True)
-                actor.SetPickable(True)
-            else:
-                actor.SetVisibility(False)
-                actor.SetPickable(False)
+        opacity = np.asarray(opacity, float).reshape(n)
+        colors = np.asarray(colors, float).reshape(n, 3)
+        edge_colors = np.zeros((n, 3)) if edge_colors is None else np.asarray(edge_colors, float).reshape(n, 3)
+        edge_width = np.ones(n) if edge_width is None else np.asarray(edge_width, float).reshape(n)
+        solid = opacity >= 1.0
+        for cells, keep in ((self.opaque, solid), (self.clear, ~solid)):
+            idx = np.nonzero(keep)[0]
+            cells.set(corners[idx], _rgba(colors[idx], opacity[idx], 6), idx)
+        for w in np.unique(edge_width):
+            if float(w) not in self.edges:
+                self.edges[float(w)] = _Cells(self.plotter, self.col, lines=True, width=float(w))
+        for w, cells in self.edges.items():
+            idx = np.nonzero(edge_width == w)[0]
+            cells.set(corners[idx], _rgba(edge_colors[idx], opacity[idx], 12), idx)
         self.count = n
+        self._corners = corners
 
     def hide(self) -> None:
-        for _, actor in self.items:
-            actor.SetVisibility(False)
-            actor.SetPickable(False)
+        for cells in (self.opaque, self.clear, *self.edges.values()):
+            cells.hide()
         self.count = 0
+        self._corners = np.zeros((0, 8, 3))
 
-    def index_of(self, actor) -> int | None:
-        for i, (_, a) in enumerate(self.items[: self.count]):
-            if a is actor:
-                return i
+    def actors(self) -> list:
+        return [self.opaque.actor, self.clear.actor]
+
+    def box_at(self, actor, cell: int) -> int | None:
+        """The box drawn by face ``cell`` of ``actor`` (one of :meth:`actors`), or None."""
+        for cells in (self.opaque, self.clear):
+            if actor is cells.actor and cells.count() and 0 <= cell < cells.per * len(cells.boxes):
+                return int(cells.boxes[cell // cells.per])
         return None
 
+    def drawn(self, i: int) -> dict:
+        """What box ``i`` is drawn as, read back from the actors' geometry: its corners (8, 3),
+        face colour (3,) and opacity, edge colour and edge width."""
+        out = {}
+        for cells in (self.opaque, self.clear, *self.edges.values()):
+            if not cells.count():
+                continue
+            hit = np.nonzero(cells.boxes == i)[0]
+            if not len(hit):
+                continue
+            j = int(hit[0])
+            from vtk.util.numpy_support import vtk_to_numpy
+
+            rgba = vtk_to_numpy(cells.pd.GetCellData().GetScalars())[j * cells.per] / 255.0
+            key = "edge" if cells.lines else "face"
+            out[f"{key}_color"], out[f"{key}_opacity"] = rgba[:3], float(rgba[3])
+            if cells.lines:
+                out["edge_width"] = cells.actor.GetProperty().GetLineWidth()
+            else:
+                out["corners"] = np.asarray(cells.pd.points)[8 * j: 8 * j + 8]
+        if not out:
+            raise IndexError(f"box {i} is not drawn")
+        return out
+
     def visible(self) -> int:
-        return sum(1 for _, a in self.items if a.GetVisibility())
+        """How many boxes are drawn (faces)."""
+        return self.opaque.count() + self.clear.count()
 
 
 class PartMeshes:
@@ -168,6 +273,11 @@ class Viewports(QtWidgets.QWidget):
             self.plotter.subplot(0, col)
             self.plotter.set_background("white")
         self.plotter.link_views()
+        import vtk
+
+        # Box edges are line actors over the faces' own edges: polygon offset keeps them in front
+        # (the one setting is VTK's, for every mapper; it only shifts faces behind coincident lines).
+        vtk.vtkMapper.SetResolveCoincidentTopologyToPolygonOffset()
         self.parts = PartMeshes(self.plotter, 0)
         self.solid_boxes = BoxPool(self.plotter, 0)  # boxes as solid parts, no part geometry
         self.boxes = BoxPool(self.plotter, 1)
@@ -339,7 +449,8 @@ class Viewports(QtWidgets.QWidget):
         s = self.session.current
         if s is None:
             return None
-        picker = vtk.vtkPropPicker()
+        picker = vtk.vtkCellPicker()  # (the cell tells which box of a pool's actor was hit)
+        picker.SetTolerance(0.0)
         for col, ren in enumerate(self.plotter.renderers):
             vx0, vy0, vx1, vy1 = ren.GetViewport()
             w, h = self.plotter.render_window.GetSize()
@@ -351,7 +462,7 @@ class Viewports(QtWidgets.QWidget):
             v = s.view
             if col == 1 or not s.has_geometry:
                 pool = self.boxes if col == 1 else self.solid_boxes
-                i = pool.index_of(actor)
+                i = pool.box_at(actor, picker.GetCellId())
                 key = None if i is None else v.node_of_box(i)
             else:
                 p = self.parts.index_of(actor)

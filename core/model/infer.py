@@ -480,19 +480,9 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
 
 
 def hierarchy_json(inferred: InferredHierarchy) -> dict:
-    """Nested JSON: nodes have ``type`` and ``children``; BOX leaves ``part`` and ``box``; SYM
-    nodes ``symmetry`` (kind), ``fold`` and ``members`` (every part the group covers)."""
-    def build(node):
-        if not node.children:
-            return {"type": "BOX", "part": node.part, "box": node.box.to_vector().round(6).tolist()}
-        out = {"type": node.type.name, "children": [build(c) for c in node.children]}
-        if node.type.name == "SYM":
-            out.update({"symmetry": node.symmetry.kind.value, "fold": node.symmetry.fold,
-                        "parameters": np.round(node.vector(), 6).tolist(),
-                        "members": sorted(inferred.node_parts[id(node)])})
-        return out
+    """Nested JSON (:func:`core.export.hierarchy_dict`): nodes have ``type`` and ``children``; BOX
+    leaves ``part`` and ``box``; SYM nodes ``symmetry`` (kind), ``fold``, ``parameters`` and
+    ``members`` (every part the group covers)."""
+    from ..export import hierarchy_dict
 
-    import sys
-
-    sys.setrecursionlimit(max(sys.getrecursionlimit(), 10_000))
-    return build(inferred.hierarchy.root)
+    return hierarchy_dict(inferred.hierarchy, node_parts=inferred.node_parts)

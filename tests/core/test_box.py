@@ -119,3 +119,24 @@ def test_same_geometry_ignores_axis_order_but_not_position():
     assert b.same_geometry(permuted) and not b.allclose(permuted)
     shifted = OrientedBox.from_vector(np.r_[0.01, 0, 0, 1, 2, 3, 1, 0, 0, 0, 1, 0])
     assert not b.same_geometry(shifted, atol=1e-3)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(boxes(), min_size=1, max_size=6), rotations(), vec3, st.booleans())
+def test_transformed_boxes_are_each_box_transformed(bs, r, t, mirror):
+    """The batched images of symmetry expansion are the per-box ones (reflections included)."""
+    from core.box import transformed_boxes
+
+    r = np.asarray(r) @ (reflection_matrix(np.array([0.3, 0.5, 0.8]) / np.linalg.norm([0.3, 0.5, 0.8])) if mirror else np.eye(3))
+    maps = [(np.eye(3), np.zeros(3)), (r, np.asarray(t)), (r @ r, np.asarray(t) * 2)]
+    got = transformed_boxes(bs, maps)
+    want = [b.transformed(m, v) for m, v in maps for b in bs]
+    assert len(got) == len(want) == 3 * len(bs)
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g.center, w.center, atol=1e-9)
+        np.testing.assert_allclose(g.lengths, w.lengths, atol=0)
+        np.testing.assert_allclose(g.axes, w.axes, atol=1e-9)
+        assert not g.center.flags.writeable and not g.axes.flags.writeable
+    assert transformed_boxes([], maps) == [] and transformed_boxes(bs, []) == []
+    with pytest.raises(GeometryError, match="orthogonal"):
+        transformed_boxes(bs, [(2 * np.eye(3), np.zeros(3))])

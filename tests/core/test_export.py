@@ -90,3 +90,25 @@ def test_an_obj_export_of_textured_parts_refers_to_no_missing_file(tmp_path):
     assert "mtllib" not in path.read_text() and [p.name for p in tmp_path.iterdir()] == ["tex.obj"]
     meshes, names = load_parts(path)
     assert names == ["a", "b"] and [len(x.faces) for x in meshes] == [12, 12]
+
+
+def test_the_deepest_hierarchy_a_structure_may_have_round_trips_through_json(tmp_path):
+    """A chain of MAX_EXPANDED_BOXES leaves (1023 ADJ levels): written, and read back by the app's
+    import, though json's default recursion limit (1000) is below its nesting."""
+    from core.hierarchy import MAX_EXPANDED_BOXES
+    from core.segmented import load_boxes_json
+
+    node = BoxNode(OrientedBox.axis_aligned([0, 0, 0], [0.01] * 3), part=0)
+    for i in range(1, MAX_EXPANDED_BOXES):
+        node = AdjNode(node, BoxNode(OrientedBox.axis_aligned([0.02 * i, 0, 0], [0.01] * 3), part=i))
+    h = Hierarchy(node)
+    assert h.depth == MAX_EXPANDED_BOXES  # (levels, counting the leaf)
+    path = export_hierarchy_json(tmp_path / "deep.json", h)
+    d = json.loads(path.read_text())
+    for _ in range(MAX_EXPANDED_BOXES - 1):  # the left spine: ADJ all the way down to part 0
+        assert d["type"] == "ADJ" and d["children"][1]["type"] == "BOX"
+        d = d["children"][0]
+    assert d == {"type": "BOX", "box": [0, 0, 0, 0.01, 0.01, 0.01, 1, 0, 0, 0, 1, 0], "part": 0}
+    back = load_boxes_json(path)
+    assert len(back) == MAX_EXPANDED_BOXES
+    np.testing.assert_allclose([b.center[0] for b in back], 0.02 * np.arange(MAX_EXPANDED_BOXES), atol=1e-9)

@@ -42,9 +42,11 @@ def test_browse_select_highlight_and_pick(default_window, qtbot):
     assert w.session.selected_node == sym
     on = set(v.boxes_of(sym).tolist())
     assert len(on) >= 2
-    for i in range(len(v)):
-        actor = vp.boxes.items[i][1]
-        assert actor.prop.opacity == (1.0 if i in on else pytest.approx(0.06))
+    for i in range(len(v)):  # (read back from the drawn geometry: the per-cell colours)
+        d = vp.boxes.drawn(i)
+        assert d["face_opacity"] == (1.0 if i in on else pytest.approx(0.06, abs=0.003))
+        assert d["edge_width"] == (3.0 if i in on else 1.0)
+        np.testing.assert_allclose(d["edge_color"], [0.9, 0.1, 0.1] if i in on else [0, 0, 0], atol=0.01)
     parts_on = set(v.parts_of(sym).tolist())
     assert len(parts_on) == len(on)
     for p, actor in enumerate(vp.parts.actors):
@@ -124,7 +126,7 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
         assert cur.source == "decoded" and w.session.t == v / 1000
         assert w.viewports.boxes.visible() == len(cur.view)  # the views follow
         for i, bx in enumerate(cur.view.boxes):
-            np.testing.assert_allclose(w.viewports.boxes.items[i][0].points, bx.corners(), atol=1e-6)
+            np.testing.assert_allclose(w.viewports.boxes.drawn(i)["corners"], bx.corners(), atol=1e-6)
         assert len(w.hierarchy.items) == len(cur.view.nodes)
         assert w.viewports.solid_boxes.visible() == len(cur.view) and w.viewports.parts.visible() == 0
         assert "solid parts" in w.viewports._notes[0]
