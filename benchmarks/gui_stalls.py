@@ -138,13 +138,14 @@ def run(per_category: int, stacks: bool = False) -> None:
     a = next(i for i, s in enumerate(ds) if s.category == "chair" and len(s.parts) == 12)
     b = next(i for i, s in enumerate(ds) if s.category == "chair" and s.subclass != ds[a].subclass)
 
-    def ends():
-        for do in (lambda: win.browser.select_index(a), win.session.set_a, lambda: win.browser.select_index(b),
-                   win.session.set_b):
+    def ends():  # (the buttons, as a user sets them: the code is computed in a worker)
+        for do in (lambda: win.browser.select_index(a), win.interp.set_a_btn.click,
+                   lambda: win.browser.select_index(b), win.interp.set_b_btn.click):
             do()
             QTest.qWait(150)
 
-    action("interpolation: show A, set A, show B, set B, 150 ms apart", ends)
+    action("interpolation: show A, set A, show B, set B, 150 ms apart", ends,
+           cond=lambda: win.session.can_interpolate())
 
     def drag():
         for v in range(0, 1001, 20):

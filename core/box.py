@@ -284,6 +284,16 @@ def boxes_from_array(arr) -> list[OrientedBox]:
     return out
 
 
+def box_corners(boxes: list[OrientedBox]) -> np.ndarray:
+    """(E, 8, 3): :meth:`OrientedBox.corners` of every box, computed at once."""
+    if not len(boxes):
+        return np.zeros((0, 8, 3))
+    c = np.array([b.center for b in boxes])
+    h = 0.5 * np.array([b.lengths for b in boxes])
+    a = np.array([b.axes for b in boxes])
+    return c[:, None, :] + np.einsum("eki,eij->ekj", CORNER_SIGNS[None] * h[:, None, :], a)
+
+
 def boxes_to_array(boxes) -> np.ndarray:
     """Sequence of boxes → (N, 12) array."""
     return np.array([b.to_vector() for b in boxes], dtype=float).reshape(-1, 12)
@@ -295,9 +305,12 @@ def transformed_boxes(boxes: list[OrientedBox], transforms) -> list[OrientedBox]
     for expanding symmetry groups of many boxes. ``transforms``: (R (3, 3) orthogonal, t (3,)) pairs."""
     if not boxes or not len(transforms):
         return []
-    r = np.array([np.asarray(m, dtype=float) for m, _ in transforms])
+    r = [np.asarray(m, dtype=float) for m, _ in transforms]
     t = np.array([_as_vec(v, 3, "translation") for _, v in transforms])
-    if r.shape[1:] != (3, 3) or not np.allclose(r @ r.transpose(0, 2, 1), np.eye(3), atol=1e-6):
+    if any(m.shape != (3, 3) for m in r):
+        raise GeometryError("transform must be an orthogonal (3, 3) matrix")
+    r = np.array(r)
+    if not np.allclose(r @ r.transpose(0, 2, 1), np.eye(3), atol=1e-6):
         raise GeometryError("transform must be an orthogonal (3, 3) matrix")
     axes = np.array([b.axes for b in boxes])  # (n, 3, 3)
     centers = np.einsum("jab,nb->jna", r, np.array([b.center for b in boxes])) + t[:, None]  # (J, n, 3)
@@ -307,6 +320,8 @@ def transformed_boxes(boxes: list[OrientedBox], transforms) -> list[OrientedBox]
     a1 = a1 - np.sum(a1 * e0, axis=2, keepdims=True) * e0
     e1 = a1 / np.linalg.norm(a1, axis=2, keepdims=True)
     frames = np.stack([e0, e1, np.cross(e0, e1)], axis=2)  # (J, n, 3, 3)
+    if not (np.isfinite(centers).all() and np.isfinite(frames).all()):
+        raise GeometryError("a transformed box has non-finite values (coordinates beyond the float range)")
     centers.setflags(write=False)
     frames.setflags(write=False)
     return [OrientedBox._checked(centers[j, i], b.lengths, frames[j, i])

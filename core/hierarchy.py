@@ -31,14 +31,20 @@ from .symmetry import Symmetry, SymmetryKind, generator_center
 MAX_EXPANDED_BOXES = 1024
 
 
+#: The deepest nesting of a hierarchy's JSON: a chain of MAX_EXPANDED_BOXES leaves, an object
+#: and a children list per level.
+MAX_JSON_NESTING = 2 * MAX_EXPANDED_BOXES + 8
+
+
 def allow_json_nesting() -> None:
-    """Raise Python's recursion limit (never lower it) so that JSON of the deepest hierarchy a
-    structure may have — a chain of MAX_EXPANDED_BOXES leaves, two nesting levels per node — can be
-    written and read back by :mod:`json`, which checks its nesting against that limit. Deeper
-    JSON still fails with RecursionError, which readers turn into a format error."""
+    """Raise Python's recursion limit (never lower it) so that :mod:`json`, which checks its
+    nesting against that limit, can write and read MAX_JSON_NESTING levels. Not much more: JSON
+    nested deeper still fails with RecursionError, which readers turn into a format error, before
+    the parser's C recursion could overflow a thread's stack (a 512 KiB one holds 3000 levels)."""
     import sys
 
-    sys.setrecursionlimit(max(sys.getrecursionlimit(), 4 * MAX_EXPANDED_BOXES + 1000))
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), MAX_JSON_NESTING + 600))
+
 
 class NodeType(IntEnum):
     BOX = 0

@@ -32,7 +32,7 @@ def load_boxes_json(path: str | Path) -> list[OrientedBox]:
         raise GrassFormatError("file not found" if not path.exists() else "not a regular file", path)
     from .hierarchy import allow_json_nesting
 
-    allow_json_nesting()  # (a hierarchy written by export_hierarchy_json may nest thousands deep)
+    allow_json_nesting()  # (a hierarchy written by export_hierarchy_json nests up to 2049 deep)
     try:
         data = json.loads(path.read_text())
     except RecursionError:

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from .box import OrientedBox, transformed_boxes
+from .box import OrientedBox, box_corners, transformed_boxes
 from .hierarchy import Hierarchy, NodeType
 
 
@@ -48,9 +48,18 @@ class StructureView:
     nodes: dict[int, NodeInfo]
     root: int
     box_part: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    _corners: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __len__(self) -> int:
         return len(self.boxes)
+
+    def corners(self) -> np.ndarray:
+        """(E, 8, 3) corners of the expanded boxes (computed once, read-only)."""
+        if self._corners is None or len(self._corners) != len(self.boxes):
+            c = box_corners(self.boxes)
+            c.setflags(write=False)
+            self._corners = c
+        return self._corners
 
     def boxes_of(self, key: int) -> np.ndarray:
         """Indices (sorted) of the expanded boxes under node ``key`` (every symmetric instance)."""

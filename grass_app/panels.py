@@ -150,8 +150,8 @@ class InterpolationPanel(QtWidgets.QWidget):
         self.timer.timeout.connect(self._tick)
         self._direction = 1
 
-        self.set_a_btn.clicked.connect(lambda: self._guard(session.set_a))
-        self.set_b_btn.clicked.connect(lambda: self._guard(session.set_b))
+        self.set_a_btn.clicked.connect(lambda: self._guard(lambda: self.set_end("a")))
+        self.set_b_btn.clicked.connect(lambda: self._guard(lambda: self.set_end("b")))
         self.export_btn.clicked.connect(self.export_requested.emit)
         for b in (self.set_a_btn, self.set_b_btn):
             b.setEnabled(False)
@@ -164,6 +164,49 @@ class InterpolationPanel(QtWidgets.QWidget):
         session.t_changed.connect(self._on_t)
         self.error = None  # set by the window: a callable that shows a message
         self._fitting: set[tuple[int, int]] = set()  # (id(end point), id(studio)) fits in flight
+        self._encoding: dict[str, Structure] = {}  # "a" / "b" → the structure whose code is on its way
+
+    def set_end(self, which: str) -> None:
+        """Set A or B (``which``) to the structure on screen. One that has no code yet is encoded
+        in a worker (tens of milliseconds while other workers run: not on this thread) and becomes
+        the end point when its code arrives; the label says so meanwhile. The newest request for
+        an end point wins."""
+        s = self.session
+        st = s.current
+        if st is None:
+            return
+        setter = s.set_a if which == "a" else s.set_b
+        if st.code is not None or s.studio is None:  # nothing to compute (or no model: say why)
+            self._encoding.pop(which, None)
+            setter(st)
+            return
+        studio = s.studio
+        self._encoding[which] = st
+        self._on_ab()
+
+        def work(ctx):
+            return studio.encode([st.hierarchy])[0]
+
+        def done(z):
+            if self._encoding.get(which) is not st:
+                return  # a newer request for this end point
+            del self._encoding[which]
+            if s.studio is not studio:
+                self._on_ab()
+                return  # another model meanwhile: its codes are other codes
+            if st.code is None:
+                st.code = z
+            setter(st)
+
+        def failed(message):
+            if self._encoding.get(which) is st:
+                del self._encoding[which]
+                self._on_ab()
+            if self.error:
+                self.error(message)
+
+        self.runner.start(work, f"Encoding {st.name}", on_done=done, on_error=failed, quick=True, quiet=True,
+                          cancellable=False)
 
     def _guard(self, fn) -> None:
         try:
@@ -182,8 +225,10 @@ class InterpolationPanel(QtWidgets.QWidget):
         for b in (self.set_a_btn, self.set_b_btn):
             b.setEnabled(s.studio is not None)
             b.setToolTip("" if s.studio is not None else s.model_missing_text())
-        self.a_label.setText(f"A: {s.a.name}" if s.a else "A: —")
-        self.b_label.setText(f"B: {s.b.name}" if s.b else "B: —")
+        for which, end, label in (("a", s.a, self.a_label), ("b", s.b, self.b_label)):
+            pending = self._encoding.get(which)
+            text = f"{which.upper()}: {end.name}" if end else f"{which.upper()}: —"
+            label.setText(f"{which.upper()}: {pending.name} (encoding…)" if pending is not None else text)
         ok = s.can_interpolate()
         for w in (self.slider, self.play_btn, self.export_btn):
             w.setEnabled(ok)

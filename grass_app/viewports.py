@@ -74,6 +74,7 @@ class _Cells:
         plotter.subplot(0, col)
         plotter.renderer.AddActor(self.actor)
         self.boxes = np.zeros(0, np.int64)  # which box each group of ``per`` cells draws
+        self._n = 0  # how many boxes the cells are for
 
     def set(self, corners: np.ndarray, rgba: np.ndarray, boxes: np.ndarray) -> None:
         """corners (n, 8, 3) and (n·per, 4) colours of boxes ``boxes`` (their indices in the pool)."""
@@ -85,19 +86,19 @@ class _Cells:
         if n == 0:
             self.actor.SetVisibility(False)
             return
-        first = (8 * np.arange(n, dtype=np.int64))[:, None, None]
-        conn = first + (_EDGES if self.lines else BOX_QUADS)[None]  # (n, per, 2 or 4)
-        width = conn.shape[2]
-        cells = np.hstack([np.full((n * self.per, 1), width, np.int64), conn.reshape(-1, width)]).ravel()
         self.pd.points = np.asarray(corners, float).reshape(-1, 3)
-        arr = vtk.vtkCellArray()
-        arr.ImportLegacyFormat(numpy_to_vtk(cells, deep=True, array_type=vtk.VTK_ID_TYPE))
-        if self.lines:
-            self.pd.SetPolys(vtk.vtkCellArray())
-            self.pd.SetLines(arr)
-        else:
-            self.pd.SetLines(vtk.vtkCellArray())
-            self.pd.SetPolys(arr)
+        if n != self._n:  # the cells depend on the number of boxes only
+            first = (8 * np.arange(n, dtype=np.int64))[:, None, None]
+            conn = first + (_EDGES if self.lines else BOX_QUADS)[None]  # (n, per, 2 or 4)
+            width = conn.shape[2]
+            cells = np.hstack([np.full((n * self.per, 1), width, np.int64), conn.reshape(-1, width)]).ravel()
+            arr = vtk.vtkCellArray()
+            arr.ImportLegacyFormat(numpy_to_vtk(cells, deep=True, array_type=vtk.VTK_ID_TYPE))
+            if self.lines:
+                self.pd.SetLines(arr)
+            else:
+                self.pd.SetPolys(arr)
+            self._n = n
         colors = numpy_to_vtk(np.ascontiguousarray(rgba), deep=True)
         colors.SetName("rgba")
         self.pd.GetCellData().SetScalars(colors)
@@ -124,7 +125,7 @@ class BoxPool:
         self.col = col
         self.opaque = _Cells(plotter, col, lines=False)
         self.clear = _Cells(plotter, col, lines=False)
-        self.edges: dict[float, _Cells] = {}
+        self.edges: dict[tuple[float, bool], _Cells] = {}  # (line width, opaque?) → its edges
         self.count = 0
         self._corners = np.zeros((0, 8, 3))
 
@@ -141,11 +142,13 @@ class BoxPool:
         for cells, keep in ((self.opaque, solid), (self.clear, ~solid)):
             idx = np.nonzero(keep)[0]
             cells.set(corners[idx], _rgba(colors[idx], opacity[idx], 6), idx)
-        for w in np.unique(edge_width):
-            if float(w) not in self.edges:
-                self.edges[float(w)] = _Cells(self.plotter, self.col, lines=True, width=float(w))
-        for w, cells in self.edges.items():
-            idx = np.nonzero(edge_width == w)[0]
+        # edges: one actor per line width and pass (VTK draws an actor with any translucent cell
+        # wholly in the translucent pass: the opaque boxes' edges keep to the opaque one)
+        for w, o in {(float(w), bool(o)) for w, o in zip(edge_width, solid)}:
+            if (w, o) not in self.edges:
+                self.edges[(w, o)] = _Cells(self.plotter, self.col, lines=True, width=w)
+        for (w, o), cells in self.edges.items():
+            idx = np.nonzero((edge_width == w) & (solid == o))[0]
             cells.set(corners[idx], _rgba(edge_colors[idx], opacity[idx], 12), idx)
         self.count = n
         self._corners = corners
@@ -386,7 +389,7 @@ class Viewports(QtWidgets.QWidget):
             opacity = np.where(sel_boxes, 1.0, 0.06)
             edge[sel_boxes] = _HIGHLIGHT_EDGE
             width[sel_boxes] = 3.0
-        corners = np.array([b.corners() for b in v.boxes]).reshape(e, 8, 3)
+        corners = v.corners()
         self.boxes.show(corners, colors, opacity, edge, width)
         # left: parts (or boxes as solid parts)
         if s.has_geometry:
@@ -449,19 +452,26 @@ class Viewports(QtWidgets.QWidget):
         s = self.session.current
         if s is None:
             return None
-        picker = vtk.vtkCellPicker()  # (the cell tells which box of a pool's actor was hit)
-        picker.SetTolerance(0.0)
         for col, ren in enumerate(self.plotter.renderers):
             vx0, vy0, vx1, vy1 = ren.GetViewport()
             w, h = self.plotter.render_window.GetSize()
             if not (vx0 * w <= x < vx1 * w and vy0 * h <= y < vy1 * h):
                 continue
+            boxes = col == 1 or not s.has_geometry
+            pool = self.boxes if col == 1 else self.solid_boxes
+            if boxes:  # a ray cast through the pool's own face actors: the cell tells which box
+                picker = vtk.vtkCellPicker()
+                picker.SetTolerance(0.0)
+                picker.PickFromListOn()
+                for a in pool.actors():
+                    picker.AddPickList(a)
+            else:  # part meshes: the rendered actor (no ray cast through every triangle)
+                picker = vtk.vtkPropPicker()
             if not picker.Pick(x, y, 0, ren) or picker.GetActor() is None:
                 break  # empty space: clears the selection below
             actor = picker.GetActor()
             v = s.view
-            if col == 1 or not s.has_geometry:
-                pool = self.boxes if col == 1 else self.solid_boxes
+            if boxes:
                 i = pool.box_at(actor, picker.GetCellId())
                 key = None if i is None else v.node_of_box(i)
             else:

@@ -143,6 +143,12 @@ class TaskRunner(QtCore.QObject):
         super().__init__(parent)
         self.pool = QtCore.QThreadPool(self)
         self.pool.setMaxThreadCount(3)
+        self.pool.setStackSize(8 << 20)  # (as Linux's main thread: some platforms give workers 512 KiB)
+        # short model calls the user waits on (encoding an end point): a thread of their own, so
+        # that they never queue behind indexing, sampling or thumbnails
+        self.quick = QtCore.QThreadPool(self)
+        self.quick.setMaxThreadCount(1)
+        self.quick.setStackSize(8 << 20)
         self.running: list[Task] = []
         self.guard = guard or (lambda fn: fn())  # runs callbacks; the window's shows errors as dialogs
         TaskRunner.instances.add(self)
@@ -152,13 +158,14 @@ class TaskRunner(QtCore.QObject):
               on_error: Callable[[str], None] | None = None,
               on_cancel: Callable[[], None] | None = None,
               on_partial: Callable[[Any], None] | None = None, priority: int = 0,
-              cancellable: bool = True, quiet: bool = False) -> Task:
+              cancellable: bool = True, quiet: bool = False, quick: bool = False) -> Task:
         """Run ``fn(ctx)`` in the pool; the callbacks run on the GUI thread (through ``guard``).
         Lower ``priority`` tasks (thumbnails: −1) wait behind the user's own requests.
         ``cancellable`` False: the Cancel button (:meth:`cancel_current`) does not stop it (what the
         app cannot do without, e.g. loading its model); the task's own ``cancel()`` still does.
         ``quiet``: work ahead of the user (prefetching), shown by no progress bar and not counted
-        by :meth:`busy`; shutdown still waits for it."""
+        by :meth:`busy`; shutdown still waits for it. ``quick``: a short call the user waits on,
+        run on its own thread, never behind the others."""
         task = Task(fn, title, cancellable, quiet)
         g = self.guard
         if on_partial:
@@ -175,7 +182,7 @@ class TaskRunner(QtCore.QObject):
         self.changed.emit()
         if not quiet:
             self.progress.emit(title, 0, 0)
-        self.pool.start(task, priority)
+        (self.quick if quick else self.pool).start(task, priority)
         return task
 
     def _shown(self) -> list[Task]:
@@ -228,5 +235,6 @@ class TaskRunner(QtCore.QObject):
         """Cancel everything and wait for the pool; True if it emptied in time."""
         self.cancel_all(everything=True)
         ok = self.pool.waitForDone(timeout_ms)
+        ok = self.quick.waitForDone(timeout_ms) and ok
         QtCore.QCoreApplication.processEvents()
         return ok

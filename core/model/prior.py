@@ -72,6 +72,7 @@ class NodePrior:
         self.bandwidth = float(self.bandwidth)
         self.weight = float(self.weight)
         self._index = None
+        self.source: str | None = None  # the file it was read from, named in its errors (load_prior)
         h = hashlib.sha1(self.codes.tobytes())  # once: the codes and settings do not change afterwards
         h.update(f"{self.bandwidth!r}/{self.weight!r}/{self.model_digest}".encode())
         self._digest = h.hexdigest()[:16]
@@ -96,7 +97,10 @@ class NodePrior:
     def _squared_distances(self, codes: np.ndarray):
         codes = np.asarray(codes, dtype=np.float32)
         if codes.ndim != 2 or codes.shape[1] != self.code_size:
-            raise PriorError(f"codes of shape {codes.shape} do not match the prior's (M, {self.code_size})")
+            where = f"{self.source}: " if self.source else ""
+            raise PriorError(f"{where}codes of shape {codes.shape} do not match the prior's (M, {self.code_size}): "
+                             "the prior was built for a model of another code size; rebuild it with: "
+                             "grass train prior --model CKPT, or pass --prior none")
         if self._index is None:  # brute force in torch (the search's own thread pool), once per search step
             self._index = _bank_index(self.codes)
         return _squared_distances(codes, *self._index)
@@ -203,6 +207,7 @@ def load_prior(path: str | Path, model_path: str | Path | None = None, code_size
                          f"rebuild it with: grass train prior --model {model_path}, or pass --prior none")
     if code_size is not None and prior.code_size != code_size:
         raise PriorError(f"{path}: the prior's codes have {prior.code_size} entries, the model's {code_size}")
+    prior.source = str(path)
     return prior
 
 

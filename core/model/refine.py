@@ -36,6 +36,30 @@ class RefineSettings:
     fold: float = 30.0  # extra weight of the 1/k entry: a fold off by one is a small squared error but a missing part
 
 
+class _Adam:
+    """Adam (Kingma & Ba; torch.optim.Adam's defaults: betas 0.9 / 0.999, eps 1e-8, no weight
+    decay) on one tensor, the codes. Not torch.optim.Adam itself: the first optimizer a process
+    makes imports torch._dynamo (about 1 s, holding the GIL for up to a quarter of a second at a
+    time), which froze the app's window at its first fit of an end code. The test checks that the
+    steps are torch.optim.Adam's."""
+
+    def __init__(self, z: torch.Tensor, lr: float, betas=(0.9, 0.999), eps: float = 1e-8):
+        self.z, self.lr, (self.b1, self.b2), self.eps = z, lr, betas, eps
+        self.m = torch.zeros_like(z)
+        self.v = torch.zeros_like(z)
+        self.t = 0
+
+    @torch.no_grad()
+    def step(self) -> None:
+        g = self.z.grad
+        self.t += 1
+        self.m.mul_(self.b1).add_(g, alpha=1 - self.b1)
+        self.v.mul_(self.b2).addcmul_(g, g, value=1 - self.b2)
+        m_hat = self.m / (1 - self.b1 ** self.t)
+        v_hat = self.v / (1 - self.b2 ** self.t)
+        self.z.sub_(self.lr * m_hat / (v_hat.sqrt() + self.eps))
+
+
 def refine_codes(model: GrassAE, hierarchies: list[Hierarchy], settings: RefineSettings | None = None,
                  weights: LossWeights | None = None, lock=None,
                  check: Callable[[], None] | None = None) -> np.ndarray:
@@ -58,7 +82,7 @@ def refine_codes(model: GrassAE, hierarchies: list[Hierarchy], settings: RefineS
         if s.steps <= 0:
             return mu.numpy()
         z = mu.clone().requires_grad_(True)
-        opt = torch.optim.Adam([z], lr=s.lr)
+        opt = _Adam(z, s.lr)
         tree = torch.from_numpy(b.inst_tree)
         boxes_t = torch.from_numpy(b.boxes[b.inst_node[b.box_inst]])
         sym_t = torch.from_numpy(b.syms[b.inst_node[b.sym_inst_order]]) if len(b.sym_inst_order) else None
@@ -94,7 +118,7 @@ def refine_codes(model: GrassAE, hierarchies: list[Hierarchy], settings: RefineS
                 if step == s.steps:
                     break
                 loss = per.sum() + s.anchor * ((z - mu) ** 2).sum()
-                opt.zero_grad()
+                z.grad = None
                 loss.backward(inputs=[z])  # the codes' gradient only: no parameter's .grad is touched
                 opt.step()
         return best.numpy()

@@ -140,3 +140,14 @@ def test_transformed_boxes_are_each_box_transformed(bs, r, t, mirror):
     assert transformed_boxes([], maps) == [] and transformed_boxes(bs, []) == []
     with pytest.raises(GeometryError, match="orthogonal"):
         transformed_boxes(bs, [(2 * np.eye(3), np.zeros(3))])
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.lists(boxes(), min_size=0, max_size=5))
+def test_box_corners_are_each_boxs_corners(bs):
+    from core.box import box_corners
+
+    got = box_corners(bs)
+    assert got.shape == (len(bs), 8, 3)
+    for g, b in zip(got, bs):
+        np.testing.assert_allclose(g, b.corners(), atol=1e-12)

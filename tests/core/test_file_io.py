@@ -22,6 +22,37 @@ def _box(x):
     return [x, 0, 0, 0.1, 0.1, 0.1, 1, 0, 0, 0, 1, 0]
 
 
+def test_json_nested_too_deeply_is_refused_even_on_a_small_thread_stack(tmp_path):
+    """The recursion limit is raised for the deepest legitimate hierarchy (2049 levels), not so far
+    that the parser's C recursion overflows a 512 KiB thread stack (some platforms' default for
+    worker threads) before it gives up: a typed error, not a crash (in a child process: a crash
+    would take pytest with it)."""
+    import subprocess
+    import sys
+
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100000 + "]" * 100000)
+    code = f"""
+import threading
+from core.errors import GrassFormatError
+from core.segmented import load_boxes_json
+out = []
+def read():
+    try:
+        load_boxes_json({str(deep)!r})
+    except GrassFormatError as e:
+        out.append(str(e))
+threading.stack_size(512 * 1024)
+t = threading.Thread(target=read)
+t.start()
+t.join()
+print(out[0])
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "nested too deeply" in r.stdout
+
+
 def test_malformed_json_layouts_are_typed_errors(tmp_path):
     deep = tmp_path / "deep.json"
     deep.write_text("[" * 100000 + "]" * 100000)

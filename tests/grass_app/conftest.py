@@ -26,7 +26,7 @@ def _no_leftovers(qapp):
 
     for runner in list(TaskRunner.instances):  # every runner any window or panel made
         try:
-            running, active = runner.running, runner.pool.activeThreadCount()
+            running, active = runner.running, runner.pool.activeThreadCount() + runner.quick.activeThreadCount()
         except RuntimeError:  # its C++ side is gone with its window: nothing can run
             continue
         assert not running, f"tasks still running: {[t.title for t in running]}"

@@ -46,7 +46,8 @@ def test_browse_select_highlight_and_pick(default_window, qtbot):
         d = vp.boxes.drawn(i)
         assert d["face_opacity"] == (1.0 if i in on else pytest.approx(0.06, abs=0.003))
         assert d["edge_width"] == (3.0 if i in on else 1.0)
-        np.testing.assert_allclose(d["edge_color"], [0.9, 0.1, 0.1] if i in on else [0, 0, 0], atol=0.01)
+        plain = [0, 0, 0] if v.generator[i] else [0.45] * 3  # (unselected symmetry copies: grey edges)
+        np.testing.assert_allclose(d["edge_color"], [0.9, 0.1, 0.1] if i in on else plain, atol=0.01)
     parts_on = set(v.parts_of(sym).tolist())
     assert len(parts_on) == len(on)
     for p, actor in enumerate(vp.parts.actors):
@@ -116,8 +117,19 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
              and ds[i].hierarchy.expanded_count() != ds[0].hierarchy.expanded_count())
     assert not w.interp.slider.isEnabled()
     w.session.set_a()
-    w.browser.select_index(b)
+    w.browser.select_index(b + 1)
+    assert w.session.current.code is None  # (no code yet: the button encodes it in a worker)
     w.interp.set_b_btn.click()
+    assert w.interp.b_label.text() == f"B: {ds[b + 1].name} (encoding…)" and w.session.b is None
+    w.browser.select_index(b)
+    w.interp.set_b_btn.click()  # asked again before the first arrived: the newest request wins
+    assert w.interp.b_label.text() == f"B: {ds[b].name} (encoding…)" and w.session.b is None
+    assert not w.interp.slider.isEnabled()
+    qtbot.waitUntil(lambda: w.session.b is not None, timeout=30_000)
+    assert w.session.b.index == b and w.session.b.code is not None
+    if not w.session.b.code_fitted:  # (the fit that follows lands hundreds of ms later)
+        np.testing.assert_allclose(w.session.b.code, w.session.studio.encode([ds[b].hierarchy])[0], atol=1e-5)
+    assert w.interp.b_label.text() == f"B: {ds[b].name}"
     assert w.interp.slider.isEnabled() and "chair" in w.interp.a_label.text()
     seen = []
     for v in (250, 0, 500, 750, 1000):  # (the slider starts at 0: moving to 0 would not signal)

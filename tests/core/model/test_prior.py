@@ -141,8 +141,11 @@ def test_prior_files_round_trip_and_refuse_what_does_not_fit(tmp_path):
         load_prior(f, DEFAULT_MODEL)
     with pytest.raises(PriorError, match="entries"):
         load_prior(f, code_size=16)
-    with pytest.raises(PriorError, match="do not match"):
+    with pytest.raises(PriorError, match="do not match") as caught:  # (names the file and says what to do)
         q.nll(codes[:2, :16])
+    assert str(caught.value).startswith(f"{f}: ") and "grass train prior" in str(caught.value)
+    with pytest.raises(PriorError, match=r"^codes of shape \(2, 16\) do not match"):  # a prior made in memory
+        p.nll(codes[:2, :16])
     with pytest.raises(PriorError, match="not found"):
         load_prior(tmp_path / "none.npz")
     (tmp_path / "bad.npz").write_bytes(b"not a zip")
