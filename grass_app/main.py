@@ -158,8 +158,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self._action(v, "&Reset camera", self.viewports.reset_camera, "Ctrl+0")
         self._action(v, "&Fit to view", self.viewports.fit, "Ctrl+F")
         g = self.menuBar().addMenu("&Explore")
-        coded = [self._action(g, "Set &A ← current", self.session.set_a, "Ctrl+1"),
-                 self._action(g, "Set &B ← current", self.session.set_b, "Ctrl+2")]
+        coded = [self._action(g, "Set &A ← current", lambda: self.interp.set_end("a"), "Ctrl+1"),
+                 self._action(g, "Set &B ← current", lambda: self.interp.set_end("b"), "Ctrl+2")]
         ends.append(self._action(g, "&Play / pause", lambda: self.interp.play(not self.interp.play_btn.isChecked()),
                                  "Ctrl+P"))
         model = [self._action(g, "&Sample", self.sampling.sample, "Ctrl+G")]

@@ -164,15 +164,18 @@ class InterpolationPanel(QtWidgets.QWidget):
         session.t_changed.connect(self._on_t)
         self.error = None  # set by the window: a callable that shows a message
         self._fitting: set[tuple[int, int]] = set()  # (id(end point), id(studio)) fits in flight
-        self._encoding: dict[str, Structure] = {}  # "a" / "b" → the structure whose code is on its way
+        # "a" / "b" → (the structure whose code is on its way, the end's generation then, request token)
+        self._encoding: dict[str, tuple[Structure, int, object]] = {}
 
-    def set_end(self, which: str) -> None:
-        """Set A or B (``which``) to the structure on screen. One that has no code yet is encoded
-        in a worker (tens of milliseconds while other workers run: not on this thread) and becomes
-        the end point when its code arrives; the label says so meanwhile. The newest request for
-        an end point wins."""
+    def set_end(self, which: str, st: Structure | None = None) -> None:
+        """Set A or B (``which``) to ``st`` (default: the structure on screen). One that has no
+        code yet is encoded in a worker (tens of milliseconds while other workers run: not on this
+        thread) and becomes the end point when its code arrives; the label says so meanwhile. The
+        newest request wins, whichever way the end point was set (Session.end_generation); a
+        request whose shape's data set was replaced meanwhile is dropped; one overtaken by a new
+        model is encoded again with it."""
         s = self.session
-        st = s.current
+        st = st or s.current
         if st is None:
             return
         setter = s.set_a if which == "a" else s.set_b
@@ -180,30 +183,40 @@ class InterpolationPanel(QtWidgets.QWidget):
             self._encoding.pop(which, None)
             setter(st)
             return
-        studio = s.studio
-        self._encoding[which] = st
+        studio, ds, gen, token = s.studio, s.dataset, s.end_generation(which), object()
+        self._encoding[which] = (st, gen, token)
         self._on_ab()
 
         def work(ctx):
             return studio.encode([st.hierarchy])[0]
 
-        def done(z):
-            if self._encoding.get(which) is not st:
-                return  # a newer request for this end point
+        def mine() -> bool:
+            e = self._encoding.get(which)
+            if e is None or e[2] is not token:
+                return False  # a newer request, or the end point was set another way
             del self._encoding[which]
-            if s.studio is not studio:
-                self._on_ab()
-                return  # another model meanwhile: its codes are other codes
-            if st.code is None:
-                st.code = z
-            setter(st)
+            return True
+
+        def done(z):
+            if not mine():
+                return
+            if s.end_generation(which) != gen or (st.source == "dataset" and s.dataset is not ds):
+                self._on_ab()  # set another way meanwhile, or its data set is gone
+            elif s.studio is not studio:  # another model meanwhile: its codes are other codes
+                if s.studio is not None:
+                    self.set_end(which, st)
+                else:
+                    self._on_ab()
+            else:
+                if st.code is None:
+                    st.code = z
+                setter(st)
 
         def failed(message):
-            if self._encoding.get(which) is st:
-                del self._encoding[which]
+            if mine():
                 self._on_ab()
-            if self.error:
-                self.error(message)
+                if self.error:
+                    self.error(message)
 
         self.runner.start(work, f"Encoding {st.name}", on_done=done, on_error=failed, quick=True, quiet=True,
                           cancellable=False)
@@ -227,9 +240,12 @@ class InterpolationPanel(QtWidgets.QWidget):
             b.setToolTip("" if s.studio is not None else s.model_missing_text())
         for which, end, label in (("a", s.a, self.a_label), ("b", s.b, self.b_label)):
             pending = self._encoding.get(which)
+            if pending is not None and pending[1] != s.end_generation(which):
+                del self._encoding[which]  # set another way since (a sample's → A): that one wins
+                pending = None
             text = f"{which.upper()}: {end.name}" if end else f"{which.upper()}: —"
-            label.setText(f"{which.upper()}: {pending.name} (encoding…)" if pending is not None else text)
-        ok = s.can_interpolate()
+            label.setText(f"{which.upper()}: {pending[0].name} (encoding…)" if pending is not None else text)
+        ok = s.can_interpolate() and not self._encoding  # (not on the old pair while a new end is coming)
         for w in (self.slider, self.play_btn, self.export_btn):
             w.setEnabled(ok)
         if not ok:

@@ -47,6 +47,7 @@ class Session(QtCore.QObject):
         self._cache: OrderedDict[int, Structure] = OrderedDict()
         #: why there is no model, once every request to load one has failed (None: loading, or loaded)
         self.model_error: str | None = None
+        self._end_generation = {"a": 0, "b": 0}  # counts the times A and B were set
 
     # --- model and data set ------------------------------------------------------------------
     def model_missing_text(self) -> str:
@@ -181,11 +182,17 @@ class Session(QtCore.QObject):
         """Make ``s`` (default: the structure on screen) end point B."""
         self._set_end("b", s)
 
+    def end_generation(self, which: str) -> int:
+        """How many times end point ``which`` ("a" or "b") has been set: a request that started
+        before the last change of it is stale."""
+        return self._end_generation[which]
+
     def _set_end(self, which: str, s: Structure | None) -> None:
         s = s or self.current
         if s is None:
             return
         self.code_of(s)
+        self._end_generation[which] += 1
         setattr(self, which, s)
         self.t = 0.0  # a new end point: the slider starts again at A
         self.ab_changed.emit()

@@ -8,6 +8,7 @@ core's GrassError becomes its message, anything else a message with the tracebac
 from __future__ import annotations
 
 import threading
+import time
 import traceback
 import weakref
 from typing import Any, Callable
@@ -234,7 +235,9 @@ class TaskRunner(QtCore.QObject):
     def shutdown(self, timeout_ms: int = 10_000) -> bool:
         """Cancel everything and wait for the pool; True if it emptied in time."""
         self.cancel_all(everything=True)
+        start = time.monotonic()
         ok = self.pool.waitForDone(timeout_ms)
-        ok = self.quick.waitForDone(timeout_ms) and ok
+        left = max(0, timeout_ms - int(1000 * (time.monotonic() - start)))  # one deadline for both pools
+        ok = self.quick.waitForDone(left) and ok
         QtCore.QCoreApplication.processEvents()
         return ok

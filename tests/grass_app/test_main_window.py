@@ -121,11 +121,18 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
     assert w.session.current.code is None  # (no code yet: the button encodes it in a worker)
     w.interp.set_b_btn.click()
     assert w.interp.b_label.text() == f"B: {ds[b + 1].name} (encoding…)" and w.session.b is None
+    w.session.set_b(w.session.a)  # B set another way meanwhile (as a sample's → B does): that one wins
+    assert w.interp.b_label.text() == f"B: {w.session.a.name}"
+    qtbot.waitUntil(lambda: w.runner.quick.activeThreadCount() == 0 and not w.runner.running, timeout=30_000)
+    qtbot.wait(50)  # (the finished encode's callback)
+    assert w.session.b is w.session.a and w.interp.b_label.text() == f"B: {w.session.a.name}"
+    w.interp.set_b_btn.click()  # B: shape b + 1 again, pending
+    assert w.session.can_interpolate() and not w.interp.slider.isEnabled()  # not on the old pair meanwhile
     w.browser.select_index(b)
-    w.interp.set_b_btn.click()  # asked again before the first arrived: the newest request wins
-    assert w.interp.b_label.text() == f"B: {ds[b].name} (encoding…)" and w.session.b is None
+    w._needs["coded"][1].trigger()  # Explore ▸ Set B (Ctrl+2), asked again before the first arrived: newest wins
+    assert w.interp.b_label.text() == f"B: {ds[b].name} (encoding…)" and w.session.b is w.session.a
     assert not w.interp.slider.isEnabled()
-    qtbot.waitUntil(lambda: w.session.b is not None, timeout=30_000)
+    qtbot.waitUntil(lambda: w.session.b is not w.session.a, timeout=30_000)
     assert w.session.b.index == b and w.session.b.code is not None
     if not w.session.b.code_fitted:  # (the fit that follows lands hundreds of ms later)
         np.testing.assert_allclose(w.session.b.code, w.session.studio.encode([ds[b].hierarchy])[0], atol=1e-5)
@@ -148,7 +155,7 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
     w.interp.slider.setValue(900)
     assert w.viewports._note_actors[0] is note and "t = 0.90" in note.GetText(2) == w.viewports._notes[0]
     w.interp.slider.setValue(1000)
-    z0 = w.session.code_of(w.session.a)
+    z0 = w.session.studio.encode([ds[a].hierarchy])[0]  # A's latent mean (its fit may have landed by now)
     np.testing.assert_allclose(w.session.current.code, w.session.code_of(w.session.b), atol=1e-6)
     assert not np.allclose(z0, w.session.current.code)
     first, last = seen[1], seen[-1]
