@@ -4,7 +4,7 @@ One ``QtInteractor(shape=(1, 2))`` with one shared camera. Each kind of scene it
 adapter that owns its actors and updates them in place:
 
 * :class:`BoxPool` — all boxes of a view in a few actors (opaque faces, translucent faces, edges
-  per line width), each one PolyData rebuilt in place with per-cell colours, so that drawing a
+  per line width and pass), each one PolyData rebuilt in place with per-cell colours, so that drawing a
   structure costs the same few actors whatever its number of boxes, which keeps interpolation live;
 * :class:`PartMeshes` — one actor per part mesh of the current shape.
 
@@ -115,7 +115,7 @@ class _Cells:
 
 class BoxPool:
     """Boxes in one renderer as a few actors whatever their number: opaque faces, translucent faces,
-    and edges (one actor per line width), each one PolyData coloured per cell, rebuilt in place by
+    and edges (one actor per line width and pass), each one PolyData coloured per cell, rebuilt in place by
     ``show(boxes, colors, opacity, edges)`` — a 1024-box structure is drawn and recoloured as
     quickly as a 10-box one. ``actors()`` are the face actors a click can pick;
     :meth:`box_at` maps a picked (actor, cell) back to the box."""
@@ -126,8 +126,6 @@ class BoxPool:
         self.opaque = _Cells(plotter, col, lines=False)
         self.clear = _Cells(plotter, col, lines=False)
         self.edges: dict[tuple[float, bool], _Cells] = {}  # (line width, opaque?) → its edges
-        self.count = 0
-        self._corners = np.zeros((0, 8, 3))
 
     def show(self, corners: np.ndarray, colors: np.ndarray, opacity: np.ndarray,
              edge_colors: np.ndarray | None = None, edge_width: np.ndarray | None = None) -> None:
@@ -150,14 +148,10 @@ class BoxPool:
         for (w, o), cells in self.edges.items():
             idx = np.nonzero((edge_width == w) & (solid == o))[0]
             cells.set(corners[idx], _rgba(edge_colors[idx], opacity[idx], 12), idx)
-        self.count = n
-        self._corners = corners
 
     def hide(self) -> None:
         for cells in (self.opaque, self.clear, *self.edges.values()):
             cells.hide()
-        self.count = 0
-        self._corners = np.zeros((0, 8, 3))
 
     def actors(self) -> list:
         return [self.opaque.actor, self.clear.actor]
