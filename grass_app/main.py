@@ -166,7 +166,7 @@ class MainWindow(QtWidgets.QMainWindow):
         # what each needs: a shape on screen; one with a model to code it; A and B; the model
         self._needs = {"shown": shown, "coded": coded, "ends": ends, "model": model}
         for sig in (self.session.model_changed, self.session.current_changed, self.session.ab_changed,
-                    self.session.dataset_changed):
+                    self.session.dataset_changed, self.interp.ready_changed):
             sig.connect(lambda *_: self._update_actions())
         self._update_actions()
         self._refresh_recent()
@@ -178,7 +178,7 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         s = self.session
         ok = {"shown": s.current is not None, "coded": s.current is not None and s.studio is not None,
-              "ends": s.can_interpolate(), "model": s.studio is not None}
+              "ends": self.interp.ready(), "model": s.studio is not None}
         for need, actions in self._needs.items():
             for act in actions:
                 act.setEnabled(ok[need])
@@ -569,8 +569,8 @@ class MainWindow(QtWidgets.QMainWindow):
                                  cancellable=False)
 
     def _ask_strip(self) -> None:
-        if not self.session.can_interpolate():
-            self.show_error("set A and B first (Explore ▸ Set A / Set B)")
+        if not self.interp.ready():
+            self.show_error("set A and B first (Explore ▸ Set A / Set B), and let them be encoded")
             return
         folder = QtWidgets.QFileDialog.getExistingDirectory(
             self, "Folder for the strip (a new subfolder is made in it)", self.last_folder())

@@ -107,6 +107,7 @@ class InterpolationPanel(QtWidgets.QWidget):
 
     STEPS = 1000
     export_requested = QtCore.Signal()  # the window asks for a folder, then calls export_strip
+    ready_changed = QtCore.Signal()  # whether the slider, Play and the strip can work (ready())
 
     def __init__(self, session: Session, runner: TaskRunner, parent=None):
         super().__init__(parent)
@@ -245,12 +246,17 @@ class InterpolationPanel(QtWidgets.QWidget):
                 pending = None
             text = f"{which.upper()}: {end.name}" if end else f"{which.upper()}: —"
             label.setText(f"{which.upper()}: {pending[0].name} (encoding…)" if pending is not None else text)
-        ok = s.can_interpolate() and not self._encoding  # (not on the old pair while a new end is coming)
+        ok = self.ready()
         for w in (self.slider, self.play_btn, self.export_btn):
             w.setEnabled(ok)
         if not ok:
             self.play(False)
+        self.ready_changed.emit()
         self._fit_ends()
+
+    def ready(self) -> bool:
+        """A and B are set and no new end point is on its way (not the old pair meanwhile)."""
+        return self.session.can_interpolate() and not self._encoding
 
     def _fit_ends(self) -> None:
         """Data-set end points (and imported ones, after another model is loaded) start with the
@@ -298,12 +304,12 @@ class InterpolationPanel(QtWidgets.QWidget):
             self.slider.blockSignals(False)
 
     def play(self, on: bool) -> None:
-        on = bool(on) and self.session.can_interpolate()
+        on = bool(on) and self.ready()
         if self.play_btn.isChecked() != on:
             self.play_btn.setChecked(on)
             return
         self.play_btn.setText("Pause" if on else "Play")
-        if on and self.session.can_interpolate():
+        if on and self.ready():
             self.timer.start()
         else:
             self.timer.stop()

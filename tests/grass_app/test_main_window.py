@@ -128,6 +128,10 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
     assert w.session.b is w.session.a and w.interp.b_label.text() == f"B: {w.session.a.name}"
     w.interp.set_b_btn.click()  # B: shape b + 1 again, pending
     assert w.session.can_interpolate() and not w.interp.slider.isEnabled()  # not on the old pair meanwhile
+    play, strip = (next(a for a in w._needs["ends"] if a.text().startswith(t)) for t in ("&Play", "Export"))
+    assert not play.isEnabled() and not strip.isEnabled()  # nor Ctrl+P / the strip export
+    w.interp.play(True)
+    assert not w.interp.timer.isActive()
     w.browser.select_index(b)
     w._needs["coded"][1].trigger()  # Explore ▸ Set B (Ctrl+2), asked again before the first arrived: newest wins
     assert w.interp.b_label.text() == f"B: {ds[b].name} (encoding…)" and w.session.b is w.session.a
