@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .box import BOX_QUADS, OrientedBox
+from .box import BOX_QUADS, OrientedBox, box_corners
 from .render import VIEW  # the project's one 3/4 view direction (render.py imports VTK lazily)
 
 UP = np.array([0.0, 1.0, 0.0])
@@ -44,7 +44,7 @@ def thumbnail_polygons(boxes: list[OrientedBox], colors: np.ndarray, size: int =
         return []
     cam = _camera(view)
     light = _LIGHT / np.linalg.norm(_LIGHT)
-    corners = np.array([b.corners() for b in boxes])  # (E, 8, 3)
+    corners = box_corners(boxes)  # (E, 8, 3)
     proj = corners @ cam.T  # (E, 8, 3): x, y, depth (bigger = nearer)
     lo = proj[..., :2].reshape(-1, 2).min(0)
     hi = proj[..., :2].reshape(-1, 2).max(0)
