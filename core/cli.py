@@ -233,6 +233,43 @@ def _cmd_train_ae(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train_gan(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import torch
+
+    from .atomic import check_location
+    from .formats import load_dataset
+    from .model.gan import GanConfig, train_gan
+
+    cats = [c.strip() for c in args.categories.split(",") if c.strip()] if args.categories else None
+    cfg = GanConfig(steps=args.steps, batch_size=args.batch_size, candidates=args.candidates,
+                    random_candidates=args.random_candidates, agree=args.agree_weight, match_dims=args.match_dims,
+                    lr_g=args.lr_g, lr_d=args.lr_d, adversarial=args.adversarial_weight, recon=args.recon_weight,
+                    kl=args.kl_weight, structure=args.structure_weight, noise=args.noise, cover=args.cover_weight,
+                    cover_samples=args.cover_samples, tune_decoder=not args.sampler_only,
+                    whiten=not args.no_whiten, seed=args.seed, categories=cats, save_every=args.save_every)
+    cfg.check()
+    run = Path(args.out)
+    check_location(run, folder=True, what="--out")
+    if args.resume and not (run / "last.pt").is_file():
+        raise GrassError(f"--resume: {run} holds no run to continue (no last.pt); leave out --resume to start one")
+    if not args.resume and (run / "last.pt").exists():
+        raise GrassError(f"{run} holds a run already: --resume continues it; name a new folder to start another")
+    init = _model_path(args.init)
+    torch.set_num_threads(max(1, args.threads or torch.get_num_threads()))
+    if args.data is None:
+        from .assets import default_dataset_path
+
+        args.data = str(default_dataset_path())
+    ds = load_dataset(args.data)
+    state = train_gan(ds, init, run, cfg, resume=args.resume, log=lambda m: print(m, file=sys.stderr),
+                      progress=not args.quiet)
+    print(f"adversarial stage: {state['gan']['step']} steps; generator checkpoint {run}/last.pt "
+          f"(sample it: grass eval generation --model {run}/last.pt)", file=sys.stderr)
+    return 0
+
+
 def _warn_stale_priors(run_dir) -> None:
     """A node prior left beside a checkpoint this run replaced no longer fits it: say so."""
     from pathlib import Path
@@ -618,6 +655,45 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_train_ae)
+
+    p = tsub.add_parser("gan", help="the adversarial stage (§5): tune an autoencoder into a generator of "
+                                    "plausible structures (VAE-GAN)")
+    p.add_argument("--init", help="the autoencoder checkpoint to start from (default: the pretrained one in assets/)")
+    p.add_argument("--data", help="data set (default: assets/default_dataset.npz); the checkpoint's held-out "
+                                  "shapes stay out")
+    p.add_argument("--out", required=True, help="run folder (last.pt: a generator checkpoint, gan_config.json)")
+    p.add_argument("--steps", type=int, default=1000)
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--candidates", type=int, default=4,
+                   help="hierarchies tried per draw, of the training shapes nearest its latent code (the structure prior)")
+    p.add_argument("--random-candidates", type=int, default=4, help="and of training shapes drawn at random")
+    p.add_argument("--agree-weight", type=float, default=1.0,
+                   help="choosing among them: D's logit less this times the node classifier's cross entropy")
+    p.add_argument("--match-dims", type=int, default=0,
+                   help="leading latent coordinates the nearest shapes are found by (default 0: all)")
+    p.add_argument("--lr-g", type=float, default=1e-4, help="the generator's learning rate")
+    p.add_argument("--lr-d", type=float, default=1e-3, help="the discriminator's learning rate")
+    p.add_argument("--adversarial-weight", type=float, default=1.0, help="weight of -log D(G(z)) (0: a control run)")
+    p.add_argument("--recon-weight", type=float, default=1.0, help="weight of the autoencoder's loss on real shapes")
+    p.add_argument("--kl-weight", type=float, default=None, help="its KL weight (default: the checkpoint's)")
+    p.add_argument("--structure-weight", type=float, default=1.0,
+                   help="weight of the node classifier's loss on the kept hierarchies")
+    p.add_argument("--cover-weight", type=float, default=0.0,
+                   help="weight of f_l's coverage loss (each real shape's latent to its nearest mapped draw)")
+    p.add_argument("--cover-samples", type=int, default=256, help="draws per step for the coverage loss")
+    p.add_argument("--sampler-only", action="store_true",
+                   help="train f_l (and D) only: the autoencoder's weights stay as they are")
+    p.add_argument("--no-whiten", action="store_true",
+                   help="do not first reparametrise the latent space so that the training shapes fill N(0, I)")
+    p.add_argument("--noise", type=float, default=0.01, help="instance noise on what the discriminator sees")
+    p.add_argument("--categories", help="train on these categories only (comma-separated; the paper trains one "
+                                        "generator per category)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--save-every", type=int, default=200, help="steps between checkpoints")
+    p.add_argument("--threads", type=thread_count, default=None, help="torch threads (default: torch's, the CPU count)")
+    p.add_argument("--resume", action="store_true", help="continue from RUN_DIR/last.pt")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_train_gan)
 
     p = tsub.add_parser("prior", help="the node prior of the §7 evaluations' hierarchy search (co-inference "
                                       "over the training shapes)")

@@ -294,7 +294,8 @@ class Studio:
 
     def sample(self, count: int, seed: int, spread: float = 1.0) -> list[Structure]:
         """``count`` structures drawn from the generative distribution: z ~ N(0, spread² I),
-        deterministic in ``seed``."""
+        deterministic in ``seed`` (through a generator's sampler, f_l, when the model has one; each
+        structure's code is then the latent code it maps z to)."""
         whole = (int, np.integer)
         if not isinstance(count, whole) or isinstance(count, bool) or not 1 <= count <= self.MAX_SAMPLES:
             raise GrassError(f"sample count must be a whole number from 1 to {self.MAX_SAMPLES}, got {count!r}")
@@ -305,6 +306,11 @@ class Studio:
             raise GrassError(f"spread must be a number from 0 to {self.MAX_SPREAD:g}, got {spread!r}")
         rng = np.random.default_rng(int(seed))
         z = (rng.standard_normal((int(count), self.feature_size)) * float(spread)).astype(np.float32)
+        if getattr(self.model, "sampler", None) is not None:  # a generator: its f_l maps draws to latent codes
+            import torch
+
+            with self._lock, torch.no_grad():
+                z = self.model.sample_latent(torch.from_numpy(z)).numpy()
         return self.decode(z, names=[f"sample {seed}:{i}" for i in range(count)], source="sample")
 
     # --- import ------------------------------------------------------------------------------

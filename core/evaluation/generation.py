@@ -201,14 +201,15 @@ def structure_ok(boxes: list[OrientedBox], penetration: float = PENETRATION,
 
 
 def sample_structures(model, n: int, seed: int = 0, spread: float = 1.0):
-    """``n`` hierarchies decoded from z ~ N(0, spread² I) (spread 1: the VAE prior), seeded."""
+    """``n`` hierarchies decoded from z ~ N(0, spread² I) (spread 1: the VAE prior), seeded; a
+    generator of the adversarial stage maps each z through its sampler first."""
     import torch
 
     if not np.isfinite(spread) or spread < 0:
         raise EvaluationError(f"--spread must be a finite number ≥ 0, got {spread}")
     g = torch.Generator().manual_seed(seed)
     z = torch.randn(n, model.n, generator=g) * float(spread)
-    return model.decode(z)
+    return model.decode_samples(z)
 
 
 def compare_sets(sboxes: list[list[OrientedBox]], references: list[list[OrientedBox]], points: int = GEN_POINTS,

@@ -12,6 +12,9 @@ class ModelConfig:
     symmetry_size: int = 8  # m (§4)
     max_depth: int = 16  # free decoding: deepest node
     max_nodes: int = 96  # free decoding: nodes per tree
+    # the adversarial stage's f_l (§5): a network that maps the prior's draws to latent codes
+    # (GrassAE.sampler); False for a plain autoencoder, whose samples are the draws themselves
+    sampler: bool = False
 
 
 @dataclass

@@ -7,7 +7,10 @@ Modules (plain ``nn.Module``s; n = feature size, h = hidden size, m = 8):
 * ``sym_enc`` (n + m) → h → n, ``sym_dec`` n → h → (n + m) (tanh on the code part);
 * ``node_cls`` n → h → 3 (BOX / ADJ / SYM);
 * the sampler ``f_mu``, ``f_logvar`` n → h → n (encoder side) and ``root_dec`` n → n, which maps a
-  latent sample into the decoders' code space.
+  latent sample into the decoders' code space;
+* only in a generator tuned by the adversarial stage (``ModelConfig.sampler``): ``sampler``
+  n → h → n, the paper's f_l, which maps a draw of the prior N(0, I) to a latent code (z plus the
+  network's output): :meth:`GrassAE.sample_latent`.
 
 Codes pass through tanh; box and symmetry outputs are linear.
 """
@@ -96,6 +99,7 @@ class GrassAE(nn.Module):
         self.f_mu = _mlp(n, h, n, False)
         self.f_logvar = _mlp(n, h, n, False)
         self.root_dec = nn.Sequential(nn.Linear(n, n), nn.Tanh())
+        self.sampler = _mlp(n, h, n, False) if c.sampler else None
         # the box-error form hierarchy inference scores with: the training loss's (load_model sets it
         # from the checkpoint's LossWeights.box_frame), so that a model trained frame-free is not
         # judged on the axis order and signs it was never asked to reproduce
@@ -125,6 +129,24 @@ class GrassAE(nn.Module):
             if len(sym):
                 codes[sym] = self.sym_enc(torch.cat([codes[child], syms[sym]], dim=1))
         return codes
+
+    def sample_latent(self, z: torch.Tensor) -> torch.Tensor:
+        """The latent codes that draws ``z`` (B, n) of the prior N(0, I) stand for: z itself, or,
+        in a generator with a sampler (f_l), z + sampler(z)."""
+        return z if self.sampler is None else z + self.sampler(z)
+
+    @torch.no_grad()
+    def decode_samples(self, z) -> list[Hierarchy]:
+        """Free decoding of draws ``z`` (B, n) of the prior, through the sampler if there is one
+        (what sampling the generative model means); CodeError as :meth:`decode`."""
+        z = torch.as_tensor(np.asarray(z, dtype=np.float32))
+        if z.ndim == 1:
+            z = z[None]
+        if z.ndim != 2 or z.shape[1] != self.n:
+            raise CodeError(f"codes must have shape (B, {self.n}), got {tuple(z.shape)}")
+        if not torch.isfinite(z).all():
+            raise CodeError("codes have non-finite values (NaN or inf)")
+        return self.decode(self.sample_latent(z))
 
     def latent(self, root_codes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.f_mu(root_codes), self.f_logvar(root_codes).clamp(-12.0, 6.0)
