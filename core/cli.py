@@ -256,7 +256,7 @@ def _cmd_train_gan(args: argparse.Namespace) -> int:
         raise GrassError(f"--resume: {run} holds no run to continue (no last.pt); leave out --resume to start one")
     if not args.resume and (run / "last.pt").exists():
         raise GrassError(f"{run} holds a run already: --resume continues it; name a new folder to start another")
-    init = _model_path(args.init)
+    init = _model_path(args.init) if not args.resume else (args.init or "")  # (a resume goes on from its own)
     torch.set_num_threads(max(1, args.threads or torch.get_num_threads()))
     if args.data is None:
         from .assets import default_dataset_path
@@ -658,7 +658,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = tsub.add_parser("gan", help="the adversarial stage (§5): tune an autoencoder into a generator of "
                                     "plausible structures (VAE-GAN)")
-    p.add_argument("--init", help="the autoencoder checkpoint to start from (default: the pretrained one in assets/)")
+    p.add_argument("--init", help="the autoencoder checkpoint to start from (default: the pretrained one in assets/; "
+                                  "ignored with --resume)")
     p.add_argument("--data", help="data set (default: assets/default_dataset.npz); the checkpoint's held-out "
                                   "shapes stay out")
     p.add_argument("--out", required=True, help="run folder (last.pt: a generator checkpoint, gan_config.json)")

@@ -7,7 +7,7 @@
   decodes exactly as before), so that the prior N(0, I) the samples are drawn from is where the
   training shapes lie — the paper's "Gaussians around the training samples, whose mixture
   approximates the standard normal distribution". (The shipped autoencoder, trained with a KL
-  weight of 1e-5, has latent means of about 0.24 per coordinate.)
+  weight of 1e-5, has latent means with a standard deviation of about 0.24 per coordinate.)
 * **G**, the generator, is f_l — a new network, :attr:`GrassAE.sampler`, that maps a draw z of
   N(0, I) to a latent code (z plus its output; it starts as the identity) — followed by the
   autoencoder's decoder (``root_dec``, ``adj_dec``, ``sym_dec``, ``box_dec``, ``node_cls``).
@@ -119,8 +119,8 @@ class GanConfig:
             ("kl", self.kl, self.kl is None or (fin(self.kl) and self.kl >= 0)),
             ("save_every", self.save_every, isinstance(self.save_every, int) and self.save_every >= 1)) if not ok]
         if bad:
-            raise GrassError(f"out of range: {', '.join(bad)} (steps, candidates, match dims and save interval at "
-                             "least 1, a batch of at least 2, learning rates > 0, weights and noise finite and ≥ 0)")
+            raise GrassError(f"out of range: {', '.join(bad)} (steps, candidates and save interval at "
+                             "least 1, match dims 0 (all) or more, random candidates 0 or more, a batch of at least 2, learning rates > 0, weights and noise finite and ≥ 0)")
 
 
 def box_features(v: torch.Tensor) -> torch.Tensor:
@@ -171,19 +171,26 @@ def whiten_latent(ae: GrassAE, mu: np.ndarray, floor: float = 1e-3) -> np.ndarra
     around the training samples, whose mixture approximates the standard normal distribution").
     With x = c + A x', the map is folded into the weights: ``root_dec``'s linear layer takes
     W A and W c + b, the last layers of ``f_mu`` A⁻¹ applied to theirs, and of ``f_logvar`` a bias
-    shift to the variances' diagonal in the new axes, so that every shape's code decodes exactly
-    as before. Principal scales below ``floor`` times the largest are raised to it. Returns the
-    new latent means (S, n)."""
+    shift (the posterior variances' diagonal in the new axes, for an isotropic posterior: an
+    approximation), so that every shape's latent mean decodes exactly as before. Principal scales
+    below ``floor`` times the largest are raised to it; directions past the means' rank (fewer
+    shapes than latent coordinates) take the smallest kept scale. GrassError when the means do not
+    spread at all. Returns the new latent means (S, n)."""
     mu = np.asarray(mu, np.float64)
     if mu.ndim != 2 or len(mu) < 2 or mu.shape[1] != ae.n or not np.isfinite(mu).all():
         raise GrassError(f"whitening needs finite latent means of at least two shapes, shape (S, {ae.n}); "
                          f"got {mu.shape}")
     c = mu.mean(0)
     _, sv, vt = np.linalg.svd(mu - c, full_matrices=False)
-    scale = np.maximum(sv / np.sqrt(len(mu) - 1), floor * max(sv.max() / np.sqrt(len(mu) - 1), 1e-12))
-    full = np.ones(ae.n)
-    full[:len(scale)] = scale
-    v = vt.T if vt.shape[0] == ae.n else np.linalg.qr(np.concatenate([vt.T, np.eye(ae.n)], 1))[0][:, :ae.n]
+    if sv.max() <= 1e-9 * max(float(np.abs(mu).max()), 1.0):
+        raise GrassError("the training shapes' latent means are all the same: there is no spread to whiten "
+                         "(train the adversarial stage with --no-whiten)")
+    rank = int((sv > 1e-6 * sv.max()).sum())
+    scale = sv[:rank] / np.sqrt(len(mu) - 1)
+    scale = np.maximum(scale, floor * scale[0])
+    full = np.full(ae.n, scale[-1])
+    full[:rank] = scale
+    v = vt[:rank].T if rank == ae.n else np.linalg.qr(np.concatenate([vt[:rank].T, np.eye(ae.n)], 1))[0][:, :ae.n]
     a = v * full  # x = c + A x'
     a_inv = (v / full).T
     lin = ae.root_dec[0]
@@ -195,8 +202,7 @@ def whiten_latent(ae: GrassAE, mu: np.ndarray, floor: float = 1e-3) -> np.ndarra
     last.weight.copy_(torch.from_numpy(a_inv @ lw))
     last.bias.copy_(torch.from_numpy(a_inv @ (lb - c)))
     lv = ae.f_logvar[2]
-    var = np.exp(np.median(lv.bias.double().numpy()))  # a typical posterior variance per axis
-    shift = np.log(np.maximum((a_inv ** 2).sum(1) * var, 1e-30)) - np.log(var)
+    shift = np.log((a_inv ** 2).sum(1))  # var'_i = Σ_j (A⁻¹)_ij² σ² for a posterior of variance σ² on every axis
     lv.bias.add_(torch.from_numpy(shift).float())
     return (mu - c) @ a_inv.T
 
@@ -307,6 +313,10 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
             raise CheckpointError(f"{last}: --resume continues the run as it was started, but {', '.join(changed)} "
                                   "changed; only --steps may")
         init = gan.get("init", init)
+        data = gan.get("data")
+        if isinstance(data, dict) and (data.get("name") != ds.name or data.get("shapes") != len(ds)):
+            raise CheckpointError(f"{last}: the run trained on the data set {data.get('name')!r} "
+                                  f"({data.get('shapes')} shapes); resume it with that data set")
         ae, tcfg = load_model(last)
         base = state
     else:
@@ -325,6 +335,9 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
     shapes = gan_shapes(ds, base, cfg.categories, last if resume else init)
     torch.manual_seed(cfg.seed)
     disc = Discriminator.from_autoencoder(ae) if discriminator is None else copy.deepcopy(discriminator)
+    if not cfg.tune_decoder:  # only f_l learns: the autoencoder's weights take no gradient at all
+        for name, p in ae.named_parameters():
+            p.requires_grad_(name.startswith("sampler."))
     opt_g = torch.optim.Adam(ae.parameters() if cfg.tune_decoder else ae.sampler.parameters(), lr=cfg.lr_g,
                              betas=(0.5, 0.999))
     opt_d = torch.optim.Adam(disc.parameters(), lr=cfg.lr_d, betas=(0.5, 0.999))
@@ -355,7 +368,7 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
         bar = tqdm(total=cfg.steps, initial=start, desc="GAN", leave=False, unit="step")
     sums: dict[str, float] = {}
     t0 = time.perf_counter()
-    state = None
+    state, saved_step = None, start
     for step in range(start, cfg.steps):
         rng = np.random.default_rng([cfg.seed, step])
         g = torch.Generator().manual_seed(int(rng.integers(2 ** 62)))
@@ -425,8 +438,11 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
                 "d_real": float(torch.sigmoid(d_real.detach()).mean()), "d_fake": float(torch.sigmoid(d_fake.detach()).mean())}
         if rec is not None:
             vals["recon"] = float(rec["total"].detach())
-        if not all(np.isfinite(v) for v in vals.values()):
-            kept = f"{last} (step {start}) is kept as it was" if last.is_file() else "no checkpoint was written"
+        weights_ok = lambda: all(bool(torch.isfinite(p).all()) for p in list(ae.parameters()) + list(disc.parameters()))  # noqa: E731
+        done = step + 1
+        saving = done % cfg.save_every == 0 or done == cfg.steps
+        if not all(np.isfinite(v) for v in vals.values()) or (saving and not weights_ok()):
+            kept = f"{last} (step {saved_step}) is kept as it was" if last.is_file() else "no checkpoint was written"
             raise TrainingDivergedError(f"the adversarial stage diverged at step {step + 1}: its losses stopped "
                                         f"being finite numbers; {kept}. Train again with lower --lr-g / --lr-d")
         for k, v in vals.items():
@@ -434,8 +450,7 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
         if bar is not None:
             bar.set_postfix({k: f"{v:.3f}" for k, v in vals.items()}, refresh=False)
             bar.update(1)
-        done = step + 1
-        if done % cfg.save_every == 0 or done == cfg.steps:
+        if saving:
             n_sum = done - (history[-1]["step"] if history else start)
             entry = {"step": done, "seconds": time.perf_counter() - t0} | {k: v / max(n_sum, 1) for k, v in sums.items()}
             history.append(entry)
@@ -444,10 +459,12 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
                 "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION, "model": ae.state_dict(),
                 "history": base.get("history", []),
                 "gan": {"config": cfg.to_json(), "step": done, "history": history, "init": str(init),
+                        "data": {"name": ds.name, "shapes": len(ds)},
                         "discriminator": disc.state_dict(), "optimizer_g": opt_g.state_dict(),
                         "optimizer_d": opt_d.state_dict(), "latents": torch.from_numpy(pool.latents)}}
             out.mkdir(parents=True, exist_ok=True)
             save_checkpoint(last, state)
+            saved_step = done
             atomic_write_text(out / "gan_config.json", cfg.to_json())
             if log:
                 log(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in entry.items()))

@@ -267,6 +267,10 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
     start, history, best = 0, [], None
     if init is not None and not (resume and (out / "last.pt").is_file()):
         init_model, init_cfg = load_model(init)
+        if init_cfg.model.sampler:
+            raise CheckpointError(f"{init}: a generator of the adversarial stage (grass train gan), whose latent space "
+                                  "it reparametrised: fine-tune the autoencoder it was made from instead (its "
+                                  "checkpoint records it as gan.init)")
         if init_cfg.model != cfg.model:
             raise CheckpointError(f"{init}: made with another model config ({init_cfg.model})")
         model.load_state_dict(init_model.state_dict())

@@ -135,6 +135,10 @@ def test_a_generator_checkpoint_is_a_model_and_a_resume_is_exact(small, tmp_path
     assert [len(h.expanded_boxes()) for h in samples] == [len(h.expanded_boxes()) for h in ae.decode(lat)]
     assert all(len(h.expanded_boxes()) >= 1 for h in samples)
     # a resume that would change the run's settings is refused
+    other = copy.copy(small)  # the same number of shapes, another data set
+    other.name = "another"
+    with pytest.raises(CheckpointError, match="resume it with that data set"):
+        train_gan(other, DEFAULT_MODEL, tmp_path / "half", _cfg(steps=9), resume=True, progress=False)
     with pytest.raises(CheckpointError, match="candidates changed"):
         train_gan(small, DEFAULT_MODEL, tmp_path / "half", _cfg(steps=9, candidates=2), resume=True, progress=False)
     with pytest.raises(CheckpointError, match="not an adversarial run"):
@@ -228,3 +232,36 @@ def test_the_app_layers_studio_samples_a_generator_through_its_sampler(small, tm
     assert np.allclose(np.stack([s.code for s in got]), want, atol=1e-5) and not np.allclose(want, z)
     plain = Studio.load(DEFAULT_MODEL).sample(3, seed=5)  # a plain autoencoder's codes are the draws
     assert np.allclose(np.stack([s.code for s in plain]), z)
+
+
+def test_whitening_fewer_shapes_than_latent_coordinates_keeps_other_codes_in_scale(small):
+    ae, _ = load_model(DEFAULT_MODEL)
+    b = collate([plan_tree(s.hierarchies[0], subtrees=False) for s in small.shapes])
+    mu, _ = ae.encode(b)
+    whiten_latent(ae, mu[:10])  # 10 shapes: their means span 9 of the 80 directions
+    mu2, _ = ae.encode(b)
+    # the other 30 shapes' means land at the training shapes' scale, not thousands of units out
+    assert np.abs(mu2[10:]).max() < 30
+    with pytest.raises(GrassError, match="no spread to whiten"):
+        whiten_latent(load_model(DEFAULT_MODEL)[0], np.repeat(mu[:1], 5, axis=0))
+
+
+def test_a_diverging_run_stops_with_a_message_and_keeps_no_broken_checkpoint(small, tmp_path):
+    from core.model.train import TrainingDivergedError
+
+    with pytest.raises(TrainingDivergedError, match="diverged"):
+        train_gan(small, DEFAULT_MODEL, tmp_path / "x", _cfg(steps=30, save_every=1, lr_g=1e12, lr_d=1e12),
+                  progress=False)
+    if (tmp_path / "x" / "last.pt").is_file():  # what was written before is a loadable model
+        load_model(tmp_path / "x" / "last.pt")
+
+
+def test_a_generator_is_not_an_autoencoder_to_fine_tune(small, tmp_path):
+    from core.model.config import TrainConfig
+    from core.model.train import train
+
+    train_gan(small, DEFAULT_MODEL, tmp_path / "g", _cfg(steps=1, save_every=1), progress=False)
+    cfg = TrainConfig(epochs=1, batch_size=16, **{k: v for k, v in vars(load_model(DEFAULT_MODEL)[1]).items()
+                                                  if k in ("model",)})
+    with pytest.raises(CheckpointError, match="a generator of the adversarial stage"):
+        train(small, cfg, tmp_path / "ae", init=tmp_path / "g" / "last.pt", progress=False)
