@@ -139,6 +139,10 @@ class GrassAE(nn.Module):
     def decode_samples(self, z) -> list[Hierarchy]:
         """Free decoding of draws ``z`` (B, n) of the prior, through the sampler if there is one
         (what sampling the generative model means); CodeError as :meth:`decode`."""
+        return self.decode(self.sample_latent(self._codes(z)))
+
+    def _codes(self, z) -> torch.Tensor:
+        """``z`` as a float tensor (B, n); CodeError for another shape or non-finite values."""
         z = torch.as_tensor(np.asarray(z, dtype=np.float32))
         if z.ndim == 1:
             z = z[None]
@@ -146,7 +150,7 @@ class GrassAE(nn.Module):
             raise CodeError(f"codes must have shape (B, {self.n}), got {tuple(z.shape)}")
         if not torch.isfinite(z).all():
             raise CodeError("codes have non-finite values (NaN or inf)")
-        return self.decode(self.sample_latent(z))
+        return z
 
     def latent(self, root_codes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.f_mu(root_codes), self.f_logvar(root_codes).clamp(-12.0, 6.0)
@@ -237,13 +241,7 @@ class GrassAE(nn.Module):
         """Free decoding of codes z (B, n): the node classifier picks each node's module; depth and
         node count are capped (ModelConfig.max_depth / max_nodes); non-finite codes raise CodeError.
         ``start_from_latent=False`` decodes internal node codes (skipping ``root_dec``)."""
-        z = torch.as_tensor(np.asarray(z, dtype=np.float32))
-        if z.ndim == 1:
-            z = z[None]
-        if z.ndim != 2 or z.shape[1] != self.n:
-            raise CodeError(f"codes must have shape (B, {self.n}), got {tuple(z.shape)}")
-        if not torch.isfinite(z).all():
-            raise CodeError("codes have non-finite values (NaN or inf)")
+        z = self._codes(z)
         c = self.config
         frontier = self.root_dec(z) if start_from_latent else z
         bsz = len(z)
