@@ -389,10 +389,7 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
                 cb, cs, cl = decode_along(ae, bc, lat.detach().repeat_interleave(cand.shape[1], 0))
                 score = disc(bc, cb, cs)
                 if cfg.agree > 0:  # the hierarchies G already leans towards: its node types' cross entropy
-                    ce = F.cross_entropy(cl, torch.from_numpy(bc.types), reduction="none")
-                    tree = _node_tree(bc)
-                    score = score - cfg.agree * torch.zeros(bc.n_trees).index_add(0, tree, ce) / torch.bincount(
-                        tree, minlength=bc.n_trees)
+                    score = score - cfg.agree * _type_entropy(cl, bc)
                 score = score.reshape(bsz, -1)
             keep = cand[np.arange(bsz), score.argmax(1).numpy()]
         else:
@@ -416,16 +413,15 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
         d_gen = disc(bf, _noisy(fb, cfg.noise, g), _noisy(fs, cfg.noise, g))
         loss_adv = F.binary_cross_entropy_with_logits(d_gen, torch.ones_like(d_gen))
         w = torch.sigmoid(d_gen).detach()
-        ce = F.cross_entropy(fl, torch.from_numpy(bf.types), reduction="none")
-        tree = _node_tree(bf)
-        per_tree = torch.zeros(bf.n_trees).index_add(0, tree, ce) / torch.bincount(tree, minlength=bf.n_trees)
-        loss_struct = (w * per_tree).sum() / w.sum().clamp(min=1e-6)
+        loss_struct = (w * _type_entropy(fl, bf)).sum() / w.sum().clamp(min=1e-6)
         rec = ae.loss(collate([pool.sub_plans[j] for j in real_idx]), weights) \
             if cfg.recon > 0 and cfg.tune_decoder else None
         # coverage (f_l only): every real shape's latent near some mapped draw (implicit maximum likelihood)
-        zc = torch.randn(cfg.cover_samples, ae.n, generator=g)
-        target = torch.from_numpy(pool.latents[shape_idx]).float()
-        loss_cover = torch.cdist(target, ae.sample_latent(zc)).pow(2).min(1).values.mean() / ae.n
+        loss_cover = torch.zeros(())
+        if cfg.cover > 0:
+            zc = torch.randn(cfg.cover_samples, ae.n, generator=g)
+            target = torch.from_numpy(pool.latents[shape_idx]).float()
+            loss_cover = torch.cdist(target, ae.sample_latent(zc)).pow(2).min(1).values.mean() / ae.n
         loss_g = (cfg.adversarial * loss_adv + cfg.structure * loss_struct + cfg.cover * loss_cover
                   + (cfg.recon * rec["total"] if rec is not None else 0.0))
         opt_g.zero_grad(set_to_none=True)
@@ -434,10 +430,11 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
         for p in disc.parameters():
             p.requires_grad_(True)
         vals = {"d_loss": float(loss_d.detach()), "g_adv": float(loss_adv.detach()), "g_structure": float(loss_struct.detach()),
-                "cover": float(loss_cover.detach()),
                 "d_real": float(torch.sigmoid(d_real.detach()).mean()), "d_fake": float(torch.sigmoid(d_fake.detach()).mean())}
         if rec is not None:
             vals["recon"] = float(rec["total"].detach())
+        if cfg.cover > 0:
+            vals["cover"] = float(loss_cover.detach())
         weights_ok = lambda: all(bool(torch.isfinite(p).all()) for p in list(ae.parameters()) + list(disc.parameters()))  # noqa: E731
         done = step + 1
         saving = done % cfg.save_every == 0 or done == cfg.steps
@@ -474,6 +471,13 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
     if state is None:  # nothing left to train
         state = load_checkpoint(last)
     return state
+
+
+def _type_entropy(logits: torch.Tensor, b: Batch) -> torch.Tensor:
+    """(B,) the node classifier's mean cross entropy per node of each tree of ``b``, against its node types."""
+    ce = F.cross_entropy(logits, torch.from_numpy(b.types), reduction="none")
+    tree = _node_tree(b)
+    return torch.zeros(b.n_trees).index_add(0, tree, ce) / torch.bincount(tree, minlength=b.n_trees)
 
 
 def _node_tree(b: Batch) -> torch.Tensor:
