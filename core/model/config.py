@@ -13,8 +13,10 @@ class ModelConfig:
     max_depth: int = 16  # free decoding: deepest node
     max_nodes: int = 96  # free decoding: nodes per tree
     # the adversarial stage's f_l (§5): a network that maps the prior's draws to latent codes
-    # (GrassAE.sampler); False for a plain autoencoder, whose samples are the draws themselves
-    sampler: bool = False
+    # (GrassAE.sampler). 0: none (a plain autoencoder, whose samples are the draws themselves);
+    # the feature size: z + f(z) over every coordinate; k between: f reads a draw's first k
+    # coordinates, so that the samples lie on a k-dimensional manifold of latent codes
+    sampler: int = 0
 
 
 @dataclass

@@ -9,8 +9,10 @@
   approximates the standard normal distribution". (The shipped autoencoder, trained with a KL
   weight of 1e-5, has latent means with a standard deviation of about 0.24 per coordinate.)
 * **G**, the generator, is f_l — a new network, :attr:`GrassAE.sampler`, that maps a draw z of
-  N(0, I) to a latent code (z plus its output; it starts as the identity) — followed by the
-  autoencoder's decoder (``root_dec``, ``adj_dec``, ``sym_dec``, ``box_dec``, ``node_cls``).
+  N(0, I) to a latent code (z plus its output, starting as the identity; with ``sampler_dims`` = k,
+  its output for the draw's first k coordinates alone, a k-dimensional manifold of codes) —
+  followed by the autoencoder's decoder (``root_dec``, ``adj_dec``, ``sym_dec``, ``box_dec``,
+  ``node_cls``).
 * **D**, the discriminator, is a copy of the encoder (``adj_enc`` and ``sym_enc`` start from the
   autoencoder's weights) with a fully connected head that reads the root code as the logit of
   "real". It sees boxes frame-free — centre and the shape matrix Σ |l_i| e_i e_iᵀ, as the shipped
@@ -82,6 +84,7 @@ class GanConfig:
     noise: float = 0.01  # instance noise: std of the Gaussian added to every input D sees
     cover: float = 0.0  # weight of f_l's coverage loss: each real shape's latent to its nearest mapped draw
     cover_samples: int = 256  # draws per step for it
+    sampler_dims: int = 0  # f_l's inputs: 0 all coordinates (z + f(z), starting as the identity); k: the first k
     tune_decoder: bool = True  # False: only f_l (and D) learn; the autoencoder stays as it was
     whiten: bool = True  # first reparametrise the latent space so that the training shapes fill N(0, I)
     seed: int = 0
@@ -110,6 +113,7 @@ class GanConfig:
             ("agree", self.agree, fin(self.agree) and self.agree >= 0),
             ("match_dims", self.match_dims, isinstance(self.match_dims, int) and self.match_dims >= 0),
             ("cover", self.cover, fin(self.cover) and self.cover >= 0),
+            ("sampler_dims", self.sampler_dims, isinstance(self.sampler_dims, int) and self.sampler_dims >= 0),
             ("cover_samples", self.cover_samples, isinstance(self.cover_samples, int) and self.cover_samples >= 1),
             ("lr_g", self.lr_g, fin(self.lr_g) and self.lr_g > 0), ("lr_d", self.lr_d, fin(self.lr_d) and self.lr_d > 0),
             ("adversarial", self.adversarial, fin(self.adversarial) and self.adversarial >= 0),
@@ -322,13 +326,17 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
     else:
         base = load_checkpoint(init)
         ae, tcfg = load_model(init)
-        if ae.sampler is None:  # f_l, starting as the identity: the autoencoder's own samples
-            torch.manual_seed(cfg.seed)  # (its first layer's draw)
-            tcfg = replace(tcfg, model=replace(tcfg.model, sampler=True))
+        if ae.sampler is None:  # f_l: over all coordinates it starts as the identity, the autoencoder's own samples
+            k = cfg.sampler_dims or ae.n
+            if k > ae.n:
+                raise GrassError(f"--sampler-dims {k}: the model's codes have {ae.n} coordinates")
+            torch.manual_seed(cfg.seed)  # (its layers' draw)
+            tcfg = replace(tcfg, model=replace(tcfg.model, sampler=k))
             gen = GrassAE(tcfg.model)
             gen.load_state_dict(ae.state_dict(), strict=False)
-            nn.init.zeros_(gen.sampler[2].weight)
-            nn.init.zeros_(gen.sampler[2].bias)
+            if k == ae.n:
+                nn.init.zeros_(gen.sampler[2].weight)
+                nn.init.zeros_(gen.sampler[2].bias)
             gen.score_box_frame, gen.shape_extent = ae.score_box_frame, ae.shape_extent
             ae = gen
     weights = tcfg.loss if cfg.kl is None else replace(tcfg.loss, kl=float(cfg.kl))

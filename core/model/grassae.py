@@ -8,9 +8,10 @@ Modules (plain ``nn.Module``s; n = feature size, h = hidden size, m = 8):
 * ``node_cls`` n → h → 3 (BOX / ADJ / SYM);
 * the sampler ``f_mu``, ``f_logvar`` n → h → n (encoder side) and ``root_dec`` n → n, which maps a
   latent sample into the decoders' code space;
-* only in a generator tuned by the adversarial stage (``ModelConfig.sampler``): ``sampler``
-  n → h → n, the paper's f_l, which maps a draw of the prior N(0, I) to a latent code (z plus the
-  network's output): :meth:`GrassAE.sample_latent`.
+* only in a generator tuned by the adversarial stage (``ModelConfig.sampler`` = k ≥ 1): ``sampler``
+  k → h → n, the paper's f_l, which maps a draw of the prior N(0, I) to a latent code — z plus
+  the network's output when k = n, the network's output for the draw's first k coordinates when
+  k < n (a k-dimensional manifold of codes): :meth:`GrassAE.sample_latent`.
 
 Codes pass through tanh; box and symmetry outputs are linear.
 """
@@ -99,7 +100,7 @@ class GrassAE(nn.Module):
         self.f_mu = _mlp(n, h, n, False)
         self.f_logvar = _mlp(n, h, n, False)
         self.root_dec = nn.Sequential(nn.Linear(n, n), nn.Tanh())
-        self.sampler = _mlp(n, h, n, False) if c.sampler else None
+        self.sampler = _mlp(int(c.sampler), h, n, False) if c.sampler else None
         # the box-error form hierarchy inference scores with: the training loss's (load_model sets it
         # from the checkpoint's LossWeights.box_frame), so that a model trained frame-free is not
         # judged on the axis order and signs it was never asked to reproduce
@@ -132,8 +133,12 @@ class GrassAE(nn.Module):
 
     def sample_latent(self, z: torch.Tensor) -> torch.Tensor:
         """The latent codes that draws ``z`` (B, n) of the prior N(0, I) stand for: z itself, or,
-        in a generator with a sampler (f_l), z + sampler(z)."""
-        return z if self.sampler is None else z + self.sampler(z)
+        in a generator with a sampler (f_l), z + sampler(z), or sampler(z[:, :k]) for a sampler of
+        k < n inputs."""
+        if self.sampler is None:
+            return z
+        k = self.sampler[0].in_features
+        return z + self.sampler(z) if k == self.n else self.sampler(z[:, :k])
 
     @torch.no_grad()
     def decode_samples(self, z) -> list[Hierarchy]:

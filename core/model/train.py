@@ -87,7 +87,8 @@ def load_model(path: str | Path) -> tuple[GrassAE, TrainConfig]:
         cfg = TrainConfig.from_dict(json.loads(state["config"]))
         m = cfg.model
         limits = (("max_depth", m.max_depth, 2, 1000), ("max_nodes", m.max_nodes, 1, 100_000),
-                  ("feature_size", m.feature_size, 1, 100_000), ("hidden_size", m.hidden_size, 1, 100_000))
+                  ("feature_size", m.feature_size, 1, 100_000), ("hidden_size", m.hidden_size, 1, 100_000),
+                  ("sampler", m.sampler, 0, m.feature_size if isinstance(m.feature_size, int) else 0))
         bad = [f"{k} {v!r}" for k, v, lo, hi in limits if not isinstance(v, int) or not lo <= v <= hi]
         if bad:
             raise CheckpointError(f"{path}: damaged checkpoint: its model config has {', '.join(bad)}")

@@ -121,7 +121,7 @@ def test_a_generator_checkpoint_is_a_model_and_a_resume_is_exact(small, tmp_path
     assert any(not torch.equal(a, b) for a, b in zip(ae.state_dict().values(), ae0.state_dict().values()))
     cfg0 = load_model(DEFAULT_MODEL)[1]
     assert ae.sampler is not None and cfg.model.sampler and ae0.sampler is None
-    assert replace(cfg.model, sampler=False) == cfg0.model and cfg.loss == cfg0.loss
+    assert cfg.model.sampler == ae.n and replace(cfg.model, sampler=0) == cfg0.model and cfg.loss == cfg0.loss
     assert ae.shape_extent == ae0.shape_extent
     state = load_checkpoint(tmp_path / "full" / "last.pt")
     assert state["split"] == load_checkpoint(DEFAULT_MODEL)["split"]
@@ -265,3 +265,18 @@ def test_a_generator_is_not_an_autoencoder_to_fine_tune(small, tmp_path):
                                                   if k in ("model",)})
     with pytest.raises(CheckpointError, match="a generator of the adversarial stage"):
         train(small, cfg, tmp_path / "ae", init=tmp_path / "g" / "last.pt", progress=False)
+
+
+def test_a_low_dimensional_sampler_reads_only_the_first_coordinates(small, tmp_path):
+    state = train_gan(small, DEFAULT_MODEL, tmp_path / "k", _cfg(steps=2, save_every=2, sampler_dims=4, cover=1.0),
+                      progress=False)
+    ae, cfg = load_model(tmp_path / "k" / "last.pt")
+    assert cfg.model.sampler == 4 and ae.sampler[0].in_features == 4 and "cover" in state["gan"]["history"][-1]
+    z = torch.randn(5, ae.n)
+    w = z.clone()
+    w[:, 4:] = torch.randn(5, ae.n - 4)  # other trailing coordinates: the same latent codes
+    with torch.no_grad():
+        assert torch.equal(ae.sample_latent(z), ae.sample_latent(w))
+        assert not torch.allclose(ae.sample_latent(z), ae.sample_latent(z.roll(1, 0)))
+    with pytest.raises(GrassError, match="--sampler-dims 81"):
+        train_gan(small, DEFAULT_MODEL, tmp_path / "bad", _cfg(sampler_dims=81), progress=False)
