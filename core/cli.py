@@ -248,7 +248,7 @@ def _cmd_train_gan(args: argparse.Namespace) -> int:
                     lr_g=args.lr_g, lr_d=args.lr_d, adversarial=args.adversarial_weight, recon=args.recon_weight,
                     kl=args.kl_weight, structure=args.structure_weight, noise=args.noise, cover=args.cover_weight,
                     cover_samples=args.cover_samples, tune_decoder=not args.sampler_only,
-                    sampler_dims=args.sampler_dims,
+                    sampler_dims=args.sampler_dims, around=args.around,
                     whiten=not args.no_whiten, seed=args.seed, categories=cats, save_every=args.save_every)
     cfg.check()
     run = Path(args.out)
@@ -683,6 +683,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cover-weight", type=float, default=0.0,
                    help="weight of f_l's coverage loss (each real shape's latent to its nearest mapped draw)")
     p.add_argument("--cover-samples", type=int, default=256, help="draws per step for the coverage loss")
+    p.add_argument("--around", type=float, default=0.0, metavar="S",
+                   help="train G on draws around the training shapes' codes (their latent means plus S times "
+                        "N(0, I), the paper's constrained sampling) instead of draws of N(0, I) (default 0: off)")
     p.add_argument("--sampler-dims", type=int, default=0, metavar="K",
                    help="f_l reads a draw's first K coordinates, so that samples lie on a K-dimensional manifold "
                         "of codes (default 0: every coordinate, z + f(z), starting as the identity)")

@@ -24,7 +24,9 @@
   ``random_candidates`` of shapes drawn at random, are decoded from it teacher-forced (G's
   geometry along their topology); the one kept scores best by D's logit less ``agree`` times the
   node classifier's cross entropy along it (the plausible hierarchy that best fools D among those
-  G already leans towards).
+  G already leans towards). With ``around`` = s > 0, G's draws during training are instead the
+  training shapes' latent means plus s times N(0, I) (the paper's "constrained random code
+  sampling"); sampling afterwards draws N(0, I) all the same.
 * **Separate geometric and structural training.** The adversarial loss −log D(G(z)) reaches f_l
   and G's geometry through the kept hierarchy; the node classifier learns that hierarchy's node
   types, its cross entropy weighted by D(G(z)) so that hierarchies that fool D better count more.
@@ -84,6 +86,7 @@ class GanConfig:
     noise: float = 0.01  # instance noise: std of the Gaussian added to every input D sees
     cover: float = 0.0  # weight of f_l's coverage loss: each real shape's latent to its nearest mapped draw
     cover_samples: int = 256  # draws per step for it
+    around: float = 0.0  # > 0: G's draws during training are training shapes' latent means plus this times N(0, I)
     sampler_dims: int = 0  # f_l's inputs: 0 all coordinates (z + f(z), starting as the identity); k: the first k
     tune_decoder: bool = True  # False: only f_l (and D) learn; the autoencoder stays as it was
     whiten: bool = True  # first reparametrise the latent space so that the training shapes fill N(0, I)
@@ -113,6 +116,7 @@ class GanConfig:
             ("agree", self.agree, fin(self.agree) and self.agree >= 0),
             ("match_dims", self.match_dims, isinstance(self.match_dims, int) and self.match_dims >= 0),
             ("cover", self.cover, fin(self.cover) and self.cover >= 0),
+            ("around", self.around, fin(self.around) and self.around >= 0),
             ("sampler_dims", self.sampler_dims, isinstance(self.sampler_dims, int) and self.sampler_dims >= 0),
             ("cover_samples", self.cover_samples, isinstance(self.cover_samples, int) and self.cover_samples >= 1),
             ("lr_g", self.lr_g, fin(self.lr_g) and self.lr_g > 0), ("lr_d", self.lr_d, fin(self.lr_d) and self.lr_d > 0),
@@ -233,19 +237,19 @@ def _noisy(x: torch.Tensor, std: float, g: torch.Generator) -> torch.Tensor:
 
 @dataclass
 class _Pool:
-    """The plausible hierarchies: every hierarchy of the training shapes, by shape."""
+    """The plausible hierarchies: every hierarchy of the training shapes, each with its own code
+    (a shape's hierarchies are different trees, and each encodes to a code of its own)."""
     plans: list[TreePlan]  # subtrees=False, for G and D
     sub_plans: list[TreePlan]  # subtrees=True, the autoencoder's loss
     shape_of: np.ndarray  # (P,) position of each plan's shape in ``shapes``
     by_shape: list[np.ndarray]  # plan indices of each shape
-    coords: np.ndarray  # (S, d) the coordinates the matching compares: the leading ones of ``latents``
-    latents: np.ndarray  # (S, n) each shape's latent mean (whitened, when the run whitens)
+    coords: np.ndarray  # (P, d) the coordinates the matching compares: the leading ones of ``latents``
+    latents: np.ndarray  # (P, n) each hierarchy's latent mean (whitened, when the run whitens)
 
 
 def _pool(ae: GrassAE, ds: DataSet, shapes: list[int], dims: int, whiten: bool = False) -> _Pool:
-    """The plausible hierarchies of ``shapes`` and their shapes' matching coordinates; ``whiten``:
-    first reparametrise ``ae``'s latent space by :func:`whiten_latent` (in place), whose leading
-    coordinates the matching then uses as they are."""
+    """The plausible hierarchies of ``shapes`` and their latent means; ``whiten``: first
+    reparametrise ``ae``'s latent space by :func:`whiten_latent` (in place) over them."""
     plans, sub, owner = [], [], []
     for k, i in enumerate(shapes):
         for h in ds[i].hierarchies:
@@ -254,26 +258,26 @@ def _pool(ae: GrassAE, ds: DataSet, shapes: list[int], dims: int, whiten: bool =
             owner.append(k)
     owner = np.array(owner, np.int64)
     by_shape = [np.nonzero(owner == k)[0] for k in range(len(shapes))]
-    first = [int(v[0]) for v in by_shape]
     with torch.no_grad():
-        mus = [ae.encode(collate([plans[j] for j in first[a:a + 256]]))[0] for a in range(0, len(first), 256)]
+        mus = [ae.encode(collate(plans[a:a + 512]))[0] for a in range(0, len(plans), 512)]
     mu = np.concatenate(mus).astype(np.float64)
     if whiten:
         mu = whiten_latent(ae, mu)
+    mu = mu.astype(np.float32)
     return _Pool(plans, sub, owner, by_shape, mu[:, :dims] if dims else mu, mu)
 
 
 def _candidates(pool: _Pool, z: np.ndarray, k: int, rng: np.random.Generator, extra: int = 0) -> np.ndarray:
-    """(B, k + extra) plan indices: one random hierarchy of each of the k shapes nearest each code,
-    then ``extra`` hierarchies of shapes drawn at random."""
+    """(B, k + extra) plan indices: the k hierarchies whose codes are nearest each code, then
+    ``extra`` hierarchies drawn at random."""
     d = pool.coords.shape[1]
-    dist = ((z[:, None, :d] - pool.coords[None]) ** 2).sum(-1)
-    k = min(k, len(pool.by_shape))
+    zd = np.asarray(z[:, :d], np.float32)
+    dist = (zd ** 2).sum(1)[:, None] - 2 * zd @ pool.coords.T + (pool.coords ** 2).sum(1)[None]
+    k = min(k, len(pool.plans))
     near = np.argpartition(dist, k - 1, axis=1)[:, :k] if k < dist.shape[1] else np.tile(np.arange(k), (len(z), 1))
     if extra:
-        near = np.concatenate([near, rng.integers(len(pool.by_shape), size=(len(z), extra))], axis=1)
-    pick = lambda s: int(pool.by_shape[s][rng.integers(len(pool.by_shape[s]))])  # noqa: E731
-    return np.array([[pick(s) for s in row] for row in near], np.int64)
+        near = np.concatenate([near, rng.integers(len(pool.plans), size=(len(z), extra))], axis=1)
+    return near.astype(np.int64)
 
 
 def gan_shapes(ds: DataSet, state: dict, categories: list[str] | None, where) -> list[int]:
@@ -355,7 +359,7 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
             opt_g.load_state_dict(gan["optimizer_g"])
             opt_d.load_state_dict(gan["optimizer_d"])
             start, history = int(gan["step"]), list(gan["history"])
-            pool_latents = np.asarray(gan["latents"], np.float64)
+            pool_latents = np.asarray(gan["latents"], np.float32)
         except (ValueError, TypeError, KeyError, RuntimeError) as e:
             raise CheckpointError(f"{last}: cannot resume from it ({type(e).__name__}: {e})") from None
     ae.eval()
@@ -384,6 +388,8 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
         bsz = cfg.batch_size
         z = torch.randn(bsz, ae.n, generator=g)
         shape_idx = rng.integers(len(pool.by_shape), size=bsz)
+        if cfg.around > 0:  # the paper's constrained sampling: Gaussians around the training shapes' codes
+            z = torch.from_numpy(pool.latents[rng.integers(len(pool.plans), size=bsz)]).float() + cfg.around * z
         real_idx = [int(pool.by_shape[s][rng.integers(len(pool.by_shape[s]))])
                     for s in shape_idx]
         # the structure prior: of each code's candidate hierarchies keep the one D finds most real
@@ -428,7 +434,7 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
         loss_cover = torch.zeros(())
         if cfg.cover > 0:
             zc = torch.randn(cfg.cover_samples, ae.n, generator=g)
-            target = torch.from_numpy(pool.latents[shape_idx]).float()
+            target = torch.from_numpy(pool.latents[real_idx]).float()
             loss_cover = torch.cdist(target, ae.sample_latent(zc)).pow(2).min(1).values.mean() / ae.n
         loss_g = (cfg.adversarial * loss_adv + cfg.structure * loss_struct + cfg.cover * loss_cover
                   + (cfg.recon * rec["total"] if rec is not None else 0.0))

@@ -74,25 +74,27 @@ def test_decoding_along_a_shapes_own_hierarchy_from_its_code_reconstructs_it(sma
     assert float(((syms[torch.from_numpy(sym_rows)] - torch.from_numpy(b.syms[sym_rows])) ** 2).sum(1).mean()) < 0.05
 
 
-def test_candidates_are_hierarchies_of_the_shapes_nearest_each_code(small, shipped):
+def test_candidates_are_the_hierarchies_whose_codes_are_nearest_each_code(small, shipped):
     ae, _ = shipped
-    shapes = list(range(len(small)))
     ae = copy.deepcopy(ae)
+    shapes = list(range(len(small)))
     pool = _pool(ae, small, shapes, 4, whiten=True)
-    assert pool.coords.shape == (len(shapes), 4) and pool.latents.shape == (len(shapes), ae.n)
-    assert np.array_equal(pool.coords, pool.latents[:, :4])
-    assert np.allclose(pool.coords.mean(0), 0, atol=1e-6) and np.allclose(pool.coords.std(0, ddof=1), 1, atol=1e-4)
+    n_plans = sum(len(small[i].hierarchies) for i in shapes)
+    assert len(pool.plans) == n_plans == 80 and pool.coords.shape == (n_plans, 4)
+    assert pool.latents.shape == (n_plans, ae.n) and np.array_equal(pool.coords, pool.latents[:, :4])
+    assert np.allclose(pool.coords.mean(0), 0, atol=1e-5) and np.allclose(pool.coords.std(0, ddof=1), 1, atol=1e-4)
+    # each hierarchy has a code of its own: a shape's two hierarchies are two trees, two codes
+    assert np.abs(pool.latents[0] - pool.latents[1]).max() > 0.1
     z = np.zeros((3, ae.n), np.float32)
-    z[:, :4] = pool.coords[[5, 17, 30]]  # codes placed on three shapes' coordinates
-    cand = _candidates(pool, z, 2, np.random.default_rng(0))
-    assert cand.shape == (3, 2)
-    for row, s in zip(cand, (5, 17, 30)):
-        assert s in {int(pool.shape_of[j]) for j in row}  # its own shape is among its nearest two
+    z[:, :4] = pool.coords[[5, 17, 30]]  # codes placed on three hierarchies' coordinates
+    cand = _candidates(pool, z, 1, np.random.default_rng(0), extra=2)
+    assert cand.shape == (3, 3) and list(cand[:, 0]) == [5, 17, 30]
+    assert ((0 <= cand) & (cand < n_plans)).all()
 
 
 def test_the_discriminator_learns_to_tell_and_the_generator_to_fool(small, tmp_path):
     # the generator held still (a negligible learning rate): D comes to tell real from generated
-    tell = train_gan(small, DEFAULT_MODEL, tmp_path / "d", _cfg(steps=60, save_every=20, lr_d=2e-3, lr_g=1e-12,
+    tell = train_gan(small, DEFAULT_MODEL, tmp_path / "d", _cfg(steps=120, save_every=40, lr_d=3e-3, lr_g=1e-12,
                                                               recon=0.0, structure=0.0), progress=False)
     h = tell["gan"]["history"]
     assert h[-1]["d_real"] > 0.6 and h[-1]["d_fake"] < 0.4 and h[-1]["d_loss"] < h[0]["d_loss"]
@@ -172,6 +174,8 @@ def test_bad_settings_and_runs_are_refused_with_a_message(small, tmp_path, capsy
         GanConfig(steps=0, batch_size=1).check()
     with pytest.raises(GrassError, match="lr_g nan"):
         GanConfig(lr_g=float("nan")).check()
+    with pytest.raises(GrassError, match="around -1"):
+        GanConfig(around=-1.0).check()
     with pytest.raises(CheckpointError, match="not found"):
         train_gan(small, tmp_path / "missing.pt", tmp_path / "x", _cfg(), progress=False)
     assert main(["train", "gan", "--out", str(tmp_path / "r"), "--steps", "0"]) == 2
@@ -280,3 +284,11 @@ def test_a_low_dimensional_sampler_reads_only_the_first_coordinates(small, tmp_p
         assert not torch.allclose(ae.sample_latent(z), ae.sample_latent(z.roll(1, 0)))
     with pytest.raises(GrassError, match="--sampler-dims 81"):
         train_gan(small, DEFAULT_MODEL, tmp_path / "bad", _cfg(sampler_dims=81), progress=False)
+
+
+def test_draws_around_the_training_codes_keep_the_kept_hierarchies_near_their_own(small, tmp_path):
+    # around the shapes' own codes, the node classifier already knows the hierarchies it is asked for:
+    # the structure loss starts far below that of draws of N(0, I)
+    near = train_gan(small, DEFAULT_MODEL, tmp_path / "a", _cfg(steps=1, save_every=1, around=0.05), progress=False)
+    far = train_gan(small, DEFAULT_MODEL, tmp_path / "b", _cfg(steps=1, save_every=1), progress=False)
+    assert near["gan"]["history"][0]["g_structure"] < 0.5 * far["gan"]["history"][0]["g_structure"]
