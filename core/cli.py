@@ -667,8 +667,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=1000)
     p.add_argument("--batch-size", type=int, default=32)
     p.add_argument("--candidates", type=int, default=4,
-                   help="hierarchies tried per draw, of the training shapes nearest its latent code (the structure prior)")
-    p.add_argument("--random-candidates", type=int, default=4, help="and of training shapes drawn at random")
+                   help="hierarchies tried per draw: the training hierarchies whose codes are nearest its latent code "
+                        "(the structure prior)")
+    p.add_argument("--random-candidates", type=int, default=4, help="and training hierarchies drawn at random")
     p.add_argument("--agree-weight", type=float, default=1.0,
                    help="choosing among them: D's logit less this times the node classifier's cross entropy")
     p.add_argument("--match-dims", type=int, default=0,
@@ -684,8 +685,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="weight of f_l's coverage loss (each real shape's latent to its nearest mapped draw)")
     p.add_argument("--cover-samples", type=int, default=256, help="draws per step for the coverage loss")
     p.add_argument("--around", type=float, default=0.0, metavar="S",
-                   help="train G on draws around the training shapes' codes (their latent means plus S times "
-                        "N(0, I), the paper's constrained sampling) instead of draws of N(0, I) (default 0: off)")
+                   help="train G on draws around the training codes (f_l's inputs are hierarchies' latent means plus "
+                        "S times N(0, I), the paper's constrained sampling) instead of draws of N(0, I) (default 0: "
+                        "off; not with --sampler-dims)")
     p.add_argument("--sampler-dims", type=int, default=0, metavar="K",
                    help="f_l reads a draw's first K coordinates, so that samples lie on a K-dimensional manifold "
                         "of codes (default 0: every coordinate, z + f(z), starting as the identity)")

@@ -2,10 +2,10 @@
 
 ``grass train gan`` starts from an autoencoder checkpoint and trains, as the paper's VAE-GAN does:
 
-* **Whitening** (``whiten``): first the latent space is reparametrised so that the training
-  shapes' latent means have mean 0 and unit covariance (:func:`whiten_latent`; every shape still
-  decodes exactly as before), so that the prior N(0, I) the samples are drawn from is where the
-  training shapes lie — the paper's "Gaussians around the training samples, whose mixture
+* **Whitening** (``whiten``): first the latent space is reparametrised so that the latent means
+  of the training shapes' hierarchies (each hierarchy encodes to a code of its own) have mean 0
+  and unit covariance (:func:`whiten_latent`; every code still decodes exactly as before), so that
+  the prior N(0, I) the samples are drawn from is where the training codes lie — the paper's "Gaussians around the training samples, whose mixture
   approximates the standard normal distribution". (The shipped autoencoder, trained with a KL
   weight of 1e-5, has latent means with a standard deviation of about 0.24 per coordinate.)
 * **G**, the generator, is f_l — a new network, :attr:`GrassAE.sampler`, that maps a draw z of
@@ -20,19 +20,19 @@
   asked to reproduce, do not tell a generated box from a real one.
 * **The structure prior.** Free decoding picks each node's type by argmax, which passes no
   gradient, so G is trained along plausible hierarchies instead: for each draw, ``candidates``
-  hierarchies of the training shapes whose latent means are nearest its latent code, and
-  ``random_candidates`` of shapes drawn at random, are decoded from it teacher-forced (G's
+  training hierarchies whose own latent means are nearest its latent code, and
+  ``random_candidates`` hierarchies drawn at random, are decoded from it teacher-forced (G's
   geometry along their topology); the one kept scores best by D's logit less ``agree`` times the
   node classifier's cross entropy along it (the plausible hierarchy that best fools D among those
-  G already leans towards). With ``around`` = s > 0, G's draws during training are instead the
-  training shapes' latent means plus s times N(0, I) (the paper's "constrained random code
+  G already leans towards). With ``around`` = s > 0, G's draws during training — the inputs of
+  f_l — are instead training hierarchies' latent means plus s times N(0, I) (the paper's "constrained random code
   sampling"); sampling afterwards draws N(0, I) all the same.
 * **Separate geometric and structural training.** The adversarial loss −log D(G(z)) reaches f_l
   and G's geometry through the kept hierarchy; the node classifier learns that hierarchy's node
   types, its cross entropy weighted by D(G(z)) so that hierarchies that fool D better count more.
 * **The VAE terms.** The autoencoder's own training loss on real shapes (reconstruction and KL,
   with the checkpoint's weights), times ``recon``, keeps the encoder and decoder an autoencoder.
-  ``cover`` adds an implicit-maximum-likelihood term for f_l alone (each real shape's latent mean
+  ``cover`` adds an implicit-maximum-likelihood term for f_l alone (each real hierarchy's latent mean
   to the nearest of ``cover_samples`` mapped draws); off by default, it lowered coverage in the
   runs the README reports.
 
@@ -73,8 +73,8 @@ _TRIU = torch.triu_indices(3, 3)
 class GanConfig:
     steps: int = 1000
     batch_size: int = 32
-    candidates: int = 4  # hierarchies tried per code of the training shapes nearest it (the structure prior's search)
-    random_candidates: int = 4  # and of training shapes drawn at random
+    candidates: int = 4  # hierarchies tried per draw: those whose codes are nearest its code (the structure prior)
+    random_candidates: int = 4  # and hierarchies drawn at random
     agree: float = 1.0  # choosing among them: D's logit minus this times the node classifier's cross entropy
     match_dims: int = 0  # leading latent coordinates the matching compares (0: all)
     lr_g: float = 1e-4
@@ -84,12 +84,12 @@ class GanConfig:
     kl: float | None = None  # the VAE term's KL weight (None: the checkpoint's own)
     structure: float = 1.0  # weight of the node classifier's cross entropy on the kept hierarchies
     noise: float = 0.01  # instance noise: std of the Gaussian added to every input D sees
-    cover: float = 0.0  # weight of f_l's coverage loss: each real shape's latent to its nearest mapped draw
+    cover: float = 0.0  # weight of f_l's coverage loss: each real hierarchy's code to its nearest mapped draw
     cover_samples: int = 256  # draws per step for it
-    around: float = 0.0  # > 0: G's draws during training are training shapes' latent means plus this times N(0, I)
+    around: float = 0.0  # > 0: f_l's inputs during training are hierarchies' latent means plus this times N(0, I)
     sampler_dims: int = 0  # f_l's inputs: 0 all coordinates (z + f(z), starting as the identity); k: the first k
     tune_decoder: bool = True  # False: only f_l (and D) learn; the autoencoder stays as it was
-    whiten: bool = True  # first reparametrise the latent space so that the training shapes fill N(0, I)
+    whiten: bool = True  # first reparametrise the latent space so that the training codes fill N(0, I)
     seed: int = 0
     categories: list[str] | None = None  # train on these categories' shapes only (None: all)
     save_every: int = 200  # steps between checkpoints (and one at the end)
@@ -126,6 +126,9 @@ class GanConfig:
             ("noise", self.noise, fin(self.noise) and self.noise >= 0),
             ("kl", self.kl, self.kl is None or (fin(self.kl) and self.kl >= 0)),
             ("save_every", self.save_every, isinstance(self.save_every, int) and self.save_every >= 1)) if not ok]
+        if self.around > 0 and self.sampler_dims:
+            bad.append(f"around {self.around!r} with sampler_dims {self.sampler_dims!r} (draws around codes "
+                       "need an f_l that reads every coordinate)")
         if bad:
             raise GrassError(f"out of range: {', '.join(bad)} (steps, candidates and save interval at "
                              "least 1, match dims 0 (all) or more, random candidates 0 or more, a batch of at least 2, learning rates > 0, weights and noise finite and ≥ 0)")
@@ -366,8 +369,9 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
     pool = _pool(ae, ds, shapes, cfg.match_dims, whiten=cfg.whiten and not resume)
     if resume:  # the matching was fixed by the run's first encoder, not the tuned one's
         if pool_latents.shape != pool.latents.shape:
-            raise CheckpointError(f"{last}: the run matched {pool_latents.shape[0]} shapes, the data set gives "
-                                  f"{pool.latents.shape[0]}: resume with the data set it was started on")
+            raise CheckpointError(f"{last}: the run matched {pool_latents.shape[0]} hierarchy codes, the data set "
+                                  f"gives {pool.latents.shape[0]}: resume with the data set it was started on (a run "
+                                  "of a build that matched one code per shape cannot be resumed by this one)")
         pool.latents = pool_latents
         pool.coords = pool_latents[:, :cfg.match_dims] if cfg.match_dims else pool_latents
     record = {k: v for k, v in base.items() if k in ("epoch", "split", "shape_extent", "best")}

@@ -176,6 +176,8 @@ def test_bad_settings_and_runs_are_refused_with_a_message(small, tmp_path, capsy
         GanConfig(lr_g=float("nan")).check()
     with pytest.raises(GrassError, match="around -1"):
         GanConfig(around=-1.0).check()
+    with pytest.raises(GrassError, match="around 0.5 with sampler_dims 8"):
+        GanConfig(around=0.5, sampler_dims=8).check()
     with pytest.raises(CheckpointError, match="not found"):
         train_gan(small, tmp_path / "missing.pt", tmp_path / "x", _cfg(), progress=False)
     assert main(["train", "gan", "--out", str(tmp_path / "r"), "--steps", "0"]) == 2
