@@ -273,11 +273,14 @@ def _pool(ae: GrassAE, ds: DataSet, shapes: list[int], dims: int, whiten: bool =
 def _candidates(pool: _Pool, z: np.ndarray, k: int, rng: np.random.Generator, extra: int = 0) -> np.ndarray:
     """(B, k + extra) plan indices: the k hierarchies whose codes are nearest each code, then
     ``extra`` hierarchies drawn at random."""
+    # in torch, not numpy: numpy's BLAS threads spin after a product and took the cores from
+    # torch's, which made every step 2.5 times as slow (benchmarks/gan_step.py)
     d = pool.coords.shape[1]
-    zd = np.asarray(z[:, :d], np.float32)
-    dist = (zd ** 2).sum(1)[:, None] - 2 * zd @ pool.coords.T + (pool.coords ** 2).sum(1)[None]
+    zd = torch.as_tensor(np.asarray(z[:, :d], np.float32))
+    c = torch.from_numpy(pool.coords)
+    dist = (zd ** 2).sum(1, keepdim=True) - 2 * zd @ c.T + (c ** 2).sum(1)[None]
     k = min(k, len(pool.plans))
-    near = np.argpartition(dist, k - 1, axis=1)[:, :k] if k < dist.shape[1] else np.tile(np.arange(k), (len(z), 1))
+    near = torch.topk(dist, k, dim=1, largest=False).indices.numpy()
     if extra:
         near = np.concatenate([near, rng.integers(len(pool.plans), size=(len(z), extra))], axis=1)
     return near.astype(np.int64)
