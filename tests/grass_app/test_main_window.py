@@ -550,3 +550,38 @@ def test_a_saved_position_off_every_screen_is_not_used(qtbot):
     finally:
         w.close()  # (it saves its position as it closes: removed after)
         st.remove("window/pos")
+
+
+def test_a_generator_checkpoint_opens_and_its_samples_draw_through_f_l(qtbot, tmp_path):
+    """A checkpoint of the adversarial stage (grass train gan) is a model the window opens; its
+    Sampling tab's structures are the decodes of f_l's codes, not of the draws themselves."""
+    import torch
+
+    from core.assets import DEFAULT_DATASET, DEFAULT_MODEL
+    from core.formats import load_dataset
+    from core.model.gan import GanConfig, train_gan
+    from grass_app.main import MainWindow
+
+    small = load_dataset(DEFAULT_DATASET, max_hierarchies=1)
+    small.shapes = small.shapes[::50]
+    train_gan(small, DEFAULT_MODEL, tmp_path / "g", GanConfig(steps=2, batch_size=4, save_every=2), progress=False)
+    win = MainWindow(model_path=str(tmp_path / "g" / "last.pt"))
+    qtbot.addWidget(win)
+    with qtbot.waitSignal(win.model_loaded, timeout=60_000):
+        win.show()
+    try:
+        gen = win.session.studio.model
+        assert gen.sampler is not None
+        win.tabs.setCurrentWidget(win.sampling)
+        win.sampling.seed.setValue(7)
+        win.sampling.count.setValue(4)
+        with qtbot.waitSignal(win.sampling.sampled, timeout=60_000):
+            win.sampling.sample_btn.click()
+        got = np.stack([s.code for s in win.session.samples])
+        z = np.random.default_rng(7).standard_normal((4, gen.n)).astype(np.float32)
+        with torch.no_grad():
+            want = gen.sample_latent(torch.from_numpy(z)).numpy()
+        assert got.shape == (4, gen.n) and np.allclose(got, want, atol=1e-5) and not np.allclose(got, z)
+        assert win.sampling.gallery.count() == 4
+    finally:
+        win.close()
