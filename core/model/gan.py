@@ -250,9 +250,12 @@ class _Pool:
     latents: np.ndarray  # (P, n) each hierarchy's latent mean (whitened, when the run whitens)
 
 
-def _pool(ae: GrassAE, ds: DataSet, shapes: list[int], dims: int, whiten: bool = False) -> _Pool:
+def _pool(ae: GrassAE, ds: DataSet, shapes: list[int], dims: int, whiten: bool = False,
+          latents: np.ndarray | None = None) -> _Pool:
     """The plausible hierarchies of ``shapes`` and their latent means; ``whiten``: first
-    reparametrise ``ae``'s latent space by :func:`whiten_latent` (in place) over them."""
+    reparametrise ``ae``'s latent space by :func:`whiten_latent` (in place) over them.
+    ``latents``: the means a run matched with (its first encoder's, stored for a resume), used as
+    they are instead of encoding; ValueError when their count is not the hierarchies'."""
     plans, sub, owner = [], [], []
     for k, i in enumerate(shapes):
         for h in ds[i].hierarchies:
@@ -261,6 +264,11 @@ def _pool(ae: GrassAE, ds: DataSet, shapes: list[int], dims: int, whiten: bool =
             owner.append(k)
     owner = np.array(owner, np.int64)
     by_shape = [np.nonzero(owner == k)[0] for k in range(len(shapes))]
+    if latents is not None:
+        if len(latents) != len(plans):
+            raise ValueError(f"{len(latents)} stored codes for {len(plans)} hierarchies")
+        mu = np.asarray(latents, np.float32)
+        return _Pool(plans, sub, owner, by_shape, mu[:, :dims] if dims else mu, mu)
     with torch.no_grad():
         mus = [ae.encode(collate(plans[a:a + 512]))[0] for a in range(0, len(plans), 512)]
     mu = np.concatenate(mus).astype(np.float64)
@@ -369,14 +377,13 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
         except (ValueError, TypeError, KeyError, RuntimeError) as e:
             raise CheckpointError(f"{last}: cannot resume from it ({type(e).__name__}: {e})") from None
     ae.eval()
-    pool = _pool(ae, ds, shapes, cfg.match_dims, whiten=cfg.whiten and not resume)
-    if resume:  # the matching was fixed by the run's first encoder, not the tuned one's
-        if pool_latents.shape != pool.latents.shape:
-            raise CheckpointError(f"{last}: the run matched {pool_latents.shape[0]} hierarchy codes, the data set "
-                                  f"gives {pool.latents.shape[0]}: resume with the data set it was started on (a run "
-                                  "of a build that matched one code per shape cannot be resumed by this one)")
-        pool.latents = pool_latents
-        pool.coords = pool_latents[:, :cfg.match_dims] if cfg.match_dims else pool_latents
+    try:  # a resume matches with the run's first encoder's codes, stored, not the tuned one's
+        pool = _pool(ae, ds, shapes, cfg.match_dims, whiten=cfg.whiten and not resume,
+                     latents=pool_latents if resume else None)
+    except ValueError as e:
+        raise CheckpointError(f"{last}: the run matched another number of hierarchy codes ({e}): resume with the "
+                              "data set it was started on (a run of a build that matched one code per shape cannot "
+                              "be resumed by this one)") from None
     record = {k: v for k, v in base.items() if k in ("epoch", "split", "shape_extent", "best")}
     record["config"] = tcfg.to_json()  # (with the sampler)
     record.setdefault("epoch", 0)
@@ -395,7 +402,7 @@ def train_gan(ds: DataSet, init: str | Path, out_dir: str | Path, cfg: GanConfig
         bsz = cfg.batch_size
         z = torch.randn(bsz, ae.n, generator=g)
         shape_idx = rng.integers(len(pool.by_shape), size=bsz)
-        if cfg.around > 0:  # the paper's constrained sampling: Gaussians around the training shapes' codes
+        if cfg.around > 0:  # the paper's constrained sampling: Gaussians around the training hierarchies' codes
             z = torch.from_numpy(pool.latents[rng.integers(len(pool.plans), size=bsz)]).float() + cfg.around * z
         real_idx = [int(pool.by_shape[s][rng.integers(len(pool.by_shape[s]))])
                     for s in shape_idx]
