@@ -271,6 +271,115 @@ def _cmd_train_gan(args: argparse.Namespace) -> int:
     return 0
 
 
+def _geometry_path(arg: str | None, model):
+    """The part geometry checkpoint: ``arg``, else the one beside the model's checkpoint."""
+    from pathlib import Path
+
+    from .partgeom.network import geometry_path
+
+    p = Path(arg) if arg else geometry_path(model)
+    if not p.is_file():
+        hint = "" if arg else f" (none beside {model}); train one with: grass train geometry --model {model}"
+        raise GrassError(f"part geometry checkpoint {p} not found{hint}")
+    return p
+
+
+def _cmd_train_geometry(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import torch
+
+    from .atomic import check_location
+    from .formats import load_dataset
+    from .partgeom.train import GeometryTrainConfig, default_workers, train_geometry
+
+    cfg = GeometryTrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, map_weight=args.map_weight,
+                              resolution=args.resolution, seed=args.seed, joint=not args.map_only)
+    cfg.check()
+    model = _model_path(args.model)
+    from .partgeom.network import geometry_path
+
+    out = Path(args.out) if args.out else geometry_path(model)
+    check_location(out, what="--out")
+    if out.exists() and not args.overwrite:
+        raise GrassError(f"{out} exists: --overwrite replaces it (when the run ends well), or name a new file "
+                         "with --out")
+    torch.set_num_threads(max(1, args.threads or torch.get_num_threads()))
+    if args.data is None:
+        from .assets import default_dataset_path
+
+        args.data = str(default_dataset_path())
+    ds = load_dataset(args.data)
+    tmp = out.with_name(f".{out.name}.training")  # each epoch's checkpoint; the last replaces --out
+    try:
+        res = train_geometry(model, ds, cfg, tmp, workers=args.workers or default_workers(),
+                             log=(lambda m: None) if args.quiet else (lambda m: print(m, file=sys.stderr)),
+                             progress=not args.quiet)
+        tmp.replace(out)
+    finally:  # a run that fails or is interrupted leaves --out as it was, and nothing beside it
+        tmp.unlink(missing_ok=True)
+    if args.json:
+        json.dump(res, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        _print_geometry_figures(res)
+    print(f"part geometry networks written to {out} (synthesise with: grass export samples --geometry {out})",
+          file=sys.stderr)
+    return 0
+
+
+def _print_geometry_figures(res: dict) -> None:
+    print(f"{res.get('parts', 0)} held-out parts, mean IoU:")
+    for k, what in (("iou_synthesized", "synthesised from SARF (GeoMap → GeoDec)"),
+                    ("iou_autoencoded", "part autoencoder (GeoEnc → GeoDec)"),
+                    ("iou_full_box", "baseline: the whole box"),
+                    ("iou_nearest_training_part", "baseline: the training part of nearest SARF")):
+        if k in res:
+            print(f"  {res[k]:.3f}  {what}")
+    for c, v in res.get("per_category", {}).items():
+        print(f"  {v['iou_synthesized']:.3f}  synthesised, {c} ({v['parts']} parts; the whole box {v['iou_full_box']:.3f})")
+
+
+def _cmd_eval_geometry(args: argparse.Namespace) -> int:
+    import torch
+
+    from .formats import load_dataset
+    from .model.train import load_checkpoint, load_model
+    from .partgeom.network import check_pair, load_geometry
+    from .partgeom.train import build_part_set, default_workers, evaluate_parts, held_out_split
+
+    torch.set_num_threads(max(1, args.threads))
+    mpath = _model_path(args.model)
+    gpath = _geometry_path(args.geometry, mpath)
+    net, meta = load_geometry(gpath)
+    ae, _ = load_model(mpath)
+    check_pair(net, meta, ae, where=f"{gpath}: ")
+    if args.data is None:
+        from .assets import default_dataset_path
+
+        args.data = str(default_dataset_path())
+    ds = load_dataset(args.data)
+    held = meta.get("held_out")
+    if meta.get("data") == ds.name and isinstance(held, list) and held and all(
+            isinstance(i, int) and 0 <= i < len(ds) for i in held):  # the shapes its own run held out
+        val_idx = sorted(set(held))
+        train_idx = [i for i in range(len(ds)) if i not in set(val_idx)]
+    else:
+        train_idx, val_idx = held_out_split(load_checkpoint(mpath), mpath, ds)
+    if not val_idx:
+        raise GrassError(f"{mpath}'s run held no shapes out of {args.data}: there is nothing unseen to measure on")
+    workers = args.workers or default_workers()
+    test = build_part_set(ae, ds, val_idx, net.config.resolution, workers)
+    train = build_part_set(ae, ds, train_idx, net.config.resolution, workers) if args.nearest_baseline else None
+    res = evaluate_parts(net, test, train)
+    if args.json:
+        json.dump(res, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        _print_geometry_figures(res)
+    return 0
+
+
 def _warn_stale_priors(run_dir) -> None:
     """A node prior left beside a checkpoint this run replaced no longer fits it: say so."""
     from pathlib import Path
@@ -457,7 +566,19 @@ def _cmd_export_shape(args: argparse.Namespace) -> int:
     shape = ds[args.index]
     if shape.hierarchy is None:
         raise GrassError(f"shape {shape.name} is stored without a hierarchy; infer one with grass infer")
-    s = shape_structure(shape, index=args.index, meshes=not args.boxes)
+    if args.geometry and (args.boxes or Path(args.out).suffix.lower() == ".json"):
+        raise GrassError("--geometry writes synthesised part meshes: not with --boxes, nor to a .json hierarchy")
+    s = shape_structure(shape, index=args.index, meshes=not args.boxes and not args.geometry)
+    if args.geometry:
+        import torch
+
+        from .studio import Studio
+
+        torch.set_num_threads(2)
+        mpath = _model_path(args.model)
+        studio = Studio.load(mpath)
+        studio.load_geometry(_geometry_path(args.geometry_model, mpath))
+        s = studio.with_geometry([s])[0]
     if args.boxes:
         s.meshes = None
     elif s.meshes is None and Path(args.out).suffix.lower() != ".json":  # say why boxes are written
@@ -480,8 +601,13 @@ def _cmd_export_samples(args: argparse.Namespace) -> int:
     if out.exists():
         raise GrassError(f"{out} exists: name a new folder for the samples")
     torch.set_num_threads(max(1, args.threads))
-    studio = Studio.load(_model_path(args.model))
+    mpath = _model_path(args.model)
+    studio = Studio.load(mpath)
+    if args.geometry:
+        studio.load_geometry(_geometry_path(args.geometry_model, mpath))
     structs = studio.sample(args.count, args.seed, args.spread)
+    if args.geometry:
+        structs = studio.with_geometry(structs)
     with AtomicFolder(out.parent, [out.name]) as f:  # written whole, then renamed: an error leaves nothing
         width = len(str(len(structs) - 1))
         for i, s in enumerate(structs):
@@ -729,6 +855,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_train_prior)
 
+    p = tsub.add_parser("geometry", help="the part geometry networks (§6): voxel grids of parts in their boxes, "
+                                         "learnt from the parts' structural context (SARF)")
+    p.add_argument("--model", help="the autoencoder whose codes make the SARF (default: the pretrained one)")
+    p.add_argument("--data", help="data set with part meshes (default: assets/default_dataset.npz); the "
+                                  "autoencoder's held-out shapes stay out and are measured on")
+    p.add_argument("--out", help="checkpoint to write (default: beside the model, X.pt → X.geometry.pt, where the "
+                                 "app and the export commands look for it)")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
+    p.add_argument("--epochs", type=int, default=20)
+    p.add_argument("--batch-size", type=int, default=64)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--map-weight", type=float, default=1.0, help="weight of GeoMap's Euclidean loss")
+    p.add_argument("--map-only", action="store_true",
+                   help="the Euclidean loss trains GeoMap only, not GeoEnc's codes (default: both, jointly)")
+    p.add_argument("--resolution", type=int, default=32, help="voxels along each box axis (a multiple of 8)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=positive_int, default=None, help="voxelizing processes (default: CPU count, "
+                                                                       "at most 4)")
+    p.add_argument("--threads", type=thread_count, default=None, help="torch threads (default: torch's, the CPU count)")
+    p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    p.add_argument("--quiet", action="store_true", help="no progress bar or per-epoch lines")
+    p.set_defaults(func=_cmd_train_geometry)
+
     p = sub.add_parser("infer", help="infer the hierarchy of a segmented mesh or a JSON box layout")
     p.add_argument("path", help="OBJ / GLB / PLY / STL (parts = groups or scene nodes, else connected components) "
                                 "or JSON: {\"boxes\": [[12 numbers], …]}, or a hierarchy as grass export and "
@@ -759,6 +908,16 @@ def build_parser() -> argparse.ArgumentParser:
     from .evaluation.cli import add_eval_commands
 
     add_eval_commands(esub, _model_path)  # rules, consistency, retrieval, partial, generation
+    p = esub.add_parser("geometry", help="part geometry synthesis: IoU of synthesised part grids on held-out shapes")
+    p.add_argument("--geometry", help="part geometry checkpoint (default: the one beside --model, X.geometry.pt)")
+    p.add_argument("--model", help="the autoencoder it was trained for (default: the pretrained one)")
+    p.add_argument("--data", help="data set with part meshes (default: assets/default_dataset.npz)")
+    p.add_argument("--nearest-baseline", action="store_true",
+                   help="also score the lookup baseline (voxelizes every training part: minutes)")
+    p.add_argument("--workers", type=positive_int, default=None, help="voxelizing processes")
+    p.add_argument("--threads", type=thread_count, default=2, help="torch threads (default 2)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_cmd_eval_geometry)
 
     xp = sub.add_parser("export", help="write shapes, samples and data sets to other formats")
     xsub = xp.add_subparsers(dest="export_command", required=True, metavar="WHAT")
@@ -767,6 +926,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--index", type=int, required=True)
     p.add_argument("--out", required=True, help="FILE.glb|.obj|.ply|.stl (meshes) or FILE.json (hierarchy)")
     p.add_argument("--boxes", action="store_true", help="write the shape's boxes as meshes, not its part meshes")
+    p.add_argument("--geometry", action="store_true",
+                   help="write part meshes synthesised for its boxes by the part geometry networks (§6), e.g. for a "
+                        "GRASS chair, which stores boxes only")
+    p.add_argument("--geometry-model", metavar="CKPT",
+                   help="those networks (default: the ones beside --model, X.pt → X.geometry.pt)")
+    p.add_argument("--model", help="the autoencoder that makes their features (default: the pretrained one)")
     p.set_defaults(func=_cmd_export_shape)
     p = xsub.add_parser("samples", help="structures sampled from the model: boxes as meshes and hierarchy JSON "
                                         "per sample, and their codes (codes.npy)")
@@ -777,6 +942,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spread", type=float, default=1.0,
                    help="standard deviation of the sampled codes (default 1: the VAE prior)")
     p.add_argument("--format", default="glb", choices=("glb", "obj", "ply", "stl"), help="mesh format (default glb)")
+    p.add_argument("--geometry", action="store_true",
+                   help="write part meshes synthesised by the part geometry networks (§6) instead of the boxes")
+    p.add_argument("--geometry-model", metavar="CKPT",
+                   help="those networks (default: the ones beside --model, X.pt → X.geometry.pt)")
     p.add_argument("--threads", type=thread_count, default=2, help="torch threads (default 2)")
     p.set_defaults(func=_cmd_export_samples)
     p = xsub.add_parser("dataset", help="convert a data set: to a native .npz or to a GRASS folder")

@@ -7,7 +7,9 @@ It returns dataclasses and numpy arrays (never tensors or Qt objects):
 * :meth:`Studio.structure_of` / :meth:`encode` — a data-set shape with its code;
 * :meth:`decode`, :meth:`interpolate`, :meth:`sample` — structures from codes;
 * :meth:`import_file` — a segmented mesh or JSON box layout → fitted boxes → inferred
-  hierarchy → code.
+  hierarchy → code;
+* :meth:`load_geometry` / :meth:`with_geometry` — part meshes synthesised for any structure
+  (§6, :mod:`core.partgeom`).
 
 The generative model behind :meth:`sample` is whatever the checkpoint holds (now the VAE
 prior); the adversarial stage will swap the model, not this API.
@@ -55,6 +57,7 @@ class Structure:
     note: str = ""  # why there are no meshes, when that is not obvious
     code_fitted: bool = False  # the code was fitted to the structure (Studio.refined_codes), not just encoded
     scale: float = 1.0  # an import in another unit: the factor it was scaled by to the model's size
+    synthesized: bool = False  # its meshes were synthesised by the part geometry networks (§6)
     _view: StructureView | None = field(default=None, repr=False)
 
     @property
@@ -192,6 +195,9 @@ class Studio:
         #: replaced on disk while the app runs does not file this model's results under the new one)
         self.digest = digest
         self._lock = _FairLock()  # model calls, one at a time, in the order they came
+        self.geometry = None  # the part geometry networks (load_geometry), None until loaded
+        self.geometry_path: Path | None = None
+        self.geometry_error: str | None = None  # why none is loaded, when loading one failed
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "Studio":
@@ -313,6 +319,49 @@ class Studio:
                 z = self.model.sample_latent(torch.from_numpy(z)).numpy()
         return self.decode(z, names=[f"sample {seed}:{i}" for i in range(count)], source="sample")
 
+    # --- part geometry (§6) -------------------------------------------------------------------
+    def load_geometry(self, path: str | Path | None = None) -> None:
+        """Load part geometry networks for this Studio's autoencoder (default: those beside its
+        checkpoint, ``X.pt`` → ``X.geometry.pt``, as ``grass train geometry`` writes them; the shipped
+        ``assets/ae.geometry.pt`` for the shipped model); GeometryModelError when missing, damaged or
+        trained for another one (the Studio keeps what it had, ``geometry_error`` says why)."""
+        from .partgeom.network import check_pair, geometry_path, load_geometry
+
+        if path is None and self.path is None:
+            raise ModelNotReadyError("this model was not loaded from a checkpoint: name the part geometry "
+                                     "checkpoint to load")
+        p = Path(path) if path is not None else geometry_path(self.path)
+        try:
+            net, meta = load_geometry(p)
+            check_pair(net, meta, self.model, where=f"{p}: ")
+        except GrassError as e:
+            self.geometry_error = str(e)
+            raise
+        self.geometry, self.geometry_path, self.geometry_error = net, p, None
+
+    def with_geometry(self, structures: list[Structure], check: Callable[[], None] | None = None) -> list[Structure]:
+        """The structures with part meshes synthesised for every box (copies; the originals are kept).
+        Tens of milliseconds per structure: call from a worker. ModelNotReadyError before
+        :meth:`load_geometry`."""
+        import torch
+
+        from .partgeom.sarf import sarf_features
+        from .partgeom.synthesize import synthesize
+
+        net = self.geometry
+        if net is None:
+            raise ModelNotReadyError("no part geometry model is loaded (Studio.load_geometry; grass train geometry "
+                                     "--model CKPT trains one for a checkpoint)")
+        out = []
+        for k in range(0, len(structures), self.CHUNK):
+            chunk = structures[k:k + self.CHUNK]
+            hs = [s.hierarchy for s in chunk]
+            with self._lock, torch.no_grad():  # the autoencoder only for the SARF (milliseconds); the
+                feats = sarf_features(self.model, hs)  # geometry networks and meshing do not hold it
+            synth = synthesize(net, None, hs, check=check, features=feats)
+            out += [_with_meshes(s, m) for s, m in zip(chunk, synth)]
+        return out
+
     # --- import ------------------------------------------------------------------------------
     def import_file(self, path: str | Path, progress: Callable[[int, int, str], None] | None = None,
                     check: Callable[[], None] | None = None) -> Structure:
@@ -365,3 +414,33 @@ class Studio:
         say(4, 4, "done")
         return Structure(path.stem, inferred.hierarchy, "imported", code=code, meshes=meshes,
                          parts=boxes_to_array(a.boxes), labels=labels, code_fitted=True, scale=k)
+
+
+def _with_meshes(s: Structure, synth) -> Structure:
+    """A copy of ``s`` whose part meshes are the synthesised ones: in part order when its boxes
+    stand one to one for its parts, else one part per expanded box (labels carried over where a
+    box's part is known)."""
+    import dataclasses
+
+    from .box import boxes_to_array
+
+    v = s.view
+    bp = v.box_part
+    e = len(synth.meshes)
+    note = (f"part geometry synthesised (§6); {synth.fallback_count} of {e} parts predicted empty, shown as "
+            "their boxes" if synth.fallback_count else "part geometry synthesised (§6)")
+    if s.parts is not None and len(s.parts) == e and len(bp) == e and sorted(bp.tolist()) == list(range(e)):
+        meshes = [None] * e
+        for i, p in enumerate(bp):
+            meshes[int(p)] = synth.meshes[i]
+        return dataclasses.replace(s, meshes=meshes, note=note, synthesized=True, _view=None)
+    labels = None
+    if s.labels and len(bp) == e:
+        labels = [s.labels[int(p)] if 0 <= p < len(s.labels) else "part" for p in bp]
+    out = dataclasses.replace(s, meshes=list(synth.meshes), parts=boxes_to_array(synth.boxes), labels=labels,
+                              note=note, synthesized=True, _view=None)
+    view = structure_view(out.hierarchy)  # part i is expanded box i (no matching: equal copies could swap)
+    view.box_part = np.arange(e, dtype=np.int64)
+    out._view = view
+    return out
+

@@ -163,8 +163,10 @@ class MainWindow(QtWidgets.QMainWindow):
         ends.append(self._action(g, "&Play / pause", lambda: self.interp.play(not self.interp.play_btn.isChecked()),
                                  "Ctrl+P"))
         model = [self._action(g, "&Sample", self.sampling.sample, "Ctrl+G")]
-        # what each needs: a shape on screen; one with a model to code it; A and B; the model
-        self._needs = {"shown": shown, "coded": coded, "ends": ends, "model": model}
+        geometry = [self._action(g, "Synthesise part &geometry", self.synthesize_current, "Ctrl+Shift+G")]
+        # what each needs: a shape on screen; one with a model to code it; A and B; the model; a
+        # shape on screen and part geometry networks for the model
+        self._needs = {"shown": shown, "coded": coded, "ends": ends, "model": model, "geometry": geometry}
         for sig in (self.session.model_changed, self.session.current_changed, self.session.ab_changed,
                     self.session.dataset_changed, self.interp.ready_changed):
             sig.connect(lambda *_: self._update_actions())
@@ -178,7 +180,8 @@ class MainWindow(QtWidgets.QMainWindow):
             return
         s = self.session
         ok = {"shown": s.current is not None, "coded": s.current is not None and s.studio is not None,
-              "ends": self.interp.ready(), "model": s.studio is not None}
+              "ends": self.interp.ready(), "model": s.studio is not None,
+              "geometry": s.current is not None and s.studio is not None and s.studio.geometry is not None}
         for need, actions in self._needs.items():
             for act in actions:
                 act.setEnabled(ok[need])
@@ -308,7 +311,12 @@ class MainWindow(QtWidgets.QMainWindow):
             from core.studio import Studio
 
             torch.set_num_threads(1)
-            return Studio.load(path)
+            studio = Studio.load(path)
+            try:  # the part geometry networks beside it, if there are (studio.geometry_error says why not)
+                studio.load_geometry()
+            except Exception as e:  # noqa: BLE001 — whatever is wrong with them, the model itself loads
+                studio.geometry_error = str(e) if isinstance(e, GrassError) else f"{type(e).__name__}: {e}"
+            return studio
 
         requests = self._requests["model"]
 
@@ -331,6 +339,23 @@ class MainWindow(QtWidgets.QMainWindow):
         # not stopped by Cancel (a second or two; the app needs its model); a newer request
         # does not stop it either, it only makes its result wait on that one
         self.runner.start(work, "Loading the model", on_done=done, on_error=failed, cancellable=False)
+
+    def synthesize_current(self) -> None:
+        """Replace the shape on screen by a copy whose parts are meshes synthesised by the part
+        geometry networks (§6) for its boxes — decoded and sampled structures, and shapes stored as
+        boxes only, get geometry; in a worker (tens of milliseconds a structure)."""
+        s, studio = self.session.current, self.session.studio
+        if s is None or studio is None or studio.geometry is None:
+            return
+
+        def work(ctx):
+            return studio.with_geometry([s], check=ctx.check)[0]
+
+        def done(g):
+            if self.session.current is s and self.session.studio is studio:  # nothing else shown meanwhile
+                self.session.set_current(g)
+
+        self.runner.start(work, f"Synthesising part geometry for {s.name}", on_done=done, on_error=self._on_failed)
 
     def _take_model(self, studio) -> None:
         """Use the model that won (:class:`~grass_app.workers.Requests`; None: none yet)."""

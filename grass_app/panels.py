@@ -398,6 +398,9 @@ class SamplingPanel(QtWidgets.QWidget):
         self.count.setRange(1, 200)
         self.count.setValue(16)
         self.count.setPrefix("count ")
+        self.geometry = QtWidgets.QCheckBox("part geometry")
+        self.geometry.setChecked(True)
+        self.geometry.setEnabled(False)
         self.sample_btn = QtWidgets.QPushButton("Sample")
         self.sample_btn.setEnabled(False)
         self.to_a = QtWidgets.QPushButton("→ A")
@@ -405,7 +408,7 @@ class SamplingPanel(QtWidgets.QWidget):
         for b in (self.to_a, self.to_b):
             b.setEnabled(False)  # until a sample is picked
             b.setToolTip("make the picked sample end point " + b.text()[-1] + " of the interpolation")
-        for w in (self.seed, self.spread, self.count, self.sample_btn, self.to_a, self.to_b):
+        for w in (self.seed, self.spread, self.count, self.geometry, self.sample_btn, self.to_a, self.to_b):
             row.addWidget(w)
         row.addStretch(1)
         layout.addLayout(row)
@@ -431,9 +434,23 @@ class SamplingPanel(QtWidgets.QWidget):
         self._on_model()
 
     def _on_model(self) -> None:
-        ok = self.session.studio is not None
+        studio = self.session.studio
+        ok = studio is not None
         self.sample_btn.setEnabled(ok)
         self.sample_btn.setToolTip("" if ok else self.session.model_missing_text())
+        geo = ok and studio.geometry is not None
+        self.geometry.setEnabled(geo)
+        self.geometry.setToolTip(
+            "give each sampled box a part mesh synthesised by the part geometry networks (§6) from its place "
+            "in the hierarchy" if geo else
+            f"no part geometry for this model: {studio.geometry_error}" if ok and studio.geometry_error else
+            "no part geometry networks are loaded for this model (grass train geometry --model CKPT writes them "
+            "beside it)")
+
+    def with_geometry(self) -> bool:
+        """Whether samples get synthesised part meshes: asked for, and networks are loaded."""
+        studio = self.session.studio
+        return self.geometry.isChecked() and studio is not None and studio.geometry is not None
 
     def sample(self) -> None:
         studio = self.session.studio
@@ -442,9 +459,13 @@ class SamplingPanel(QtWidgets.QWidget):
         if self._task is not None:
             self._task.cancel()
         seed, spread, count = self.seed.value(), self.spread.value(), self.count.value()
+        geometry = self.with_geometry()
 
         def work(ctx):
             structs = studio.sample(count, seed, spread)
+            if geometry:
+                ctx.progress(0, count, "part geometry")
+                structs = studio.with_geometry(structs, check=ctx.check)
             images = []
             for i, s in enumerate(structs):
                 ctx.check()

@@ -327,10 +327,13 @@ class Viewports(QtWidgets.QWidget):
         if s.has_geometry:
             self.solid_boxes.hide()
             self.parts.set_meshes(s.meshes)
-            self._note(0, title)
+            self._note(0, f"{title}\n{s.note}" if s.synthesized else title)
         else:
             self.parts.clear()
-            why = ("decoded structure: boxes shown as solid parts (no part geometry yet)"
+            st = self.session.studio
+            hint = ("Explore → Synthesise part geometry (Ctrl+Shift+G) gives them meshes"
+                    if st is not None and st.geometry is not None else "no part geometry")
+            why = (f"decoded structure: boxes shown as solid parts ({hint})"
                    if s.source in ("decoded", "sample") else f"{s.note or 'no part meshes'}: boxes shown as solid parts")
             self._note(0, f"{title}\n{why}")
         v = s.view

@@ -262,3 +262,34 @@ def test_the_model_lock_goes_to_waiters_in_turn_and_a_waiter_that_gives_up_block
     lock.release()
     t2.join(10)
     assert not t2.is_alive() and order[-1] == "after" and lock._abandoned == set()
+
+
+def test_part_geometry_is_synthesised_for_samples_and_for_shapes_in_part_order(ds, tmp_path):
+    from core.assets import DEFAULT_GEOMETRY
+    from core.box import boxes_from_array
+    from core.errors import ModelNotReadyError
+    from core.partgeom.network import GeometryModelError, load_geometry, save_geometry
+
+    st = Studio.load(DEFAULT_MODEL)
+    samples = st.sample(3, seed=2)
+    with pytest.raises(ModelNotReadyError, match="no part geometry model"):
+        st.with_geometry(samples)
+    net, _ = load_geometry(DEFAULT_GEOMETRY)
+    other = tmp_path / "other.pt"
+    save_geometry(other, net, "0123456789abcdef")  # the same networks, said to be for another encoder
+    with pytest.raises(GeometryModelError, match="another autoencoder"):
+        st.load_geometry(other)
+    assert st.geometry is None
+    st.load_geometry()
+    out = st.with_geometry(samples)
+    for s, g in zip(samples, out):
+        assert s.meshes is None and not s.synthesized  # the originals are kept
+        assert g.synthesized and g.has_geometry and len(g.meshes) == len(s.view) == len(g.view)
+        assert sorted(g.view.box_part.tolist()) == list(range(len(g.meshes)))
+        assert g.hierarchy is s.hierarchy and np.array_equal(g.code, s.code)
+    shape = st.structure_of(ds[3], index=3, meshes=False)
+    synth = st.with_geometry([shape])[0]
+    boxes = boxes_from_array(ds[3].parts)
+    assert len(synth.meshes) == len(boxes) and synth.labels == ds[3].labels
+    for m, b in zip(synth.meshes, boxes):  # part i's mesh lies in part i's box
+        assert np.all(np.abs(b.to_local(m.vertices)) <= b.half_lengths + b.lengths / 16 + 1e-6)

@@ -572,6 +572,9 @@ def test_a_generator_checkpoint_opens_and_its_samples_draw_through_f_l(qtbot, tm
     try:
         gen = win.session.studio.model
         assert gen.sampler is not None
+        # no part geometry networks beside it: sampling draws boxes, and the box says why
+        assert win.session.studio.geometry is None and not win.sampling.geometry.isEnabled()
+        assert "last.geometry.pt: part geometry checkpoint not found" in win.sampling.geometry.toolTip()
         win.tabs.setCurrentWidget(win.sampling)
         win.sampling.seed.setValue(7)
         win.sampling.count.setValue(4)
@@ -585,3 +588,36 @@ def test_a_generator_checkpoint_opens_and_its_samples_draw_through_f_l(qtbot, tm
         assert win.sampling.gallery.count() == 4
     finally:
         win.close()
+
+
+def test_samples_get_synthesised_part_meshes_and_any_structure_can_be_given_them(default_window, qtbot):
+    """The shipped part geometry networks load with the shipped model; the Sampling tab's
+    structures then carry synthesised part meshes (§6), drawn as parts, and Explore → Synthesise
+    part geometry gives them to a structure shown as boxes."""
+    w = default_window
+    assert w.session.studio.geometry is not None
+    w.tabs.setCurrentWidget(w.sampling)
+    assert w.sampling.geometry.isEnabled() and w.sampling.geometry.isChecked()
+    w.sampling.seed.setValue(11)
+    w.sampling.count.setValue(3)
+    with qtbot.waitSignal(w.sampling.sampled, timeout=60_000):
+        w.sampling.sample_btn.click()
+    s = w.session.samples[1]
+    assert s.synthesized and s.has_geometry and len(s.meshes) == len(s.view)
+    assert any(len(m.vertices) > 8 for m in s.meshes)  # not boxes
+    w.sampling.gallery.setCurrentRow(1)
+    assert w.session.current is s and len(w.viewports.parts.actors) == len(s.meshes)
+    assert "synthesised" in w.viewports._notes[0]
+    w.sampling.geometry.setChecked(False)
+    with qtbot.waitSignal(w.sampling.sampled, timeout=60_000):
+        w.sampling.sample_btn.click()
+    plain = w.session.samples[1]
+    assert not plain.has_geometry and plain.hierarchy.equals(s.hierarchy, atol=1e-5)
+    w.sampling.gallery.setCurrentRow(1)
+    action = w._needs["geometry"][0]
+    assert action.isEnabled()
+    with qtbot.waitSignal(w.session.current_changed, timeout=60_000):
+        action.trigger()
+    now = w.session.current
+    assert now is not plain and now.synthesized and len(now.meshes) == len(plain.view)
+    assert len(w.viewports.parts.actors) == len(now.meshes)

@@ -1,0 +1,90 @@
+"""Part geometry synthesis (§6, core.partgeom): how long it takes to give structures part meshes,
+and what training costs.
+
+Run by hand:  python benchmarks/part_geometry.py [--geometry assets/ae.geometry.pt] [--count 16] [--threads 2]
+
+Prints, for --count structures sampled from the shipped model: the time per structure of the
+whole synthesis (Studio.with_geometry: SARF, GeoMap → GeoDec for every leaf in one batch,
+marching cubes per leaf, copies carried to the symmetry members) and its parts — SARF, the
+networks, the meshing — each the best of --repeats runs; then the time to voxelize one
+training part (the first 20 shapes of the default data set) and one training step (batch 64).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+
+def best(f, repeats: int) -> float:
+    out = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        f()
+        out.append(time.perf_counter() - t)
+    return min(out)
+
+
+def main() -> None:
+    from core.assets import DEFAULT_DATASET, DEFAULT_GEOMETRY
+    from core.formats import load_dataset
+    from core.partgeom.sarf import sarf_features
+    from core.partgeom.train import build_part_set, predict
+    from core.partgeom.voxels import grid_mesh
+    from core.studio import Studio
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--geometry", default=str(DEFAULT_GEOMETRY))
+    ap.add_argument("--count", type=int, default=16)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    studio = Studio.load()
+    studio.load_geometry(args.geometry)
+    net, ae = studio.geometry, studio.model
+    structs = studio.sample(args.count, seed=0)
+    hs = [s.hierarchy for s in structs]
+    leaves = sum(len(h.leaves()) for h in hs)
+    boxes = sum(len(s.view) for s in structs)
+    whole = best(lambda: studio.with_geometry(structs), args.repeats)
+    with torch.no_grad():
+        t_sarf = best(lambda: sarf_features(ae, hs), args.repeats)
+        feats = np.concatenate(sarf_features(ae, hs))
+    t_net = best(lambda: predict(net, sarf=feats), args.repeats)
+    grids = predict(net, sarf=feats)
+    lb = [leaf.box for h in hs for leaf in h.leaves()]
+    t_mesh = best(lambda: [grid_mesh(g, b) for g, b in zip(grids, lb)], args.repeats)
+    n = len(structs)
+    print(f"{n} sampled structures, {leaves} leaves, {boxes} boxes; {args.threads} threads; "
+          f"grid {net.config.resolution}³")
+    print(f"synthesis, whole: {1000 * whole / n:.1f} ms per structure ({1000 * whole / boxes:.2f} ms per box)")
+    print(f"  SARF (encoder): {1000 * t_sarf / n:.1f} ms per structure")
+    print(f"  GeoMap → GeoDec, all leaves in one batch: {1000 * t_net / n:.1f} ms per structure "
+          f"({1000 * t_net / leaves:.2f} ms per leaf)")
+    print(f"  marching cubes: {1000 * t_mesh / leaves:.2f} ms per leaf")
+    ds = load_dataset(DEFAULT_DATASET, max_hierarchies=1)
+    t = time.perf_counter()
+    parts = build_part_set(ae, ds, list(range(20)), net.config.resolution)
+    print(f"voxelizing a training part: {1000 * (time.perf_counter() - t) / len(parts):.1f} ms "
+          f"({len(parts)} parts of 20 shapes, one process)")
+    opt = torch.optim.Adam(net.parameters(), 1e-4)
+    v = torch.from_numpy(parts.voxels[:64]).float()
+    s = torch.from_numpy(parts.sarf[:64])
+    net.train()
+
+    def step():
+        code = net.encode(v)
+        loss = torch.nn.functional.binary_cross_entropy_with_logits(net.decode(code), v) + \
+            torch.nn.functional.mse_loss(net.map(s), code)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    step()
+    print(f"training step, batch {len(v)}: {1000 * best(step, 5):.0f} ms")
+
+
+if __name__ == "__main__":
+    main()

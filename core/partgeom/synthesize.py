@@ -1,0 +1,101 @@
+"""Part geometry for any hierarchy (§6): each leaf box gets a mesh synthesised from its SARF
+(GeoMap → GeoDec → marching cubes in the box's canonical grid), and every symmetry member the
+mesh of its generator carried over by the symmetry's own transforms — a mirrored member is
+mirrored, not merely rotated into its box.
+
+Parts are meshed one by one rather than embedded into one global volume as the paper does: each
+part keeps the resolution of its own grid (a thin leg is as sharp as the seat), and stays a
+separate mesh that the viewer colours and selects and that exports name by part. A leaf whose grid
+predicts nothing (no cell reaches the level) is drawn as its box, and is counted as such.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..hierarchy import Hierarchy, NodeType
+from ..box import OrientedBox
+from .network import PartGeometryNet
+from .sarf import sarf_features
+from .train import predict
+from .voxels import grid_mesh
+
+
+@dataclass
+class SynthesizedShape:
+    """meshes: one trimesh per expanded box, in :meth:`Hierarchy.expand` order (the order of the
+    structure view's boxes); boxes: those boxes; box_fallback: (E,) True where the part is its box
+    because the networks predicted no cell in it."""
+
+    meshes: list
+    boxes: list[OrientedBox]
+    box_fallback: np.ndarray
+
+    @property
+    def fallback_count(self) -> int:
+        return int(self.box_fallback.sum())
+
+
+def expanded_transforms(h: Hierarchy) -> list[tuple[int, np.ndarray]]:
+    """Per expanded box (in :meth:`Hierarchy.expand` order): its leaf (index into
+    ``h.leaves()``) and the 4 × 4 affine map that takes the leaf's own geometry to it (the
+    identity for generators; products of the SYM ancestors' transforms for copies)."""
+    leaf_index = {id(n): i for i, n in enumerate(h.leaves())}
+    result: dict[int, list[tuple[int, np.ndarray]]] = {}
+    for n in h.post_order():
+        if n.type is NodeType.BOX:
+            result[id(n)] = [(leaf_index[id(n)], np.eye(4))]
+        elif n.type is NodeType.ADJ:
+            result[id(n)] = result.pop(id(n.left)) + result.pop(id(n.right))
+        else:
+            inner = result.pop(id(n.child))
+            out = []
+            for j, (r, t) in enumerate(n.symmetry.transforms()):
+                m = np.eye(4)
+                m[:3, :3], m[:3, 3] = r, t
+                out.extend((leaf, m @ a) for leaf, a in inner) if j else out.extend(inner)
+            result[id(n)] = out
+    return result[id(h.root)]
+
+
+def synthesize(net: PartGeometryNet, ae, hierarchies: list[Hierarchy], level: float = 0.5,
+               check=None, features: list[np.ndarray] | None = None) -> list[SynthesizedShape]:
+    """Part meshes for every hierarchy (all leaves of all hierarchies in batches). The caller
+    checks the pair (:func:`core.partgeom.network.check_pair`). ``check()``, called between
+    hierarchies' meshing, may raise to stop. ``features``: the hierarchies' SARF, when the caller
+    computed them already (under its model lock); ``ae`` is then not used."""
+    import torch
+    import trimesh
+
+    if not hierarchies:
+        return []
+    if features is None:
+        with torch.no_grad():
+            features = sarf_features(ae, hierarchies)
+    feats = features
+    counts = [len(f) for f in feats]
+    grids = predict(net, sarf=np.concatenate(feats))
+    out, off = [], 0
+    for h, c in zip(hierarchies, counts):
+        if check is not None:
+            check()
+        leaves = h.leaves()
+        leaf_mesh, leaf_empty = [], []
+        for leaf, g in zip(leaves, grids[off:off + c]):
+            m = grid_mesh(g, leaf.box, level)
+            leaf_empty.append(m is None)
+            leaf_mesh.append(leaf.box.to_trimesh() if m is None else m)
+        off += c
+        meshes, boxes, fallback = [], [], []
+        for leaf, a in expanded_transforms(h):
+            m = leaf_mesh[leaf]
+            if not np.allclose(a, np.eye(4)):  # (a new mesh: cheaper than trimesh's copy and transform)
+                r = a[:3, :3]
+                f = m.faces if np.linalg.det(r) > 0 else m.faces[:, ::-1]  # a reflection turns the winding
+                m = trimesh.Trimesh(np.asarray(m.vertices) @ r.T + a[:3, 3], f, process=False)
+            meshes.append(m)
+            boxes.append(leaves[leaf].box.transformed(a[:3, :3], a[:3, 3]))
+            fallback.append(leaf_empty[leaf])
+        out.append(SynthesizedShape(meshes, boxes, np.array(fallback, bool)))
+    return out

@@ -1,0 +1,52 @@
+"""grass train geometry, grass eval geometry, and --geometry on the export commands."""
+import json
+
+import numpy as np
+import trimesh
+
+from core.cli import main
+
+
+def test_train_geometry_writes_a_checkpoint_and_its_figures(few_shapes_path, tmp_path, capsys):
+    out = tmp_path / "g.pt"
+    args = ["train", "geometry", "--data", str(few_shapes_path), "--out", str(out), "--epochs", "1",
+            "--resolution", "16", "--workers", "1", "--threads", "1", "--quiet", "--json"]
+    assert main(args) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["training_parts"] > 0 and 0 <= res["iou_synthesized"] <= 1
+    assert out.is_file() and not any(p.name.startswith(".g.pt") for p in tmp_path.iterdir())
+    before = out.read_bytes()
+    assert main(args) == 2  # it exists: refused, kept
+    assert "--overwrite" in capsys.readouterr().err and out.read_bytes() == before
+    assert main(args[:-2] + ["--epochs", "0", "--overwrite"]) == 2
+    assert "bad part geometry training settings" in capsys.readouterr().err and out.read_bytes() == before
+    assert main(["eval", "geometry", "--geometry", str(out), "--data", str(few_shapes_path), "--json",
+                 "--workers", "1", "--threads", "1"]) == 0
+    ev = json.loads(capsys.readouterr().out)
+    assert ev["parts"] > 0 and {"iou_synthesized", "iou_autoencoded", "iou_full_box"} <= set(ev)
+    assert main(["eval", "geometry", "--geometry", str(tmp_path / "none.pt")]) == 2
+    assert "not found" in capsys.readouterr().err
+
+
+def test_exported_samples_carry_synthesised_part_meshes(tmp_path, capsys):
+    out = tmp_path / "samples"
+    assert main(["export", "samples", "--out", str(out), "--count", "2", "--seed", "3", "--geometry",
+                 "--format", "ply"]) == 0
+    boxes = tmp_path / "boxes"
+    assert main(["export", "samples", "--out", str(boxes), "--count", "2", "--seed", "3", "--format", "ply"]) == 0
+    for name in ("sample_0.ply", "sample_1.ply"):
+        synth, plain = trimesh.load(out / name), trimesh.load(boxes / name)
+        assert len(plain.vertices) % 8 == 0 and len(synth.vertices) > len(plain.vertices)
+        lo, hi = plain.bounds
+        assert np.all(synth.bounds[0] >= lo - 0.05) and np.all(synth.bounds[1] <= hi + 0.05)  # inside the boxes
+
+
+def test_a_grass_chair_stored_as_boxes_gets_part_meshes(grass_chairs, tmp_path, capsys):
+    out = tmp_path / "chair.glb"
+    assert main(["export", "shape", str(grass_chairs), "--index", "0", "--out", str(out), "--geometry"]) == 0
+    assert main(["export", "shape", str(grass_chairs), "--index", "0", "--out", str(tmp_path / "x.glb"), "--geometry",
+                 "--boxes"]) == 2
+    assert "not with --boxes" in capsys.readouterr().err and not (tmp_path / "x.glb").exists()
+    scene = trimesh.load(out, force="scene")
+    assert len(scene.geometry) >= 4  # one mesh per part
+    assert sum(len(g.vertices) for g in scene.geometry.values()) > 8 * len(scene.geometry)  # not just boxes
