@@ -106,6 +106,7 @@ class InterpolationPanel(QtWidgets.QWidget):
     """A and B end points, a slider over t, play / loop, and export of the in-between strip."""
 
     STEPS = 1000
+    REST_MS = 300  # the slider still this long: the structure shown gets part geometry (in a worker)
     export_requested = QtCore.Signal()  # the window asks for a folder, then calls export_strip
     ready_changed = QtCore.Signal()  # whether the slider, Play and the strip can work (ready())
 
@@ -140,7 +141,10 @@ class InterpolationPanel(QtWidgets.QWidget):
         self.frames.setPrefix("frames: ")
         self.export_btn = QtWidgets.QPushButton("Export strip…")
         self.export_btn.setEnabled(False)
-        for w in (self.play_btn, self.loop, self.frames, self.export_btn):
+        self.geometry = QtWidgets.QCheckBox("part geometry at rest")
+        self.geometry.setChecked(True)
+        self.geometry.setEnabled(False)
+        for w in (self.play_btn, self.loop, self.frames, self.export_btn, self.geometry):
             row.addWidget(w)
         row.addStretch(1)
         grid.addLayout(row, 3, 0, 1, 3)
@@ -150,6 +154,14 @@ class InterpolationPanel(QtWidgets.QWidget):
         self.timer.setInterval(33)
         self.timer.timeout.connect(self._tick)
         self._direction = 1
+        # the slider decodes boxes live (a frame's work); once it rests, a worker synthesises the
+        # structure's part geometry (tens of milliseconds) and it replaces the boxes on screen
+        self._rest = QtCore.QTimer(self)
+        self._rest.setSingleShot(True)
+        self._rest.setInterval(self.REST_MS)
+        self._rest.timeout.connect(self._synthesize_rest)
+        self._geo_task = None
+        self.geometry.toggled.connect(lambda _on: self._restart_rest())
 
         self.set_a_btn.clicked.connect(lambda: self._guard(lambda: self.set_end("a")))
         self.set_b_btn.clicked.connect(lambda: self._guard(lambda: self.set_end("b")))
@@ -163,6 +175,7 @@ class InterpolationPanel(QtWidgets.QWidget):
         session.ab_changed.connect(self._on_ab)
         session.model_changed.connect(self._on_ab)
         session.t_changed.connect(self._on_t)
+        session.t_changed.connect(lambda _t: self._restart_rest())
         self.error = None  # set by the window: a callable that shows a message
         self._fitting: set[tuple[int, int]] = set()  # (id(end point), id(studio)) fits in flight
         # "a" / "b" → (the structure whose code is on its way, the end's generation then, request token)
@@ -249,6 +262,11 @@ class InterpolationPanel(QtWidgets.QWidget):
         ok = self.ready()
         for w in (self.slider, self.play_btn, self.export_btn):
             w.setEnabled(ok)
+        geo = s.studio is not None and s.studio.geometry is not None
+        self.geometry.setEnabled(geo)
+        self.geometry.setToolTip("when the slider rests, give the structure on screen part meshes synthesised by "
+                                 "the part geometry networks (§6)" if geo else
+                                 "no part geometry networks are loaded for this model")
         if not ok:
             self.play(False)
         self.ready_changed.emit()
@@ -295,6 +313,37 @@ class InterpolationPanel(QtWidgets.QWidget):
             self.runner.start(work, f"Fitting the code of {st.name}", on_done=done, on_error=failed,
                               on_cancel=lambda key=key: self._fitting.discard(key))
 
+    def _restart_rest(self) -> None:
+        """t moved (or the option changed): drop a synthesis on its way and wait for rest again."""
+        if self._geo_task is not None:
+            self._geo_task.cancel()
+            self._geo_task = None
+        self._rest.stop()
+        if self.geometry.isEnabled() and self.geometry.isChecked():
+            self._rest.start()
+
+    def _synthesize_rest(self) -> None:
+        s, studio = self.session.current, self.session.studio
+        if s is None or s.source != "decoded" or s.has_geometry or studio is None or studio.geometry is None \
+                or self.timer.isActive() or not self.geometry.isChecked():
+            return
+
+        def work(ctx):
+            return studio.with_geometry([s], check=ctx.check)[0]
+
+        def done(g):
+            self._geo_task = None
+            if self.session.current is s:  # still the structure on screen: its parts replace its boxes
+                self.session.set_current(g)
+
+        def failed(message):
+            self._geo_task = None
+            if self.error:
+                self.error(message)
+
+        self._geo_task = self.runner.start(work, "Part geometry of the interpolated structure", on_done=done,
+                                           on_error=failed)
+
     def _on_t(self, t: float) -> None:
         self.t_label.setText(f"t = {t:.2f}")
         v = int(round(t * self.STEPS))
@@ -313,6 +362,7 @@ class InterpolationPanel(QtWidgets.QWidget):
             self.timer.start()
         else:
             self.timer.stop()
+            self._restart_rest()  # the frame it stopped on gets its geometry
 
     def _tick(self) -> None:
         step = 10 * self._direction

@@ -621,3 +621,28 @@ def test_samples_get_synthesised_part_meshes_and_any_structure_can_be_given_them
     now = w.session.current
     assert now is not plain and now.synthesized and len(now.meshes) == len(plain.view)
     assert len(w.viewports.parts.actors) == len(now.meshes)
+
+
+def test_the_interpolated_structure_gets_part_geometry_when_the_slider_rests(default_window, qtbot):
+    """Dragging decodes boxes live; once the slider is still for REST_MS, a worker synthesises the
+    structure's part meshes and they replace its boxes on screen; moving again drops them."""
+    w = default_window
+    w.session.set_a()
+    w.browser.select_index(300)
+    with qtbot.waitSignal(w.interp.ready_changed, timeout=30_000, check_params_cb=lambda *a: w.interp.ready()):
+        w.interp.set_b_btn.click()
+    qtbot.waitUntil(w.interp.ready, timeout=30_000)
+    assert w.interp.geometry.isEnabled() and w.interp.geometry.isChecked()
+    w.interp.slider.setValue(400)
+    live = w.session.current
+    assert live.source == "decoded" and not live.has_geometry  # boxes while it moves
+    qtbot.waitUntil(lambda: w.session.current is not live and w.session.current.synthesized, timeout=30_000)
+    now = w.session.current
+    assert now.hierarchy is live.hierarchy and len(now.meshes) == len(live.view)
+    assert len(w.viewports.parts.actors) == len(now.meshes) and w.session.t == 0.4
+    w.interp.slider.setValue(600)  # moving again: boxes, until it rests
+    assert not w.session.current.has_geometry
+    w.interp.geometry.setChecked(False)
+    qtbot.wait(2 * w.interp.REST_MS)
+    qtbot.waitUntil(lambda: not w.runner.running, timeout=30_000)
+    assert not w.session.current.has_geometry  # unticked: it stays boxes
