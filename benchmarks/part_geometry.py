@@ -55,8 +55,14 @@ def main() -> None:
         feats = np.concatenate(sarf_features(ae, hs))
     t_net = best(lambda: predict(net, sarf=feats), args.repeats)
     grids = predict(net, sarf=feats)
-    lb = [leaf.box for h in hs for leaf in h.leaves()]
-    t_mesh = best(lambda: [grid_mesh(g, b) for g, b in zip(grids, lb)], args.repeats)
+    from core.partgeom.synthesize import CELLS_PER_SHAPE
+    from core.structure.adjacency import shape_extent
+
+    lb = [(leaf.box, shape_extent(h.expanded_boxes()) / CELLS_PER_SHAPE) for h in hs for leaf in h.leaves()]
+    t_mesh = best(lambda: [grid_mesh(g, b, cell=c) for g, (b, c) in zip(grids, lb)], args.repeats)
+    t_full = best(lambda: [grid_mesh(g, b) for g, (b, _) in zip(grids, lb)], args.repeats)
+    tri = sum(len(m.faces) for s in studio.with_geometry(structs) for m in s.meshes) / len(structs)
+    tri_full = sum(len(m.faces) for m in (grid_mesh(g, b) for g, (b, _) in zip(grids, lb)) if m is not None)
     n = len(structs)
     print(f"{n} sampled structures, {leaves} leaves, {boxes} boxes; {args.threads} threads; "
           f"grid {net.config.resolution}³")
@@ -64,7 +70,10 @@ def main() -> None:
     print(f"  SARF (encoder): {1000 * t_sarf / n:.1f} ms per structure")
     print(f"  GeoMap → GeoDec, all leaves in one batch: {1000 * t_net / n:.1f} ms per structure "
           f"({1000 * t_net / leaves:.2f} ms per leaf)")
-    print(f"  marching cubes: {1000 * t_mesh / leaves:.2f} ms per leaf")
+    print(f"  marching cubes at the shape's extent / {CELLS_PER_SHAPE}: {1000 * t_mesh / leaves:.2f} ms per leaf "
+          f"(every grid at full resolution: {1000 * t_full / leaves:.2f} ms)")
+    print(f"triangles per structure: {tri:,.0f} (leaves at full resolution, before symmetry copies: "
+          f"{tri_full / len(structs):,.0f})")
     ds = load_dataset(DEFAULT_DATASET, max_hierarchies=1)
     t = time.perf_counter()
     parts = build_part_set(ae, ds, list(range(20)), net.config.resolution)

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..hierarchy import Hierarchy, NodeType
 from ..box import OrientedBox
+from ..structure.adjacency import shape_extent
 from .network import PartGeometryNet
 from .sarf import sarf_features
 from .train import predict
@@ -59,11 +60,20 @@ def expanded_transforms(h: Hierarchy) -> list[tuple[int, np.ndarray]]:
     return result[id(h.root)]
 
 
+#: parts are meshed at cells of the shape's longest extent / this (at most the grid's own cells, at
+#: least MIN_CELLS across): a seat or a leg gets its grid's detail along its length, not through
+#: its thickness, and small parts fewer triangles — 3–4 times fewer in all than meshing every grid
+#: as it is, which software-rendered views feel
+CELLS_PER_SHAPE = 64
+
+
 def synthesize(net: PartGeometryNet, ae, hierarchies: list[Hierarchy], level: float = 0.5,
-               check=None, features: list[np.ndarray] | None = None) -> list[SynthesizedShape]:
+               check=None, features: list[np.ndarray] | None = None,
+               cells_per_shape: int | None = CELLS_PER_SHAPE) -> list[SynthesizedShape]:
     """Part meshes for every hierarchy (all leaves of all hierarchies in batches). The caller
     checks the pair (:func:`core.partgeom.network.check_pair`). ``check()``, called between
-    hierarchies' meshing, may raise to stop. ``features``: the hierarchies' SARF, when the caller
+    hierarchies' meshing, may raise to stop. ``cells_per_shape``: see :data:`CELLS_PER_SHAPE`
+    (None: every grid meshed at full resolution). ``features``: the hierarchies' SARF, when the caller
     computed them already (under its model lock); ``ae`` is then not used."""
     import torch
     import trimesh
@@ -81,9 +91,13 @@ def synthesize(net: PartGeometryNet, ae, hierarchies: list[Hierarchy], level: fl
         if check is not None:
             check()
         leaves = h.leaves()
+        cell = None
+        if cells_per_shape:
+            extent = shape_extent(h.expanded_boxes())
+            cell = extent / cells_per_shape if extent > 0 else None
         leaf_mesh, leaf_empty = [], []
         for leaf, g in zip(leaves, grids[off:off + c]):
-            m = grid_mesh(g, leaf.box, level)
+            m = grid_mesh(g, leaf.box, level, cell=cell)
             leaf_empty.append(m is None)
             leaf_mesh.append(leaf.box.to_trimesh() if m is None else m)
         off += c

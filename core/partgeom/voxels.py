@@ -21,6 +21,7 @@ RESOLUTION = 32
 DENSITY = 40.0
 MAX_SAMPLES = 400_000
 MIN_LENGTH = 1e-6  # a flat box still spans the grid (its part is one cell thick)
+MIN_CELLS = 6  # meshing at a coarser cell keeps at least this many across each axis
 
 
 def canonical_box(box: OrientedBox) -> OrientedBox:
@@ -59,11 +60,18 @@ def voxelize_part(mesh, box: OrientedBox, resolution: int = RESOLUTION, seed: in
     return binary_fill_holes(grid)
 
 
-def grid_mesh(grid: np.ndarray, box: OrientedBox, level: float = 0.5):
+def grid_mesh(grid: np.ndarray, box: OrientedBox, level: float = 0.5, cell: float | None = None,
+              min_cells: int = MIN_CELLS):
     """The surface of an occupancy grid (probabilities or bool, (R, R, R)) laid in ``box``'s
     canonical frame, as a closed trimesh (marching cubes of the zero-padded grid, scikit-image),
-    or None when no cell reaches ``level``."""
+    or None when no cell reaches ``level``.
+
+    ``cell``: the size (world units) of the cells to mesh at: each axis is resampled (linearly) to
+    about its length / ``cell`` cells, at most R and at least ``min_cells``, so that a thin or small
+    part is not meshed as finely across as along (a chair seat stretched to R cells through its
+    thickness would give as many triangles to its edges as to its faces). None: the grid as it is."""
     import trimesh
+    from scipy.ndimage import zoom
     from skimage.measure import marching_cubes
 
     g = np.asarray(grid, np.float32)
@@ -74,10 +82,20 @@ def grid_mesh(grid: np.ndarray, box: OrientedBox, level: float = 0.5):
     if not (g >= level).any():
         return None
     r = g.shape[0]
-    verts, faces, _, _ = marching_cubes(np.pad(g, 1), level=level)
     box = canonical_box(box)
     lengths = np.maximum(box.lengths, MIN_LENGTH)
-    local = ((verts - 1.0) - (r - 1) / 2.0) / r * lengths
+    n = np.full(3, r)
+    if cell is not None:
+        if not (np.isfinite(cell) and cell > 0):
+            raise GeometryError(f"the meshing cell size must be a positive number, got {cell!r}")
+        n = np.clip(np.ceil(lengths / cell), min(min_cells, r), r).astype(int)
+        if (n < r).any():  # (grid_mode: the R cells and the n cells both span the whole box)
+            g = zoom(g, n / r, order=1, mode="nearest", grid_mode=True)
+            n = np.array(g.shape)
+            if not (g >= level).any():
+                return None
+    verts, faces, _, _ = marching_cubes(np.pad(g, 1), level=level)
+    local = ((verts - 1.0 + 0.5) / n - 0.5) * lengths
     # marching cubes winds its faces with the normals along the descending gradient, i.e. inwards
     # for an occupancy grid: reversed, they point out (the canonical frame is right-handed, so the
     # map to world coordinates keeps the orientation)

@@ -79,3 +79,22 @@ def test_empty_grids_have_no_mesh_and_bad_input_is_refused():
     g[0, 0, 0] = np.inf
     with pytest.raises(GeometryError, match="non-finite"):
         grid_mesh(g, b)
+
+
+def test_meshing_at_a_coarser_cell_keeps_the_part_with_fewer_triangles():
+    b = OrientedBox.axis_aligned([0.1, 0.2, 0.0], [0.9, 0.7, 0.06])  # a seat: thin through z
+    g = np.zeros((32, 32, 32))
+    g[2:30, 2:30, :] = 1.0
+    full = grid_mesh(g, b)
+    coarse = grid_mesh(g, b, cell=1.4 / 64)
+    assert coarse.is_watertight and coarse.volume > 0
+    assert len(coarse.faces) < len(full.faces) / 2
+    assert abs(coarse.volume - full.volume) / full.volume < 0.1
+    local = np.abs(b.to_local(coarse.vertices))
+    assert np.all(local <= b.half_lengths + b.lengths / 6 + 1e-9)  # at least MIN_CELLS across z
+    tiny = np.zeros((32, 32, 32))
+    tiny[15:17, 15:17, 15:17] = 1.0  # a speck, resampled away at that cell: no mesh, not an error
+    speck = grid_mesh(tiny, OrientedBox.axis_aligned([0, 0, 0], [0.05, 0.05, 0.05]), cell=0.02)
+    assert speck is None or (speck.is_watertight and speck.volume > 0)
+    with pytest.raises(GeometryError, match="cell size"):
+        grid_mesh(g, b, cell=float("nan"))
