@@ -323,8 +323,8 @@ def _cmd_train_geometry(args: argparse.Namespace) -> int:
         sys.stdout.write("\n")
     else:
         _print_geometry_figures(res)
-    print(f"part geometry networks written to {out} (synthesise with: grass export samples --geometry {out})",
-          file=sys.stderr)
+    print(f"part geometry networks written to {out} (synthesise with: grass export samples --out DIR --geometry "
+          f"--geometry-model {out} --model {model})", file=sys.stderr)
     return 0
 
 
@@ -350,7 +350,7 @@ def _cmd_eval_geometry(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(max(1, args.threads))
     mpath = _model_path(args.model)
-    gpath = _geometry_path(args.geometry, mpath)
+    gpath = _geometry_path(args.geometry_model, mpath)
     net, meta = load_geometry(gpath)
     ae, _ = load_model(mpath)
     check_pair(net, meta, ae, where=f"{gpath}: ")
@@ -909,7 +909,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_eval_commands(esub, _model_path)  # rules, consistency, retrieval, partial, generation
     p = esub.add_parser("geometry", help="part geometry synthesis: IoU of synthesised part grids on held-out shapes")
-    p.add_argument("--geometry", help="part geometry checkpoint (default: the one beside --model, X.geometry.pt)")
+    p.add_argument("--geometry-model", metavar="CKPT",
+                   help="part geometry checkpoint (default: the one beside --model, X.pt → X.geometry.pt)")
     p.add_argument("--model", help="the autoencoder it was trained for (default: the pretrained one)")
     p.add_argument("--data", help="data set with part meshes (default: assets/default_dataset.npz)")
     p.add_argument("--nearest-baseline", action="store_true",

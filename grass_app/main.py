@@ -353,7 +353,7 @@ class MainWindow(QtWidgets.QMainWindow):
 
         def done(g):
             if self.session.current is s and self.session.studio is studio:  # nothing else shown meanwhile
-                self.session.set_current(g)
+                self.session.replace_current(g)
 
         self.runner.start(work, f"Synthesising part geometry for {s.name}", on_done=done, on_error=self._on_failed)
 
@@ -606,7 +606,7 @@ class MainWindow(QtWidgets.QMainWindow):
     # --- life cycle --------------------------------------------------------------------------
     def closeEvent(self, event) -> None:
         self._closing = True
-        self.interp.play(False)
+        self.interp.shutdown()
         self.settings.setValue("window/size", self.size())
         self.settings.setValue("window/pos", self.pos())
         self.settings.setValue("window/state", self.saveState())

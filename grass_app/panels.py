@@ -161,6 +161,7 @@ class InterpolationPanel(QtWidgets.QWidget):
         self._rest.setInterval(self.REST_MS)
         self._rest.timeout.connect(self._synthesize_rest)
         self._geo_task = None
+        self._closed = False
         self.geometry.toggled.connect(lambda _on: self._restart_rest())
 
         self.set_a_btn.clicked.connect(lambda: self._guard(lambda: self.set_end("a")))
@@ -266,6 +267,8 @@ class InterpolationPanel(QtWidgets.QWidget):
         self.geometry.setEnabled(geo)
         self.geometry.setToolTip("when the slider rests, give the structure on screen part meshes synthesised by "
                                  "the part geometry networks (§6)" if geo else
+                                 f"no part geometry for this model: {s.studio.geometry_error}"
+                                 if s.studio is not None and s.studio.geometry_error else
                                  "no part geometry networks are loaded for this model")
         if not ok:
             self.play(False)
@@ -319,8 +322,17 @@ class InterpolationPanel(QtWidgets.QWidget):
             self._geo_task.cancel()
             self._geo_task = None
         self._rest.stop()
-        if self.geometry.isEnabled() and self.geometry.isChecked():
+        if self.geometry.isEnabled() and self.geometry.isChecked() and not self._closed:
             self._rest.start()
+
+    def shutdown(self) -> None:
+        """The window closes: stop playing, and start no synthesis any more."""
+        self._closed = True
+        self.play(False)
+        self._rest.stop()
+        if self._geo_task is not None:
+            self._geo_task.cancel()
+            self._geo_task = None
 
     def _synthesize_rest(self) -> None:
         s, studio = self.session.current, self.session.studio
@@ -332,17 +344,21 @@ class InterpolationPanel(QtWidgets.QWidget):
             return studio.with_geometry([s], check=ctx.check)[0]
 
         def done(g):
-            self._geo_task = None
+            if self._geo_task is task:
+                self._geo_task = None
             if self.session.current is s:  # still the structure on screen: its parts replace its boxes
-                self.session.set_current(g)
+                self.session.replace_current(g)
 
         def failed(message):
-            self._geo_task = None
+            if self._geo_task is task:
+                self._geo_task = None
+            self.geometry.setChecked(False)  # said once, not again at every rest
             if self.error:
-                self.error(message)
+                self.error(f"part geometry at rest is off: {message}")
 
-        self._geo_task = self.runner.start(work, "Part geometry of the interpolated structure", on_done=done,
-                                           on_error=failed)
+        # quiet: background work, no progress bar, and not what Cancel stops
+        task = self._geo_task = self.runner.start(work, "Part geometry of the interpolated structure",
+                                                  on_done=done, on_error=failed, quiet=True)
 
     def _on_t(self, t: float) -> None:
         self.t_label.setText(f"t = {t:.2f}")
@@ -360,7 +376,7 @@ class InterpolationPanel(QtWidgets.QWidget):
         self.play_btn.setText("Pause" if on else "Play")
         if on and self.ready():
             self.timer.start()
-        else:
+        elif self.timer.isActive():
             self.timer.stop()
             self._restart_rest()  # the frame it stopped on gets its geometry
 

@@ -144,6 +144,14 @@ class Session(QtCore.QObject):
         self.current_changed.emit(s)
         self.node_selected.emit(None)
 
+    def replace_current(self, s: Structure) -> None:
+        """Show ``s`` in place of the structure on screen: a copy of it with more to show (part
+        meshes synthesised for it) keeps the node selected, when the hierarchy is the same."""
+        key = self.selected_node if self.current is not None and s.hierarchy is self.current.hierarchy else None
+        self.set_current(s)
+        if key is not None:
+            self.select_node(key)
+
     def select_node(self, key: int | None) -> None:
         if self.current is None or (key is not None and key not in self.current.view.nodes):
             key = None

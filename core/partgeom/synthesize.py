@@ -4,8 +4,9 @@ mesh of its generator carried over by the symmetry's own transforms — a mirror
 mirrored, not merely rotated into its box.
 
 Parts are meshed one by one rather than embedded into one global volume as the paper does: each
-part keeps the resolution of its own grid (a thin leg is as sharp as the seat), and stays a
-separate mesh that the viewer colours and selects and that exports name by part. A leaf whose grid
+stays a separate mesh that the viewer colours and selects and that exports name by part, meshed
+at cells of the shape's scale (:data:`CELLS_PER_SHAPE`; a part too thin for them keeps its own
+grid's cells). A leaf whose grid
 predicts nothing (no cell reaches the level) is drawn as its box, and is counted as such.
 """
 from __future__ import annotations

@@ -22,6 +22,7 @@ DENSITY = 40.0
 MAX_SAMPLES = 400_000
 MIN_LENGTH = 1e-6  # a flat box still spans the grid (its part is one cell thick)
 MIN_CELLS = 6  # meshing at a coarser cell keeps at least this many across each axis
+KEEP = 0.8  # ... and is used only where it keeps this much of the part's volume
 
 
 def canonical_box(box: OrientedBox) -> OrientedBox:
@@ -69,7 +70,9 @@ def grid_mesh(grid: np.ndarray, box: OrientedBox, level: float = 0.5, cell: floa
     ``cell``: the size (world units) of the cells to mesh at: each axis is resampled (linearly) to
     about its length / ``cell`` cells, at most R and at least ``min_cells``, so that a thin or small
     part is not meshed as finely across as along (a chair seat stretched to R cells through its
-    thickness would give as many triangles to its edges as to its faces). None: the grid as it is."""
+    thickness would give as many triangles to its edges as to its faces). A part that resampling
+    would thin — less than :data:`KEEP` of its cells above ``level``, by volume, left (a rail or
+    a shell finer than the coarse cells) — is meshed from the grid as it is. None: the grid as it is."""
     import trimesh
     from scipy.ndimage import zoom
     from skimage.measure import marching_cubes
@@ -79,7 +82,7 @@ def grid_mesh(grid: np.ndarray, box: OrientedBox, level: float = 0.5, cell: floa
         raise GeometryError(f"a voxel grid must be (R, R, R), got {g.shape}")
     if not np.all(np.isfinite(g)):
         raise GeometryError("a voxel grid has non-finite values")
-    if not (g >= level).any():
+    if not (g > level).any():  # (marching cubes finds no surface where nothing passes the level)
         return None
     r = g.shape[0]
     box = canonical_box(box)
@@ -90,11 +93,14 @@ def grid_mesh(grid: np.ndarray, box: OrientedBox, level: float = 0.5, cell: floa
             raise GeometryError(f"the meshing cell size must be a positive number, got {cell!r}")
         n = np.clip(np.ceil(lengths / cell), min(min_cells, r), r).astype(int)
         if (n < r).any():  # (grid_mode: the R cells and the n cells both span the whole box)
-            g = zoom(g, n / r, order=1, mode="nearest", grid_mode=True)
-            n = np.array(g.shape)
-            if not (g >= level).any():
-                return None
-    verts, faces, _, _ = marching_cubes(np.pad(g, 1), level=level)
+            coarse = zoom(g, n / r, order=1, mode="nearest", grid_mode=True)
+            if (coarse > level).sum() / coarse.size >= KEEP * (g > level).sum() / g.size:
+                g = coarse
+        n = np.array(g.shape)
+    try:
+        verts, faces, _, _ = marching_cubes(np.pad(g, 1), level=level)
+    except RuntimeError:  # no surface after all (values at the level itself): nothing to draw
+        return None
     local = ((verts - 1.0 + 0.5) / n - 0.5) * lengths
     # marching cubes winds its faces with the normals along the descending gradient, i.e. inwards
     # for an occupancy grid: reversed, they point out (the canonical frame is right-handed, so the

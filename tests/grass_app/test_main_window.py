@@ -631,14 +631,16 @@ def test_the_interpolated_structure_gets_part_geometry_when_the_slider_rests(def
     w.browser.select_index(300)
     with qtbot.waitSignal(w.interp.ready_changed, timeout=30_000, check_params_cb=lambda *a: w.interp.ready()):
         w.interp.set_b_btn.click()
-    qtbot.waitUntil(w.interp.ready, timeout=30_000)
+    qtbot.waitUntil(lambda: w.interp.ready() and not w.interp._fitting, timeout=30_000)  # (fits re-decode)
     assert w.interp.geometry.isEnabled() and w.interp.geometry.isChecked()
     w.interp.slider.setValue(400)
     live = w.session.current
     assert live.source == "decoded" and not live.has_geometry  # boxes while it moves
+    w.session.select_node(live.view.root)  # picked while it waits: kept when the meshes land
     qtbot.waitUntil(lambda: w.session.current is not live and w.session.current.synthesized, timeout=30_000)
     now = w.session.current
     assert now.hierarchy is live.hierarchy and len(now.meshes) == len(live.view)
+    assert w.session.selected_node == live.view.root
     assert len(w.viewports.parts.actors) == len(now.meshes) and w.session.t == 0.4
     w.interp.slider.setValue(600)  # moving again: boxes, until it rests
     assert not w.session.current.has_geometry

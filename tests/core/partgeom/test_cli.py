@@ -20,11 +20,11 @@ def test_train_geometry_writes_a_checkpoint_and_its_figures(few_shapes_path, tmp
     assert "--overwrite" in capsys.readouterr().err and out.read_bytes() == before
     assert main(args[:-2] + ["--epochs", "0", "--overwrite"]) == 2
     assert "bad part geometry training settings" in capsys.readouterr().err and out.read_bytes() == before
-    assert main(["eval", "geometry", "--geometry", str(out), "--data", str(few_shapes_path), "--json",
+    assert main(["eval", "geometry", "--geometry-model", str(out), "--data", str(few_shapes_path), "--json",
                  "--workers", "1", "--threads", "1"]) == 0
     ev = json.loads(capsys.readouterr().out)
     assert ev["parts"] > 0 and {"iou_synthesized", "iou_autoencoded", "iou_full_box"} <= set(ev)
-    assert main(["eval", "geometry", "--geometry", str(tmp_path / "none.pt")]) == 2
+    assert main(["eval", "geometry", "--geometry-model", str(tmp_path / "none.pt")]) == 2
     assert "not found" in capsys.readouterr().err
 
 

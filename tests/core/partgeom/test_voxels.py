@@ -98,3 +98,18 @@ def test_meshing_at_a_coarser_cell_keeps_the_part_with_fewer_triangles():
     assert speck is None or (speck.is_watertight and speck.volume > 0)
     with pytest.raises(GeometryError, match="cell size"):
         grid_mesh(g, b, cell=float("nan"))
+
+
+def test_thin_parts_survive_meshing_at_a_coarse_cell():
+    rail = np.zeros((32, 32, 32))
+    rail[:, 14:16, 14:16] = 1.0  # two cells across: resampling to 6 would lose it
+    b = OrientedBox.axis_aligned([0, 0, 0], [1.0, 0.12, 0.12])
+    m = grid_mesh(rail, b, cell=1.4 / 64)
+    assert m is not None and m.is_watertight and m.volume > 0
+    assert abs(m.volume - grid_mesh(rail, b).volume) < 1e-9  # kept at its own grid's cells
+    rod = np.zeros((32, 32, 32))
+    rod[14:18, 14:18, 14:18] = 1.0  # resampled, its values sit at the level itself: no surface error
+    small = OrientedBox.axis_aligned([0, 0, 0], [0.12, 0.10, 0.09])
+    m = grid_mesh(rod, small, cell=1 / 64)
+    assert m is None or (m.is_watertight and m.volume > 0)
+    assert grid_mesh(np.full((8, 8, 8), 0.5), small) is None  # exactly at the level: nothing
