@@ -197,21 +197,25 @@ class Hierarchy:
     def expand(self) -> list[ExpandedBox]:
         """Every box of the shape with provenance, generators' boxes in leaf order first within
         each group."""
+        return self.expand_with(
+            lambda i, n: ExpandedBox(n.box, i, (), n.part),
+            lambda e, j, r, t: ExpandedBox(e.box if j == 0 else e.box.transformed(r, t), e.leaf, (j,) + e.members,
+                                           e.part))
+
+    def expand_with(self, leaf, member) -> list:
+        """The expansion's order with items of the caller's own: ``leaf(i, node)`` is the item of
+        leaf ``i`` (of :meth:`leaves`) and ``member(item, j, r, t)`` that item's image as member
+        ``j`` of a SYM node whose j-th transform is ``x ↦ r x + t`` (j = 0: the identity)."""
         leaf_index = {id(n): i for i, n in enumerate(self.leaves())}
-        result: dict[int, list[ExpandedBox]] = {}
+        result: dict[int, list] = {}
         for n in self.post_order():
             if n.type is NodeType.BOX:
-                result[id(n)] = [ExpandedBox(n.box, leaf_index[id(n)], (), n.part)]
+                result[id(n)] = [leaf(leaf_index[id(n)], n)]
             elif n.type is NodeType.ADJ:
                 result[id(n)] = result.pop(id(n.left)) + result.pop(id(n.right))
             else:
                 inner = result.pop(id(n.child))
-                out = []
-                for j, (r, t) in enumerate(n.symmetry.transforms()):
-                    for e in inner:
-                        b = e.box if j == 0 else e.box.transformed(r, t)
-                        out.append(ExpandedBox(b, e.leaf, (j,) + e.members, e.part))
-                result[id(n)] = out
+                result[id(n)] = [member(e, j, r, t) for j, (r, t) in enumerate(n.symmetry.transforms()) for e in inner]
         return result[id(self.root)]
 
     def expanded_boxes(self) -> list[OrientedBox]:

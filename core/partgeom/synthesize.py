@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..hierarchy import Hierarchy, NodeType
+from ..hierarchy import Hierarchy
 from ..box import OrientedBox
 from ..structure.adjacency import shape_extent
 from .network import PartGeometryNet
@@ -43,22 +43,14 @@ def expanded_transforms(h: Hierarchy) -> list[tuple[int, np.ndarray]]:
     """Per expanded box (in :meth:`Hierarchy.expand` order): its leaf (index into
     ``h.leaves()``) and the 4 × 4 affine map that takes the leaf's own geometry to it (the
     identity for generators; products of the SYM ancestors' transforms for copies)."""
-    leaf_index = {id(n): i for i, n in enumerate(h.leaves())}
-    result: dict[int, list[tuple[int, np.ndarray]]] = {}
-    for n in h.post_order():
-        if n.type is NodeType.BOX:
-            result[id(n)] = [(leaf_index[id(n)], np.eye(4))]
-        elif n.type is NodeType.ADJ:
-            result[id(n)] = result.pop(id(n.left)) + result.pop(id(n.right))
-        else:
-            inner = result.pop(id(n.child))
-            out = []
-            for j, (r, t) in enumerate(n.symmetry.transforms()):
-                m = np.eye(4)
-                m[:3, :3], m[:3, 3] = r, t
-                out.extend((leaf, m @ a) for leaf, a in inner) if j else out.extend(inner)
-            result[id(n)] = out
-    return result[id(h.root)]
+    def member(item, j, r, t):
+        if j == 0:
+            return item
+        m = np.eye(4)
+        m[:3, :3], m[:3, 3] = r, t
+        return item[0], m @ item[1]
+
+    return h.expand_with(lambda i, n: (i, np.eye(4)), member)
 
 
 #: parts are meshed at cells of the shape's longest extent / this (at most the grid's own cells, at
