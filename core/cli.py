@@ -863,7 +863,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="checkpoint to write (default: beside the model, X.pt → X.geometry.pt, where the "
                                  "app and the export commands look for it)")
     p.add_argument("--overwrite", action="store_true", help="replace --out if it exists")
-    p.add_argument("--epochs", type=int, default=20)
+    p.add_argument("--epochs", type=int, default=40, help="(default 40, the shipped networks')")
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--map-weight", type=float, default=1.0, help="weight of GeoMap's Euclidean loss")

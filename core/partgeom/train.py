@@ -31,7 +31,7 @@ from .voxels import RESOLUTION, voxelize_part
 
 @dataclass
 class GeometryTrainConfig:
-    epochs: int = 20
+    epochs: int = 40
     batch_size: int = 64
     lr: float = 1e-3
     map_weight: float = 1.0  # the Euclidean loss of GeoMap beside the sigmoid cross entropy of GeoDec
