@@ -11,8 +11,8 @@ It returns dataclasses and numpy arrays (never tensors or Qt objects):
 * :meth:`load_geometry` / :meth:`with_geometry` — part meshes synthesised for any structure
   (§6, :mod:`core.partgeom`).
 
-The generative model behind :meth:`sample` is whatever the checkpoint holds (now the VAE
-prior); the adversarial stage will swap the model, not this API.
+The generative model behind :meth:`sample` is whatever the checkpoint holds: the VAE prior, or
+a generator of the adversarial stage, which samples through its f_l.
 """
 from __future__ import annotations
 

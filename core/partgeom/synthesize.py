@@ -55,8 +55,8 @@ def expanded_transforms(h: Hierarchy) -> list[tuple[int, np.ndarray]]:
 
 #: parts are meshed at cells of the shape's longest extent / this (at most the grid's own cells, at
 #: least MIN_CELLS across): a seat or a leg gets its grid's detail along its length, not through
-#: its thickness, and small parts fewer triangles — 3–4 times fewer in all than meshing every grid
-#: as it is, which software-rendered views feel
+#: its thickness, and small parts fewer triangles — about 5 times fewer in all than meshing every
+#: grid as it is, which software-rendered views feel
 CELLS_PER_SHAPE = 64
 
 
@@ -76,17 +76,18 @@ def synthesize(net: PartGeometryNet, ae, hierarchies: list[Hierarchy], level: fl
     if features is None:
         with torch.no_grad():
             features = sarf_features(ae, hierarchies)
-    feats = features
-    counts = [len(f) for f in feats]
-    grids = predict(net, sarf=np.concatenate(feats))
+    counts = [len(f) for f in features]
+    grids = predict(net, sarf=np.concatenate(features))
     out, off = [], 0
     for h, c in zip(hierarchies, counts):
         if check is not None:
             check()
         leaves = h.leaves()
+        items = expanded_transforms(h)
+        boxes = [leaves[leaf].box.transformed(a[:3, :3], a[:3, 3]) for leaf, a in items]
         cell = None
         if cells_per_shape:
-            extent = shape_extent(h.expanded_boxes())
+            extent = shape_extent(boxes)
             cell = extent / cells_per_shape if extent > 0 else None
         leaf_mesh, leaf_empty = [], []
         for leaf, g in zip(leaves, grids[off:off + c]):
@@ -94,15 +95,14 @@ def synthesize(net: PartGeometryNet, ae, hierarchies: list[Hierarchy], level: fl
             leaf_empty.append(m is None)
             leaf_mesh.append(leaf.box.to_trimesh() if m is None else m)
         off += c
-        meshes, boxes, fallback = [], [], []
-        for leaf, a in expanded_transforms(h):
+        meshes, fallback = [], []
+        for leaf, a in items:
             m = leaf_mesh[leaf]
             if not np.allclose(a, np.eye(4)):  # (a new mesh: cheaper than trimesh's copy and transform)
                 r = a[:3, :3]
                 f = m.faces if np.linalg.det(r) > 0 else m.faces[:, ::-1]  # a reflection turns the winding
                 m = trimesh.Trimesh(np.asarray(m.vertices) @ r.T + a[:3, 3], f, process=False)
             meshes.append(m)
-            boxes.append(leaves[leaf].box.transformed(a[:3, :3], a[:3, 3]))
             fallback.append(leaf_empty[leaf])
         out.append(SynthesizedShape(meshes, boxes, np.array(fallback, bool)))
     return out
