@@ -237,6 +237,10 @@ def train_geometry(ae_path: str | Path, ds: DataSet, cfg: GeometryTrainConfig, o
     rng = np.random.default_rng(cfg.seed)
     digest = encoder_digest(ae)
     history = []
+
+    def record(**more) -> dict:
+        return {"history": history, "train_config": json.dumps(asdict(cfg)), "ae_path": Path(ae_path).name,
+                "data": ds.name, "held_out": list(map(int, val_idx)), **more}
     vox_t = torch.from_numpy(train.voxels)
     sarf_t = torch.from_numpy(train.sarf)
     for epoch in range(cfg.epochs):
@@ -253,8 +257,8 @@ def train_geometry(ae_path: str | Path, ds: DataSet, cfg: GeometryTrainConfig, o
             mapped = F.mse_loss(net.map(sarf_t[idx]), code if cfg.joint else code.detach())
             loss = rec + cfg.map_weight * mapped
             if not torch.isfinite(loss):
-                raise TrainingDivergedError(f"part geometry training diverged in epoch {epoch + 1} (loss {loss.item()}); "
-                                            "nothing was written: try a lower --lr")
+                raise TrainingDivergedError(f"part geometry training diverged in epoch {epoch + 1} (loss {loss.item()}): "
+                                            "try a lower --lr")
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -269,12 +273,9 @@ def train_geometry(ae_path: str | Path, ds: DataSet, cfg: GeometryTrainConfig, o
             row["val_iou_synthesized"] = float(iou(predict(net, sarf=val.sarf) >= 0.5, val.voxels).mean())
         history.append(row)
         log(json.dumps(row))
-        save_geometry(out, net, digest, {"history": history, "train_config": json.dumps(asdict(cfg)),
-                                         "ae_path": Path(ae_path).name, "data": ds.name, "held_out": list(map(int, val_idx))})
+        save_geometry(out, net, digest, record())
     figures = evaluate_parts(net, val, train) if len(val) else {}
-    save_geometry(out, net, digest, {"history": history, "train_config": json.dumps(asdict(cfg)),
-                                     "ae_path": Path(ae_path).name, "data": ds.name, "held_out": list(map(int, val_idx)),
-                                     "figures": json.dumps(figures)})
+    save_geometry(out, net, digest, record(figures=json.dumps(figures)))
     return {"training_parts": len(train), "held_out_parts": len(val), "seconds": time.perf_counter() - t0,
             **figures}
 
