@@ -6,8 +6,9 @@ Run by hand:  python benchmarks/part_geometry.py [--geometry assets/ae.geometry.
 Prints, for --count structures sampled from the shipped model: the time per structure of the
 whole synthesis (Studio.with_geometry: SARF, GeoMap → GeoDec for every leaf in one batch,
 marching cubes per leaf, copies carried to the symmetry members) and its parts — SARF, the
-networks, the meshing — each the best of --repeats runs; then the time to voxelize one
-training part (the first 20 shapes of the default data set) and one training step (batch 64).
+networks, the meshing — each the best of --repeats runs; one closed mesh per structure
+(Studio.whole_meshes) at 64, 128 and 192 global cells, and of ten data-set shapes' own part
+meshes; then the time to voxelize one training part (the first 20 shapes of the default data set) and one training step (batch 64).
 """
 from __future__ import annotations
 
@@ -16,6 +17,12 @@ import time
 
 import numpy as np
 import torch
+
+
+def studio_own(s):
+    from core.studio import own_volumes
+
+    return own_volumes(s)
 
 
 def best(f, repeats: int) -> float:
@@ -74,7 +81,21 @@ def main() -> None:
           f"(every grid at full resolution: {1000 * t_full / leaves:.2f} ms)")
     print(f"triangles per structure: {tri:,.0f} (leaves at full resolution, before symmetry copies: "
           f"{tri_full / len(structs):,.0f})")
+    from core.partgeom.volume import RESOLUTION, whole_mesh
+    from core.studio import shape_structure
+
+    print("one solid per structure (Studio.whole_meshes: the part volumes embedded in one global volume):")
+    for res in sorted({64, RESOLUTION, 192}):
+        t_whole = best(lambda: studio.whole_meshes(structs, res), args.repeats)
+        solids = studio.whole_meshes(structs, res)
+        closed = sum(m.is_watertight for m in solids)
+        print(f"  {res} cells: {1000 * t_whole / n:.1f} ms per structure, {np.mean([len(m.faces) for m in solids]):,.0f} "
+              f"triangles, {closed} of {n} closed")
     ds = load_dataset(DEFAULT_DATASET, max_hierarchies=1)
+    own = [shape_structure(ds[i]) for i in range(0, len(ds), len(ds) // 10)]
+    t_own = best(lambda: [whole_mesh(studio_own(s)) for s in own], 1)
+    print(f"  a data-set shape's own part meshes, voxelized then embedded ({RESOLUTION} cells): "
+          f"{1000 * t_own / len(own):.0f} ms per shape ({len(own)} shapes)")
     t = time.perf_counter()
     parts = build_part_set(ae, ds, list(range(20)), net.config.resolution)
     print(f"voxelizing a training part: {1000 * (time.perf_counter() - t) / len(parts):.1f} ms "

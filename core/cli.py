@@ -568,7 +568,9 @@ def _cmd_export_shape(args: argparse.Namespace) -> int:
         raise GrassError(f"shape {shape.name} is stored without a hierarchy; infer one with grass infer")
     if args.geometry and (args.boxes or Path(args.out).suffix.lower() == ".json"):
         raise GrassError("--geometry writes synthesised part meshes: not with --boxes, nor to a .json hierarchy")
+    _check_whole(args)
     s = shape_structure(shape, index=args.index, meshes=not args.boxes and not args.geometry)
+    studio = None
     if args.geometry:
         import torch
 
@@ -578,6 +580,19 @@ def _cmd_export_shape(args: argparse.Namespace) -> int:
         mpath = _model_path(args.model)
         studio = Studio.load(mpath)
         studio.load_geometry(_geometry_path(args.geometry_model, mpath))
+    if args.whole:
+        from .export import export_meshes
+        from .partgeom.volume import whole_mesh
+        from .studio import own_volumes
+
+        if studio is None and s.meshes is None:
+            raise GrassError(f"shape {shape.name}: {s.note or 'no part meshes'}; add --geometry to synthesise its "
+                             "part geometry and make one solid of that")
+        mesh = studio.whole_meshes([s], args.resolution)[0] if studio else whole_mesh(own_volumes(s), args.resolution)
+        print(f"wrote {export_meshes(args.out, [mesh], ['shape'])} (one closed mesh, {len(mesh.faces)} triangles)",
+              file=sys.stderr)
+        return 0
+    if studio is not None:
         s = studio.with_geometry([s])[0]
     if args.boxes:
         s.meshes = None
@@ -586,6 +601,24 @@ def _cmd_export_shape(args: argparse.Namespace) -> int:
     for p in _structure_files(s, args.out):
         print(f"wrote {p}", file=sys.stderr)
     return 0
+
+
+def _check_whole(args: argparse.Namespace) -> None:
+    """--whole / --resolution of the export commands, checked before anything is loaded."""
+    from pathlib import Path
+
+    from .partgeom.volume import MAX_RESOLUTION, MIN_RESOLUTION
+
+    if not MIN_RESOLUTION <= args.resolution <= MAX_RESOLUTION:
+        raise GrassError(f"--resolution must be from {MIN_RESOLUTION} to {MAX_RESOLUTION} cells, got {args.resolution}")
+    if not args.whole:
+        return
+    if getattr(args, "boxes", False):
+        raise GrassError("--whole makes one solid of the part geometry: not with --boxes")
+    if Path(getattr(args, "out", "")).suffix.lower() == ".json":
+        raise GrassError("--whole writes a mesh: name a .glb, .obj, .ply or .stl file, not a .json hierarchy")
+    if getattr(args, "format", None) is not None and not args.geometry:
+        raise GrassError("samples have no part geometry of their own: --whole needs --geometry, which synthesises it")
 
 
 def _cmd_export_samples(args: argparse.Namespace) -> int:
@@ -600,22 +633,42 @@ def _cmd_export_samples(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists():
         raise GrassError(f"{out} exists: name a new folder for the samples")
+    _check_whole(args)
     torch.set_num_threads(max(1, args.threads))
     mpath = _model_path(args.model)
     studio = Studio.load(mpath)
     if args.geometry:
         studio.load_geometry(_geometry_path(args.geometry_model, mpath))
     structs = studio.sample(args.count, args.seed, args.spread)
-    if args.geometry:
+    whole = None
+    if args.whole:
+        whole = studio.whole_meshes(structs, args.resolution)
+    elif args.geometry:
         structs = studio.with_geometry(structs)
     with AtomicFolder(out.parent, [out.name]) as f:  # written whole, then renamed: an error leaves nothing
         width = len(str(len(structs) - 1))
         for i, s in enumerate(structs):
-            _structure_files(s, f.stage / f"sample_{i:0{width}d}.{args.format}")
+            name = f.stage / f"sample_{i:0{width}d}.{args.format}"
+            if whole is not None:
+                from .export import export_meshes
+
+                export_meshes(name, [whole[i]], ["shape"])
+            else:
+                _structure_files(s, name)
             _structure_files(s, f.stage / f"sample_{i:0{width}d}.json")
         np.save(f.stage / "codes.npy", np.stack([s.code for s in structs]))
     print(f"wrote {len(structs)} samples (seed {args.seed}, spread {args.spread}) to {out}", file=sys.stderr)
     return 0
+
+
+def _whole_args(p, what: str) -> None:
+    from .partgeom.volume import RESOLUTION
+
+    p.add_argument("--whole", action="store_true",
+                   help=f"write {what} as one closed mesh: its parts' volumes embedded into one global volume and "
+                        "meshed, as the paper meshes shapes (§6), instead of one mesh per part")
+    p.add_argument("--resolution", type=int, default=RESOLUTION, metavar="CELLS",
+                   help=f"--whole: global cells along the longest extent (default {RESOLUTION})")
 
 
 def _cmd_export_dataset(args: argparse.Namespace) -> int:
@@ -933,6 +986,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--geometry-model", metavar="CKPT",
                    help="those networks (default: the ones beside --model, X.pt → X.geometry.pt)")
     p.add_argument("--model", help="the autoencoder that makes their features (default: the pretrained one)")
+    _whole_args(p, "the shape")
     p.set_defaults(func=_cmd_export_shape)
     p = xsub.add_parser("samples", help="structures sampled from the model: boxes as meshes and hierarchy JSON "
                                         "per sample, and their codes (codes.npy)")
@@ -948,6 +1002,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--geometry-model", metavar="CKPT",
                    help="those networks (default: the ones beside --model, X.pt → X.geometry.pt)")
     p.add_argument("--threads", type=thread_count, default=2, help="torch threads (default 2)")
+    _whole_args(p, "each sample (with --geometry)")
     p.set_defaults(func=_cmd_export_samples)
     p = xsub.add_parser("dataset", help="convert a data set: to a native .npz or to a GRASS folder")
     p.add_argument("path", help="data set (GRASS folder, trainingData .mat or native .npz)")

@@ -362,6 +362,45 @@ class Studio:
             out += [_with_meshes(s, m) for s, m in zip(chunk, synth)]
         return out
 
+    def whole_meshes(self, structures: list[Structure], resolution: int | None = None,
+                     check: Callable[[], None] | None = None) -> list:
+        """One closed trimesh per structure, its parts' volumes embedded into one global volume and
+        meshed, as the paper meshes a shape (:mod:`core.partgeom.volume`; ``resolution``: global cells
+        along its longest extent, default :data:`~core.partgeom.volume.RESOLUTION`). A structure with
+        part meshes of its own (a procedural data-set shape, an import) is voxelized from them; one
+        whose meshes were synthesised, or that has none (decoded, sampled, a GRASS chair), gets the
+        part geometry networks' grids (ModelNotReadyError before :meth:`load_geometry`).
+        GeometryError where there is nothing to mesh. Up to a few hundred milliseconds per structure:
+        call from a worker. ``check()``, called between structures, may raise to stop."""
+        from .partgeom.volume import RESOLUTION, whole_mesh
+
+        res = RESOLUTION if resolution is None else resolution
+        vols = {}
+        synth = [k for k, s in enumerate(structures) if s.meshes is None or s.synthesized]
+        if synth:
+            import torch
+
+            from .partgeom.sarf import sarf_features
+            from .partgeom.synthesize import part_volumes
+
+            net = self.geometry
+            if net is None:
+                raise ModelNotReadyError("these structures have no part meshes of their own, and no part geometry "
+                                         "model is loaded to synthesise them (Studio.load_geometry; grass train "
+                                         "geometry --model CKPT trains one for a checkpoint)")
+            for a in range(0, len(synth), self.CHUNK):
+                chunk = synth[a:a + self.CHUNK]
+                hs = [structures[k].hierarchy for k in chunk]
+                with self._lock, torch.no_grad():
+                    feats = sarf_features(self.model, hs)
+                vols.update(zip(chunk, part_volumes(net, None, hs, features=feats)))
+        out = []
+        for k, s in enumerate(structures):
+            if check is not None:
+                check()
+            out.append(whole_mesh(vols[k] if k in vols else own_volumes(s), res))
+        return out
+
     # --- import ------------------------------------------------------------------------------
     def import_file(self, path: str | Path, progress: Callable[[int, int, str], None] | None = None,
                     check: Callable[[], None] | None = None) -> Structure:
@@ -414,6 +453,23 @@ class Studio:
         say(4, 4, "done")
         return Structure(path.stem, inferred.hierarchy, "imported", code=code, meshes=meshes,
                          parts=boxes_to_array(a.boxes), labels=labels, code_fitted=True, scale=k)
+
+
+def own_volumes(s: Structure):
+    """The volumes of a structure's own part meshes (:func:`core.partgeom.volume.volumes_of_meshes`),
+    each voxelized in its part's box (for :func:`core.partgeom.volume.whole_mesh`). GeometryError
+    when it has no meshes, or not one per part box."""
+    from .box import boxes_from_array
+    from .errors import GeometryError
+    from .partgeom.volume import volumes_of_meshes
+
+    if s.meshes is None:
+        raise GeometryError(f"{s.name} has no part meshes to make one solid of ({s.note or 'none stored'}); "
+                            "synthesise its part geometry first")
+    if s.parts is None or len(s.parts) != len(s.meshes):
+        raise GeometryError(f"{s.name}: {len(s.meshes)} part meshes but "
+                            f"{0 if s.parts is None else len(s.parts)} part boxes; one box per part is needed")
+    return volumes_of_meshes(s.meshes, boxes_from_array(s.parts))
 
 
 def _with_meshes(s: Structure, synth) -> Structure:

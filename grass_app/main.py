@@ -29,6 +29,7 @@ ORG, APP = "GRASS Studio", "grass-studio"
 DATASET_FILTER = "Data sets (*.npz *.mat);;All files (*)"
 MESH_FILTER = "Segmented meshes and box layouts (*.obj *.glb *.gltf *.ply *.stl *.off *.json);;All files (*)"
 EXPORT_FILTER = "GLB (*.glb);;OBJ (*.obj);;PLY (*.ply);;STL (*.stl)"
+SOLID_FILTER = "STL (*.stl);;PLY (*.ply);;OBJ (*.obj);;GLB (*.glb)"  # one closed mesh: printing first
 MAX_RECENT = 8
 
 
@@ -145,12 +146,13 @@ class MainWindow(QtWidgets.QMainWindow):
         self._action(f, "Load &model…", self._ask_model, "Ctrl+M")
         f.addSeparator()
         shown = [self._action(f, "&Export shape…", self._ask_export, "Ctrl+E"),
-                 self._action(f, "Export shape as &boxes…", lambda: self._ask_export(what="boxes"), "Ctrl+Alt+E"),
-                 self._action(f, "Export &hierarchy (JSON)…", self._ask_export_json, "Ctrl+Shift+E"),
-                 self._action(f, "&Screenshot of the shape view…", lambda: self._ask_screenshot("shape"),
-                              "Ctrl+Shift+S"),
-                 self._action(f, "Screenshot of the hie&rarchy view…", lambda: self._ask_screenshot("hierarchy"),
-                              "Ctrl+Shift+H")]
+                 self._action(f, "Export shape as &boxes…", lambda: self._ask_export(what="boxes"), "Ctrl+Alt+E")]
+        solid = [self._action(f, "Export shape as one s&olid mesh…", self._ask_export_solid, "Ctrl+Alt+S")]
+        shown += [self._action(f, "Export &hierarchy (JSON)…", self._ask_export_json, "Ctrl+Shift+E"),
+                  self._action(f, "&Screenshot of the shape view…", lambda: self._ask_screenshot("shape"),
+                               "Ctrl+Shift+S"),
+                  self._action(f, "Screenshot of the hie&rarchy view…", lambda: self._ask_screenshot("hierarchy"),
+                               "Ctrl+Shift+H")]
         ends = [self._action(f, "Export interpolation s&trip…", self._ask_strip, "Ctrl+Shift+T")]
         f.addSeparator()
         self._action(f, "&Quit", self.close, QtGui.QKeySequence.StandardKey.Quit)
@@ -165,8 +167,9 @@ class MainWindow(QtWidgets.QMainWindow):
         model = [self._action(g, "&Sample", self.sampling.sample, "Ctrl+G")]
         geometry = [self._action(g, "Synthesise part &geometry", self.synthesize_current, "Ctrl+Shift+G")]
         # what each needs: a shape on screen; one with a model to code it; A and B; the model; a
-        # shape on screen and part geometry networks for the model
-        self._needs = {"shown": shown, "coded": coded, "ends": ends, "model": model, "geometry": geometry}
+        # shape on screen and part geometry networks for the model; either those or part meshes
+        self._needs = {"shown": shown, "coded": coded, "ends": ends, "model": model, "geometry": geometry,
+                       "solid": solid}
         for sig in (self.session.model_changed, self.session.current_changed, self.session.ab_changed,
                     self.session.dataset_changed, self.interp.ready_changed):
             sig.connect(lambda *_: self._update_actions())
@@ -182,6 +185,9 @@ class MainWindow(QtWidgets.QMainWindow):
         ok = {"shown": s.current is not None, "coded": s.current is not None and s.studio is not None,
               "ends": self.interp.ready(), "model": s.studio is not None,
               "geometry": s.current is not None and s.studio is not None and s.studio.geometry is not None}
+        # one solid: of the shape's own part meshes, or of what the part geometry networks make
+        ok["solid"] = ok["geometry"] or (s.current is not None and s.current.meshes is not None
+                                         and not s.current.synthesized)
         for need, actions in self._needs.items():
             for act in actions:
                 act.setEnabled(ok[need])
@@ -542,6 +548,49 @@ class MainWindow(QtWidgets.QMainWindow):
         # one short write, not stopped by Cancel: a late cancel would say "cancelled" of a file written
         return self.runner.start(lambda ctx: export_meshes(path, meshes, names), f"Exporting {path.name}",
                                  on_done=done, on_error=self.show_error, cancellable=False)
+
+    def _ask_export_solid(self) -> None:
+        s = self.session.current
+        if s is None:
+            return
+        p = self._save_name("Export shape as one solid mesh", f"{self._default_name()}_solid.stl", SOLID_FILTER)
+        if p is not None:
+            self.export_solid(p)
+
+    def export_solid(self, path: str | Path, on_done=None):
+        """Write the current shape as one closed mesh: its parts' volumes embedded into one global
+        volume and meshed, as the paper meshes shapes (§6). Its own part meshes where it has them,
+        else the part geometry networks' (decoded, sampled and box-only shapes); made in a worker
+        that Cancel stops, then written by one that it does not (a late cancel would say
+        "cancelled" of a file written)."""
+        from core.export import export_meshes
+        from core.partgeom.volume import whole_mesh
+        from core.studio import own_volumes
+
+        s, studio = self.session.current, self.session.studio
+        if s is None:
+            raise GrassError("no shape to export")
+        own = s.meshes is not None and not s.synthesized
+        if not own and (studio is None or studio.geometry is None):
+            raise GrassError(f"{s.name} has no part meshes of its own ({s.note or 'none stored'}), and no part "
+                             "geometry networks are loaded to synthesise them: load a model that has them "
+                             "(File → Load model…; grass train geometry trains them)")
+        path = Path(path)
+
+        def work(ctx):
+            ctx.progress(0, 0, "embedding the parts in one volume")
+            return whole_mesh(own_volumes(s)) if own else studio.whole_meshes([s], check=ctx.check)[0]
+
+        def write(mesh):
+            def done(p):
+                self.statusBar().showMessage(f"wrote {p} (one closed mesh, {len(mesh.faces)} triangles)", 5000)
+                if on_done:
+                    on_done(p)
+
+            self.runner.start(lambda ctx: export_meshes(path, [mesh], ["shape"]), f"Writing {path.name}",
+                              on_done=done, on_error=self.show_error, cancellable=False)
+
+        return self.runner.start(work, f"Making one solid of {s.name}", on_done=write, on_error=self.show_error)
 
     def _ask_export_json(self) -> None:
         s = self.session.current

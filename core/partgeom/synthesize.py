@@ -3,11 +3,11 @@
 mesh of its generator carried over by the symmetry's own transforms — a mirrored member is
 mirrored, not merely rotated into its box.
 
-Parts are meshed one by one rather than embedded into one global volume as the paper does: each
-stays a separate mesh that the viewer colours and selects and that exports name by part, meshed
-at cells of the shape's scale (:data:`CELLS_PER_SHAPE`; a part too thin for them keeps its own
-grid's cells). A leaf whose grid
-predicts nothing (no cell reaches the level) is drawn as its box, and is counted as such.
+Parts are meshed one by one: each stays a separate mesh that the viewer colours and selects and
+that exports name by part, meshed at cells of the shape's scale (:data:`CELLS_PER_SHAPE`; a part
+too thin for them keeps its own grid's cells). A leaf whose grid predicts nothing (no cell
+reaches the level) is drawn as its box, and is counted as such. :func:`part_volumes` gives the
+same grids for the paper's own meshing, one global volume per shape (:mod:`.volume`).
 """
 from __future__ import annotations
 
@@ -21,6 +21,7 @@ from ..structure.adjacency import shape_extent
 from .network import PartGeometryNet
 from .sarf import sarf_features
 from .train import predict
+from .volume import PartVolumes
 from .voxels import grid_mesh
 
 
@@ -33,6 +34,7 @@ class SynthesizedShape:
     meshes: list
     boxes: list[OrientedBox]
     box_fallback: np.ndarray
+    volumes: PartVolumes | None = None  # the grids they were meshed from (a leaf predicted empty: its box)
 
     @property
     def fallback_count(self) -> int:
@@ -60,6 +62,31 @@ def expanded_transforms(h: Hierarchy) -> list[tuple[int, np.ndarray]]:
 CELLS_PER_SHAPE = 64
 
 
+def _grids(net, ae, hierarchies, features):
+    import torch
+
+    if features is None:
+        with torch.no_grad():
+            features = sarf_features(ae, hierarchies)
+    counts = np.cumsum([0] + [len(f) for f in features])
+    grids = predict(net, sarf=np.concatenate(features))
+    return [grids[a:b] for a, b in zip(counts[:-1], counts[1:])]
+
+
+def part_volumes(net: PartGeometryNet, ae, hierarchies: list[Hierarchy], level: float = 0.5,
+                 features: list[np.ndarray] | None = None) -> list[PartVolumes]:
+    """The synthesised grids of every hierarchy's leaves with the transforms of its expanded boxes,
+    for :func:`.volume.whole_mesh`; a leaf whose grid has no cell above ``level`` is its full box,
+    as :func:`synthesize` draws it. ``features`` / ``ae``: as :func:`synthesize`."""
+    if not hierarchies:
+        return []
+    out = []
+    for h, g in zip(hierarchies, _grids(net, ae, hierarchies, features)):
+        g = [x if (x > level).any() else np.ones_like(x) for x in g]
+        out.append(PartVolumes(g, [leaf.box for leaf in h.leaves()], expanded_transforms(h)))
+    return out
+
+
 def synthesize(net: PartGeometryNet, ae, hierarchies: list[Hierarchy], level: float = 0.5,
                check=None, features: list[np.ndarray] | None = None,
                cells_per_shape: int | None = CELLS_PER_SHAPE) -> list[SynthesizedShape]:
@@ -68,18 +95,12 @@ def synthesize(net: PartGeometryNet, ae, hierarchies: list[Hierarchy], level: fl
     hierarchies' meshing, may raise to stop. ``cells_per_shape``: see :data:`CELLS_PER_SHAPE`
     (None: every grid meshed at full resolution). ``features``: the hierarchies' SARF, when the caller
     computed them already (under its model lock); ``ae`` is then not used."""
-    import torch
     import trimesh
 
     if not hierarchies:
         return []
-    if features is None:
-        with torch.no_grad():
-            features = sarf_features(ae, hierarchies)
-    counts = [len(f) for f in features]
-    grids = predict(net, sarf=np.concatenate(features))
-    out, off = [], 0
-    for h, c in zip(hierarchies, counts):
+    out = []
+    for h, hg in zip(hierarchies, _grids(net, ae, hierarchies, features)):
         if check is not None:
             check()
         leaves = h.leaves()
@@ -90,11 +111,10 @@ def synthesize(net: PartGeometryNet, ae, hierarchies: list[Hierarchy], level: fl
             extent = shape_extent(boxes)
             cell = extent / cells_per_shape if extent > 0 else None
         leaf_mesh, leaf_empty = [], []
-        for leaf, g in zip(leaves, grids[off:off + c]):
+        for leaf, g in zip(leaves, hg):
             m = grid_mesh(g, leaf.box, level, cell=cell)
             leaf_empty.append(m is None)
             leaf_mesh.append(leaf.box.to_trimesh() if m is None else m)
-        off += c
         meshes, fallback = [], []
         for leaf, a in items:
             m = leaf_mesh[leaf]
@@ -104,5 +124,7 @@ def synthesize(net: PartGeometryNet, ae, hierarchies: list[Hierarchy], level: fl
                 m = trimesh.Trimesh(np.asarray(m.vertices) @ r.T + a[:3, 3], f, process=False)
             meshes.append(m)
             fallback.append(leaf_empty[leaf])
-        out.append(SynthesizedShape(meshes, boxes, np.array(fallback, bool)))
+        vols = PartVolumes([np.ones_like(g) if e else g for g, e in zip(hg, leaf_empty)],
+                           [leaf.box for leaf in leaves], items)
+        out.append(SynthesizedShape(meshes, boxes, np.array(fallback, bool), vols))
     return out

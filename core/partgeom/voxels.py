@@ -19,7 +19,7 @@ RESOLUTION = 32
 #: surface samples per unit area of the mesh in grid cells (cells are 1 × 1 × 1): dense enough
 #: that every cell the surface crosses gets a sample, so the shell is closed and fills
 DENSITY = 40.0
-MAX_SAMPLES = 400_000
+MAX_SAMPLES = 400_000  # at R = RESOLUTION; finer grids get more, by area (R²)
 MIN_LENGTH = 1e-6  # a flat box still spans the grid (its part is one cell thick)
 MIN_CELLS = 6  # meshing at a coarser cell keeps at least this many across each axis
 KEEP = 0.8  # ... and is used only where it keeps this much of the part's volume
@@ -53,7 +53,7 @@ def voxelize_part(mesh, box: OrientedBox, resolution: int = RESOLUTION, seed: in
         raise GeometryError("a part mesh has non-finite vertex coordinates")
     box = canonical_box(box)
     local = trimesh.Trimesh(_grid_coords(v, box, resolution), f, process=False)
-    n = int(np.clip(local.area * DENSITY, 1000, MAX_SAMPLES))
+    n = int(np.clip(local.area * DENSITY, 1000, MAX_SAMPLES * max(1.0, resolution / RESOLUTION) ** 2))
     points, _ = trimesh.sample.sample_surface(local, n, seed=seed)
     cells = np.clip(np.round(points).astype(np.int64), 0, resolution - 1)
     grid = np.zeros((resolution,) * 3, bool)

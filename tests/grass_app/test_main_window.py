@@ -586,6 +586,13 @@ def test_a_generator_checkpoint_opens_and_its_samples_draw_through_f_l(qtbot, tm
             want = gen.sample_latent(torch.from_numpy(z)).numpy()
         assert got.shape == (4, gen.n) and np.allclose(got, want, atol=1e-5) and not np.allclose(got, z)
         assert win.sampling.gallery.count() == 4
+        win.sampling.gallery.setCurrentRow(0)  # boxes, and no networks to give them volumes: no solid
+        assert win.session.current is win.session.samples[0] and not win._needs["solid"][0].isEnabled()
+        from core.errors import GrassError
+
+        with pytest.raises(GrassError, match="no part geometry networks are loaded"):
+            win.export_solid(tmp_path / "solid.stl")
+        assert not (tmp_path / "solid.stl").exists()
     finally:
         win.close()
 
@@ -621,6 +628,36 @@ def test_samples_get_synthesised_part_meshes_and_any_structure_can_be_given_them
     now = w.session.current
     assert now is not plain and now.synthesized and len(now.meshes) == len(plain.view)
     assert len(w.viewports.parts.actors) == len(now.meshes)
+
+
+def test_a_shape_exports_as_one_solid_mesh(default_window, qtbot, tmp_path):
+    """File → Export shape as one solid mesh: a data-set shape's own part meshes, or a sampled
+    structure's boxes filled by the part geometry networks, embedded in one volume and meshed
+    closed (§6), made in a worker."""
+    w = default_window
+    s = w.session.current
+    assert s.meshes is not None and not s.synthesized and w._needs["solid"][0].isEnabled()
+    got = []
+    w.export_solid(tmp_path / "own.stl", on_done=got.append)
+    qtbot.waitUntil(lambda: bool(got), timeout=60_000)
+    m = trimesh.load(got[0], force="mesh")
+    lo = np.min([b.corners().min(0) for b in s.view.boxes], axis=0)
+    hi = np.max([b.corners().max(0) for b in s.view.boxes], axis=0)
+    assert m.is_watertight and np.allclose(m.bounds, [lo, hi], atol=0.03)
+    w.tabs.setCurrentWidget(w.sampling)
+    w.sampling.geometry.setChecked(False)
+    w.sampling.seed.setValue(5)
+    w.sampling.count.setValue(2)
+    with qtbot.waitSignal(w.sampling.sampled, timeout=60_000):
+        w.sampling.sample_btn.click()
+    w.sampling.gallery.setCurrentRow(0)
+    sample = w.session.current
+    assert sample.source == "sample" and not sample.has_geometry and w._needs["solid"][0].isEnabled()
+    got.clear()
+    w.export_solid(tmp_path / "sample.ply", on_done=got.append)
+    qtbot.waitUntil(lambda: bool(got), timeout=60_000)
+    solid = trimesh.load(got[0], force="mesh")
+    assert solid.is_watertight and solid.volume > 0 and len(solid.vertices) > 8 * len(sample.view.boxes)
 
 
 def test_the_interpolated_structure_gets_part_geometry_when_the_slider_rests(default_window, qtbot):

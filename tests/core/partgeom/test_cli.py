@@ -50,3 +50,35 @@ def test_a_grass_chair_stored_as_boxes_gets_part_meshes(grass_chairs, tmp_path, 
     scene = trimesh.load(out, force="scene")
     assert len(scene.geometry) >= 4  # one mesh per part
     assert sum(len(g.vertices) for g in scene.geometry.values()) > 8 * len(scene.geometry)  # not just boxes
+
+
+def test_whole_writes_one_closed_mesh_of_a_shape_or_of_each_sample(grass_chairs, tmp_path, capsys):
+    from core.assets import DEFAULT_DATASET
+
+    own = tmp_path / "own.stl"  # a procedural shape: its own part meshes, as one solid
+    assert main(["export", "shape", str(DEFAULT_DATASET), "--index", "0", "--whole", "--out", str(own)]) == 0
+    parts = tmp_path / "parts.glb"
+    assert main(["export", "shape", str(DEFAULT_DATASET), "--index", "0", "--out", str(parts)]) == 0
+    solid = trimesh.load(own, force="mesh")
+    scene = trimesh.load(parts, force="scene")
+    assert solid.is_watertight and len(scene.geometry) > 1
+    np.testing.assert_allclose(solid.bounds, scene.bounds, atol=0.03)
+    # a GRASS chair stores boxes: --whole alone has nothing to make a solid of, --geometry has
+    out = tmp_path / "chair.ply"
+    assert main(["export", "shape", str(grass_chairs), "--index", "0", "--whole", "--out", str(out)]) == 2
+    assert "add --geometry" in capsys.readouterr().err and not out.exists()
+    assert main(["export", "shape", str(grass_chairs), "--index", "0", "--whole", "--geometry", "--resolution", "64",
+                 "--out", str(out)]) == 0
+    assert trimesh.load(out, force="mesh").is_watertight
+    for bad, why in ((["--out", str(tmp_path / "h.json")], "not a .json"), (["--boxes", "--out", str(out)], "--boxes"),
+                     (["--resolution", "3", "--out", str(out)], "--resolution")):
+        assert main(["export", "shape", str(DEFAULT_DATASET), "--index", "0", "--whole"] + bad) == 2
+        assert why in capsys.readouterr().err
+    samples = tmp_path / "samples"
+    assert main(["export", "samples", "--out", str(samples), "--count", "2", "--whole"]) == 2
+    assert "needs --geometry" in capsys.readouterr().err and not samples.exists()
+    assert main(["export", "samples", "--out", str(samples), "--count", "2", "--whole", "--geometry",
+                 "--format", "stl", "--resolution", "64"]) == 0
+    for i in range(2):
+        m = trimesh.load(samples / f"sample_{i}.stl", force="mesh")
+        assert m.is_watertight and m.volume > 0 and (samples / f"sample_{i}.json").is_file()
