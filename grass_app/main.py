@@ -363,12 +363,28 @@ class MainWindow(QtWidgets.QMainWindow):
 
         self.runner.start(work, f"Synthesising part geometry for {s.name}", on_done=done, on_error=self._on_failed)
 
+    def _warn_geometry(self, studio) -> None:
+        """A part geometry file beside the model that would not load (damaged, or made for another
+        autoencoder) is said in a dialog: the user put it there. None there at all is normal for a
+        checkpoint of one's own, and only the part geometry boxes' tooltips say so."""
+        from core.partgeom.network import geometry_path
+
+        if studio.geometry is not None or not studio.geometry_error or studio.path is None:
+            return
+        p = geometry_path(studio.path)
+        if p.exists():
+            self.show_error(f"The model {studio.path.name} loaded, but its part geometry networks did not:\n\n"
+                            f"{studio.geometry_error}\n\nSampling and the slider draw boxes until networks made "
+                            f"for this model are in {p.name} (grass train geometry --model {studio.path} "
+                            "--overwrite trains them).", warning=True)
+
     def _take_model(self, studio) -> None:
         """Use the model that won (:class:`~grass_app.workers.Requests`; None: none yet)."""
         if studio is None:
             return
         self.session.set_studio(studio)
         self.statusBar().showMessage(f"model {studio.path.name} loaded", 4000)
+        self._warn_geometry(studio)
         self.model_loaded.emit(studio)
         pending, self._pending_imports = self._pending_imports, []
         for p in pending:

@@ -552,6 +552,34 @@ def test_a_saved_position_off_every_screen_is_not_used(qtbot):
         st.remove("window/pos")
 
 
+def test_a_damaged_part_geometry_file_beside_the_model_is_said_in_a_dialog(qtbot, tmp_path):
+    """The model loads and works; its part geometry file, there but unreadable, is a warning
+    dialog (not an error: --check would still pass), and the part geometry boxes are off."""
+    import shutil
+
+    from core.assets import DEFAULT_MODEL
+    from grass_app.main import MainWindow
+
+    model = tmp_path / "mine.pt"
+    shutil.copy(DEFAULT_MODEL, model)
+    (tmp_path / "mine.geometry.pt").write_bytes(b"not a checkpoint")
+    win = MainWindow(model_path=str(model))
+    qtbot.addWidget(win)
+    errors = []
+    win.error_shown.connect(errors.append)
+    with qtbot.waitSignal(win.model_loaded, timeout=60_000):
+        win.show()
+    try:
+        assert win.session.studio.geometry is None and not win.sampling.geometry.isEnabled()
+        assert win.error_dialog is not None and win.error_dialog.isVisible()
+        text = win.error_dialog.text()
+        assert "mine.pt loaded, but its part geometry networks did not" in text and "mine.geometry.pt" in text
+        assert "grass train geometry --model" in text and not errors
+        win.error_dialog.accept()
+    finally:
+        win.close()
+
+
 def test_a_generator_checkpoint_opens_and_its_samples_draw_through_f_l(qtbot, tmp_path):
     """A checkpoint of the adversarial stage (grass train gan) is a model the window opens; its
     Sampling tab's structures are the decodes of f_l's codes, not of the draws themselves."""
