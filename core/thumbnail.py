@@ -73,3 +73,33 @@ def thumbnail_polygons(boxes: list[OrientedBox], colors: np.ndarray, size: int =
                                  float(p[:, 2].mean()), e))
     polys.sort(key=lambda p: p.depth)
     return polys
+
+
+def mesh_triangles(meshes, colors: np.ndarray, size: int = 96, margin: float = 0.08,
+                   view=VIEW) -> tuple[np.ndarray, np.ndarray]:
+    """The front-facing triangles of ``meshes`` (outward-wound trimeshes; colors: (M, 3) in
+    [0, 1], one per mesh) as a ``size``² picture would draw them, back to front: (T, 3, 2) pixel
+    coordinates (y down) and (T, 3) shaded colours. The meshes are scaled together to fit with
+    ``margin``, seen from the same 3/4 view as :func:`thumbnail_polygons`."""
+    tris = [np.asarray(m.vertices, float)[np.asarray(m.faces, np.int64)] for m in meshes]
+    if not tris or not sum(len(t) for t in tris):
+        return np.zeros((0, 3, 2)), np.zeros((0, 3))
+    col = np.concatenate([np.repeat(np.asarray(c, float)[None], len(t), 0) for c, t in zip(colors, tris)])
+    tris = np.concatenate(tris)
+    cam = _camera(view)
+    light = _LIGHT / np.linalg.norm(_LIGHT)
+    proj = tris @ cam.T  # (T, 3, 3): x, y, depth (bigger = nearer)
+    lo = proj[..., :2].reshape(-1, 2).min(0)
+    hi = proj[..., :2].reshape(-1, 2).max(0)
+    scale = size * (1 - 2 * margin) / float(max((hi - lo).max(), 1e-9))
+    offset = (size - (hi - lo) * scale) / 2
+    normal = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    length = np.linalg.norm(normal, axis=1)
+    keep = (length > 1e-15) & (normal @ cam[2] > 0)  # (degenerate and back faces dropped)
+    normal = normal[keep] / length[keep, None]
+    shade = 0.55 + 0.45 * np.maximum(normal @ light, 0.0)
+    p, col = proj[keep], col[keep] * shade[:, None]
+    order = np.argsort(p[..., 2].mean(1), kind="stable")
+    xy = (p[order][..., :2] - lo) * scale + offset
+    xy[..., 1] = size - xy[..., 1]
+    return xy, np.clip(col[order], 0, 1)

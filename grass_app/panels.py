@@ -9,7 +9,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from core.studio import Structure
 
 from .session import Session
-from .thumbs import paint_boxes, structure_colors
+from .thumbs import paint_boxes, paint_meshes, structure_colors
 from .workers import TaskRunner
 
 ROLE_NODE = QtCore.Qt.ItemDataRole.UserRole + 2
@@ -266,7 +266,8 @@ class InterpolationPanel(QtWidgets.QWidget):
         geo = s.studio is not None and s.studio.geometry is not None
         self.geometry.setEnabled(geo)
         self.geometry.setToolTip("when the slider rests, give the structure on screen part meshes synthesised by "
-                                 "the part geometry networks (§6)" if geo else
+                                 "the part geometry networks (§6); the exported strip's frames get them too"
+                                 if geo else
                                  f"no part geometry for this model: {s.studio.geometry_error}"
                                  if s.studio is not None and s.studio.geometry_error else
                                  "no part geometry networks are loaded for this model")
@@ -395,12 +396,14 @@ class InterpolationPanel(QtWidgets.QWidget):
         """Write N frames (PNG) and an animated GIF of the strip A → B, in a worker, into a new
         subfolder of ``folder`` (``strip``, else ``strip-2``, ``strip-3``, …): nothing already in
         ``folder`` is touched. The subfolder is filled under a hidden name and renamed when
-        complete, so a cancel or an error leaves no part of it."""
+        complete, so a cancel or an error leaves no part of it. With "part geometry" ticked (and
+        networks loaded) the frames draw part meshes synthesised for each structure, else boxes."""
         s = self.session
         za, zb = s.code_of(s.a), s.code_of(s.b)
         n = self.frames.value()
         studio = s.studio
         folder = Path(folder)
+        meshes = self.geometry.isEnabled() and self.geometry.isChecked() and studio.geometry is not None
 
         def work(ctx):
             from PIL import Image
@@ -413,7 +416,7 @@ class InterpolationPanel(QtWidgets.QWidget):
                 names = []
                 for i, st in enumerate(structs):
                     ctx.check()
-                    img = paint_boxes(st.view.boxes, structure_colors(st), 320)
+                    img = paint_frame(st, studio if meshes else None, 320, ctx.check)
                     names.append(f"frame_{i:03d}.png")
                     data = QtCore.QByteArray()
                     buf = QtCore.QBuffer(data)
@@ -437,6 +440,21 @@ class InterpolationPanel(QtWidgets.QWidget):
             return [f.path / x for x in names] + [f.path / "strip.gif"]
 
         return self.runner.start(work, "Exporting the strip", on_done=on_done, on_error=on_error)
+
+
+def paint_frame(st: Structure, studio=None, size: int = 320, check=None) -> QtGui.QImage:
+    """One picture of a structure for a strip: its boxes, or, given a Studio with part geometry
+    networks, the part meshes they synthesise for it (coloured as its boxes would be: each mesh is
+    one expanded box of a decoded structure)."""
+    if studio is None:
+        return paint_boxes(st.view.boxes, structure_colors(st), size)
+    g = studio.with_geometry([st], check=check)[0]
+    colors = structure_colors(st)
+    if len(colors) != len(g.meshes):  # (meshes in part order: one colour per part, as by_part boxes)
+        from core.render import PALETTE
+
+        colors = PALETTE[np.arange(len(g.meshes)) % len(PALETTE)]
+    return paint_meshes(g.meshes, colors, size)
 
 
 class SamplingPanel(QtWidgets.QWidget):

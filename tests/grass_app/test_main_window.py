@@ -204,15 +204,24 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
     frames = [np.asarray(Image.open(p).convert("RGB")) for p in paths[:-1]]
     assert frames[0].shape == (320, 320, 3) and (frames[0] < 250).any()
     assert not np.array_equal(frames[0], frames[-1])
+    # with part geometry ticked (the default with the shipped networks) the frames draw the meshes
+    # synthesised for each structure, not its boxes
+    import grass_app.panels as panels
+
+    assert w.interp.geometry.isChecked() and w.interp.geometry.isEnabled()
+    first = w.session.studio.interpolate(w.session.code_of(w.session.a), w.session.code_of(w.session.b),
+                                         np.array([0.0]))[0]
+    assert panels.paint_frame(first, None, 320).save(str(tmp_path / "boxes.png"))
+    boxes = np.asarray(Image.open(tmp_path / "boxes.png").convert("RGB"))
+    assert frames[0].shape == boxes.shape and np.abs(frames[0].astype(int) - boxes).sum(-1).astype(bool).mean() > 0.02
     # an export that fails part-way (here: the third frame cannot be drawn) leaves the folder as
     # it was: no new frames among the old ones, no leftovers
-    import grass_app.panels as panels
 
     def everything():
         return {str(p.relative_to(folder)): p.read_bytes() if p.is_file() else None for p in folder.rglob("*")}
 
     before = everything()
-    drawn, real = [], panels.paint_boxes
+    drawn, real = [], panels.paint_frame
 
     def third_fails(*a, **k):
         drawn.append(1)
@@ -220,14 +229,14 @@ def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot,
             raise GrassWriteError("the disk is full")
         return real(*a, **k)
 
-    monkeypatch.setattr(panels, "paint_boxes", third_fails)
+    monkeypatch.setattr(panels, "paint_frame", third_fails)
     outcome = []
     w.interp.frames.setValue(6)
     w.interp.export_strip(folder, on_done=lambda r: outcome.append("done"), on_error=outcome.append)
     qtbot.waitUntil(lambda: bool(outcome), timeout=60_000)
     assert "disk is full" in outcome[0] and len(drawn) == 3
     assert everything() == before
-    monkeypatch.setattr(panels, "paint_boxes", real)
+    monkeypatch.setattr(panels, "paint_frame", real)
     # another strip goes into a folder of its own; nothing of the user's, nor the first strip, is touched
     w.interp.frames.setValue(3)
     w.interp.export_strip(folder)
