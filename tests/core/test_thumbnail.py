@@ -1,7 +1,7 @@
 import numpy as np
 
 from core.box import OrientedBox
-from core.thumbnail import thumbnail_polygons
+from core.thumbnail import mesh_triangles, thumbnail_polygons
 
 
 def test_a_box_shows_three_faces_inside_the_image_back_to_front():
@@ -23,3 +23,22 @@ def test_nearer_boxes_are_painted_later_and_scaling_fits():
     pts = np.concatenate([p.points for p in polys])
     assert pts.min() >= 7.9 - 1e-6 and pts.max() <= 92.1 + 1e-6
     assert thumbnail_polygons([], np.zeros((0, 3))) == []
+
+
+def test_mesh_triangles_show_the_front_faces_back_to_front_and_fit():
+    import trimesh
+
+    cube = trimesh.creation.box((1.0, 1.0, 1.0))  # 12 triangles, wound outwards
+    near = cube.copy()
+    near.apply_translation(2.0 * np.array([0.6, 0.4, 1.0]))  # towards the viewer (render.VIEW's side)
+    xy, rgb = mesh_triangles([cube], np.array([[1.0, 0.0, 0.0]]), size=100)
+    assert xy.shape == (6, 3, 2) and rgb.shape == (6, 3)  # three faces of two triangles: the back ones culled
+    assert xy.min() >= 0 and xy.max() <= 100 and np.ptp(xy.reshape(-1, 2), axis=0).max() > 80
+    assert np.allclose(rgb[:, 1:], 0) and (rgb[:, 0] > 0.5).all() and len(np.unique(rgb[:, 0].round(6))) == 3
+    inside_out = cube.copy()
+    inside_out.invert()
+    assert len(mesh_triangles([inside_out], np.ones((1, 3)), size=100)[0]) == 6  # the other three
+    xy, rgb = mesh_triangles([near, cube], np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]), size=100)
+    assert len(xy) == 12 and (rgb[-6:, 2] > 0).all() and (rgb[:6, 0] > 0).all()  # the nearer one last
+    empty = mesh_triangles([], np.zeros((0, 3)))
+    assert empty[0].shape == (0, 3, 2)
