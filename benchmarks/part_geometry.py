@@ -92,7 +92,7 @@ def main() -> None:
         print(f"  {res} cells: {1000 * t_whole / n:.1f} ms per structure, {np.mean([len(m.faces) for m in solids]):,.0f} "
               f"triangles, {closed} of {n} closed")
     ds = load_dataset(DEFAULT_DATASET, max_hierarchies=1)
-    own = [shape_structure(ds[i]) for i in range(0, len(ds), len(ds) // 10)]
+    own = [shape_structure(ds[int(i)]) for i in np.linspace(0, len(ds) - 1, min(10, len(ds)))]
     t_own = best(lambda: [whole_mesh(studio_own(s)) for s in own], 1)
     print(f"  a data-set shape's own part meshes, voxelized then embedded ({RESOLUTION} cells): "
           f"{1000 * t_own / len(own):.0f} ms per shape ({len(own)} shapes)")

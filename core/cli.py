@@ -560,15 +560,15 @@ def _cmd_export_shape(args: argparse.Namespace) -> int:
     from .formats import load_dataset
     from .studio import shape_structure
 
+    if args.geometry and (args.boxes or Path(args.out).suffix.lower() == ".json"):
+        raise GrassError("--geometry writes synthesised part meshes: not with --boxes, nor to a .json hierarchy")
+    _check_whole(args)
     ds = load_dataset(args.path)
     if not 0 <= args.index < len(ds):
         raise GrassError(f"--index {args.index} is out of range: the data set has {len(ds)} shapes")
     shape = ds[args.index]
     if shape.hierarchy is None:
         raise GrassError(f"shape {shape.name} is stored without a hierarchy; infer one with grass infer")
-    if args.geometry and (args.boxes or Path(args.out).suffix.lower() == ".json"):
-        raise GrassError("--geometry writes synthesised part meshes: not with --boxes, nor to a .json hierarchy")
-    _check_whole(args)
     s = shape_structure(shape, index=args.index, meshes=not args.boxes and not args.geometry)
     studio = None
     if args.geometry:
@@ -604,20 +604,27 @@ def _cmd_export_shape(args: argparse.Namespace) -> int:
 
 
 def _check_whole(args: argparse.Namespace) -> None:
-    """--whole / --resolution of the export commands, checked before anything is loaded."""
+    """--whole / --resolution of the export commands, checked before anything is loaded (sets
+    the default resolution)."""
     from pathlib import Path
 
-    from .partgeom.volume import MAX_RESOLUTION, MIN_RESOLUTION
+    from .export import MESH_FORMATS
+    from .partgeom.volume import MAX_RESOLUTION, MIN_RESOLUTION, RESOLUTION
 
+    if args.resolution is None:
+        args.resolution = RESOLUTION
+    elif not args.whole:
+        raise GrassError("--resolution sets the global volume of --whole: give --whole too")
     if not MIN_RESOLUTION <= args.resolution <= MAX_RESOLUTION:
         raise GrassError(f"--resolution must be from {MIN_RESOLUTION} to {MAX_RESOLUTION} cells, got {args.resolution}")
     if not args.whole:
         return
     if getattr(args, "boxes", False):
         raise GrassError("--whole makes one solid of the part geometry: not with --boxes")
-    if Path(getattr(args, "out", "")).suffix.lower() == ".json":
-        raise GrassError("--whole writes a mesh: name a .glb, .obj, .ply or .stl file, not a .json hierarchy")
-    if getattr(args, "format", None) is not None and not args.geometry:
+    samples = getattr(args, "format", None) is not None
+    if not samples and Path(args.out).suffix.lower() not in MESH_FORMATS:
+        raise GrassError(f"--whole writes a mesh: name a {', '.join(MESH_FORMATS)} file, not {Path(args.out).name}")
+    if samples and not args.geometry:
         raise GrassError("samples have no part geometry of their own: --whole needs --geometry, which synthesises it")
 
 
@@ -667,7 +674,7 @@ def _whole_args(p, what: str) -> None:
     p.add_argument("--whole", action="store_true",
                    help=f"write {what} as one closed mesh: its parts' volumes embedded into one global volume and "
                         "meshed, as the paper meshes shapes (§6), instead of one mesh per part")
-    p.add_argument("--resolution", type=int, default=RESOLUTION, metavar="CELLS",
+    p.add_argument("--resolution", type=int, default=None, metavar="CELLS",
                    help=f"--whole: global cells along the longest extent (default {RESOLUTION})")
 
 

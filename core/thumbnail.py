@@ -81,6 +81,8 @@ def mesh_triangles(meshes, colors: np.ndarray, size: int = 96, margin: float = 0
     [0, 1], one per mesh) as a ``size``² picture would draw them, back to front: (T, 3, 2) pixel
     coordinates (y down) and (T, 3) shaded colours. The meshes are scaled together to fit with
     ``margin``, seen from the same 3/4 view as :func:`thumbnail_polygons`."""
+    if len(colors) != len(meshes):
+        raise ValueError(f"{len(colors)} colours for {len(meshes)} meshes: one colour per mesh is needed")
     tris = [np.asarray(m.vertices, float)[np.asarray(m.faces, np.int64)] for m in meshes]
     if not tris or not sum(len(t) for t in tris):
         return np.zeros((0, 3, 2)), np.zeros((0, 3))

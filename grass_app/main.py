@@ -147,7 +147,7 @@ class MainWindow(QtWidgets.QMainWindow):
         f.addSeparator()
         shown = [self._action(f, "&Export shape…", self._ask_export, "Ctrl+E"),
                  self._action(f, "Export shape as &boxes…", lambda: self._ask_export(what="boxes"), "Ctrl+Alt+E")]
-        solid = [self._action(f, "Export shape as one s&olid mesh…", self._ask_export_solid, "Ctrl+Alt+S")]
+        solid = [self._action(f, "Export shape as one so&lid mesh…", self._ask_export_solid, "Ctrl+Alt+S")]
         shown += [self._action(f, "Export &hierarchy (JSON)…", self._ask_export_json, "Ctrl+Shift+E"),
                   self._action(f, "&Screenshot of the shape view…", lambda: self._ask_screenshot("shape"),
                                "Ctrl+Shift+S"),

@@ -444,16 +444,16 @@ class InterpolationPanel(QtWidgets.QWidget):
 
 def paint_frame(st: Structure, studio=None, size: int = 320, check=None) -> QtGui.QImage:
     """One picture of a structure for a strip: its boxes, or, given a Studio with part geometry
-    networks, the part meshes they synthesise for it (coloured as its boxes would be: each mesh is
-    one expanded box of a decoded structure)."""
+    networks, the part meshes they synthesise for it, coloured as its boxes would be."""
     if studio is None:
         return paint_boxes(st.view.boxes, structure_colors(st), size)
     g = studio.with_geometry([st], check=check)[0]
-    colors = structure_colors(st)
-    if len(colors) != len(g.meshes):  # (meshes in part order: one colour per part, as by_part boxes)
+    if g.parts is st.parts and st.parts is not None:  # meshes in part order: part p's colour
         from core.render import PALETTE
 
         colors = PALETTE[np.arange(len(g.meshes)) % len(PALETTE)]
+    else:  # one mesh per expanded box, in box order (a decoded structure): its box's colour
+        colors = structure_colors(st)
     return paint_meshes(g.meshes, colors, size)
 
 

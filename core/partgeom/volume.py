@@ -27,7 +27,8 @@ from .voxels import _grid_coords, canonical_box
 #: global cells along the shape's longest extent (default of :func:`whole_mesh`)
 RESOLUTION = 128
 MIN_RESOLUTION = 8
-MAX_RESOLUTION = 512
+MAX_RESOLUTION = 384  # (a 384³ float volume is 0.2 GB; marching cubes needs a few times that)
+CHUNK_POINTS = 1 << 21  # cells sampled at once (their float64 coordinates: tens of MB)
 #: a part thinner than this many global cells across is read as this thick (see the module doc)
 MIN_THICKNESS = 1.5
 
@@ -96,25 +97,34 @@ def embed(volumes: PartVolumes, resolution: int = RESOLUTION) -> tuple[np.ndarra
     if not extent > 0:
         raise GeometryError("the shape's boxes have no extent: nothing to mesh")
     cell = extent / resolution
+    # a rail finer than the cells is read as MIN_THICKNESS cells thick: its box grown along its own
+    # axes, which may reach past the boxes' bounds, so the bounds are taken after
+    boxes = [leaves[l] if float(np.min(leaves[l].lengths)) >= MIN_THICKNESS * cell else
+             OrientedBox(leaves[l].center, np.maximum(leaves[l].lengths, MIN_THICKNESS * cell), leaves[l].axes)
+             for l, _ in volumes.items]
+    placed = [b.corners() @ a[:3, :3].T + a[:3, 3] for b, a in zip(boxes, mats)]
+    lo, hi = np.min([c.min(0) for c in placed], 0), np.max([c.max(0) for c in placed], 0)
     origin = lo - 1.5 * cell
     dims = np.ceil((hi - origin) / cell).astype(int) + 2
     vol = np.zeros(tuple(dims), np.float32)
     padded = [np.pad(g, 1) for g in grids]
-    for (leaf, _), a in zip(volumes.items, mats):
-        box, g, r = leaves[leaf], padded[leaf], grids[leaf].shape[0]
-        if float(np.min(box.lengths)) < MIN_THICKNESS * cell:  # a rail finer than the cells: thickened
-            box = OrientedBox(box.center, np.maximum(box.lengths, MIN_THICKNESS * cell), box.axes)
+    for (leaf, _), a, box, c in zip(volumes.items, mats, boxes, placed):
+        g, r = padded[leaf], grids[leaf].shape[0]
         inv = np.linalg.inv(a)
-        c = box.corners() @ a[:3, :3].T + a[:3, 3]
         i0 = np.maximum(np.floor((c.min(0) - origin) / cell).astype(int) - 1, 0)
         i1 = np.minimum(np.ceil((c.max(0) - origin) / cell).astype(int) + 2, dims)
-        axes = [origin[d] + cell * np.arange(i0[d], i1[d]) for d in range(3)]
-        pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-        q = pts @ inv[:3, :3].T + inv[:3, 3]  # into the leaf's own space
-        gc = _grid_coords(q, box, r) + 1.0  # (+ 1: the zero pad)
-        vals = map_coordinates(g, gc.T, order=1, mode="constant", cval=0.0).reshape(tuple(i1 - i0))
-        sub = vol[i0[0]:i1[0], i0[1]:i1[1], i0[2]:i1[2]]
-        np.maximum(sub, vals, out=sub)
+        ys = origin[1] + cell * np.arange(i0[1], i1[1])
+        zs = origin[2] + cell * np.arange(i0[2], i1[2])
+        step = max(1, CHUNK_POINTS // max(len(ys) * len(zs), 1))  # slabs along x: bounded memory
+        for x0 in range(i0[0], i1[0], step):
+            x1 = min(x0 + step, i1[0])
+            xs = origin[0] + cell * np.arange(x0, x1)
+            pts = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), -1).reshape(-1, 3)
+            q = pts @ inv[:3, :3].T + inv[:3, 3]  # into the leaf's own space
+            gc = _grid_coords(q, box, r) + 1.0  # (+ 1: the zero pad)
+            vals = map_coordinates(g, gc.T, order=1, mode="constant", cval=0.0)
+            sub = vol[x0:x1, i0[1]:i1[1], i0[2]:i1[2]]
+            np.maximum(sub, vals.reshape(sub.shape), out=sub)
     return vol, origin, cell
 
 
@@ -128,10 +138,10 @@ def whole_mesh(volumes: PartVolumes, resolution: int = RESOLUTION, level: float 
     vol, origin, cell = embed(volumes, resolution)
     if not (vol > level).any():
         raise GeometryError("the part volumes are empty: no cell reaches the occupancy level, nothing to mesh")
-    try:
-        verts, faces, _, _ = marching_cubes(vol, level=level)
+    try:  # (zero-padded: closed even where a part reaches the volume's edge)
+        verts, faces, _, _ = marching_cubes(np.pad(vol, 1), level=level)
     except (RuntimeError, ValueError) as e:
         raise GeometryError(f"the global volume could not be meshed: {e}") from None
     # descending-gradient normals point into an occupancy volume: reversed, outwards. Its vertices
     # are unique already; merging the near-coincident ones (process=True) would pinch the surface
-    return trimesh.Trimesh(origin + verts * cell, faces[:, ::-1], process=False)
+    return trimesh.Trimesh(origin + (verts - 1.0) * cell, faces[:, ::-1], process=False)

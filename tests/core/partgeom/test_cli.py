@@ -70,10 +70,12 @@ def test_whole_writes_one_closed_mesh_of_a_shape_or_of_each_sample(grass_chairs,
     assert main(["export", "shape", str(grass_chairs), "--index", "0", "--whole", "--geometry", "--resolution", "64",
                  "--out", str(out)]) == 0
     assert trimesh.load(out, force="mesh").is_watertight
-    for bad, why in ((["--out", str(tmp_path / "h.json")], "not a .json"), (["--boxes", "--out", str(out)], "--boxes"),
-                     (["--resolution", "3", "--out", str(out)], "--resolution")):
+    for bad, why in ((["--out", str(tmp_path / "h.json")], "not h.json"), (["--out", str(tmp_path / "x.off")], "not x.off"),
+                     (["--boxes", "--out", str(out)], "--boxes"), (["--resolution", "3", "--out", str(out)], "--resolution")):
         assert main(["export", "shape", str(DEFAULT_DATASET), "--index", "0", "--whole"] + bad) == 2
         assert why in capsys.readouterr().err
+    assert main(["export", "shape", str(DEFAULT_DATASET), "--index", "0", "--resolution", "64", "--out", str(out)]) == 2
+    assert "give --whole too" in capsys.readouterr().err
     samples = tmp_path / "samples"
     assert main(["export", "samples", "--out", str(samples), "--count", "2", "--whole"]) == 2
     assert "needs --geometry" in capsys.readouterr().err and not samples.exists()

@@ -40,10 +40,10 @@ def test_a_full_grid_is_its_box_and_overlapping_parts_are_their_union():
     a = OrientedBox.axis_aligned([0.0, 0.0, 0.0], [1.0, 0.5, 0.25])
     b = OrientedBox.axis_aligned([0.4, 0.3, 0.0], [0.3, 0.3, 0.3])
     both = whole_mesh(PartVolumes([FULL, FULL], [a, b], [(0, np.eye(4)), (1, np.eye(4))]), 128)
-    overlap = 0.1 * 0.1 * 0.25  # x 0.25–0.5 is in both only where y 0.15–0.25 and all of a's z
-    union = a.volume + b.volume - 0.3 * 0.1 * 0.25
+    overlap = 0.25 * 0.1 * 0.25  # x 0.25–0.5, y 0.15–0.25, z −0.125–0.125 (all of a's) are in both
+    union = a.volume + b.volume - overlap
     assert both.is_watertight and len(both.split(only_watertight=False)) == 1  # one body, not two
-    assert both.volume == pytest.approx(union, rel=0.06) and both.volume < a.volume + b.volume - overlap
+    assert both.volume == pytest.approx(union, rel=0.03) and both.volume < a.volume + b.volume - overlap / 2
 
 
 def test_a_mirrored_member_is_its_generator_mirrored():
@@ -68,6 +68,47 @@ def test_a_mirrored_member_is_its_generator_mirrored():
     np.testing.assert_allclose(m.bounds[:, 0], [-1.5, 1.5], atol=cell)
 
 
+def test_a_member_is_its_generator_carried_by_its_own_transform():
+    """A turned and moved copy (not its own inverse, unlike a reflection through the origin): the
+    grid's filled end lands where the transform takes it, not where its inverse would."""
+    half = np.zeros((16, 16, 16), np.float32)
+    half[8:] = 1.0  # the +x half of the box (its longest axis is x)
+    box = OrientedBox.axis_aligned([0.5, 0.0, 0.0], [1.0, 0.2, 0.2])  # x 0 … 1: filled x 0.5 … 1
+    turn = np.eye(4)
+    turn[:3, :3] = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]  # 90° about z: +x → +y
+    turn[:3, 3] = [0.0, 0.5, 0.0]
+    vol, origin, cell = embed(PartVolumes([half], [box], [(0, np.eye(4)), (0, turn)]), 96)
+
+    def at(p):
+        i = np.round((np.asarray(p, float) - origin) / cell).astype(int)
+        assert (i >= 0).all() and (i < vol.shape).all()
+        return vol[tuple(i)]
+
+    assert at([0.75, 0, 0]) > 0.5 and at([0.25, 0, 0]) < 0.5  # the generator
+    assert at([0, 1.25, 0]) > 0.5 and at([0, 0.75, 0]) < 0.5  # its image: x 0.5 … 1 → y 1 … 1.5
+    filled = origin + np.argwhere(vol > 0.5) * cell  # (the inverse map would put it at y −1 … −0.5)
+    np.testing.assert_allclose(filled.min(0), [-0.1, -0.1, -0.1], atol=1.5 * cell)
+    np.testing.assert_allclose(filled.max(0), [1.0, 1.5, 0.1], atol=1.5 * cell)
+
+
+def test_a_thickened_part_at_the_edge_of_the_volume_still_closes():
+    """A tiny part, tilted, on the top face of the shape: read 1.5 cells thick, it reaches past the
+    boxes' bounds; the volume grows to hold it and the mesh stays closed at coarse resolutions."""
+    from scipy.spatial.transform import Rotation
+
+    axes = (Rotation.from_rotvec([0.6154797, 0, 0]).as_matrix() @ Rotation.from_rotvec([0, 0, np.pi / 4]).as_matrix()).T
+    assert np.allclose(np.abs(axes[:, 1]), 3 ** -0.5, atol=1e-6)  # every axis at 54.7° to y
+    for res in (8, 16, 32):
+        h = 20.45 / 32
+        big = OrientedBox(np.array([0.5, h / 2, 0.5]), np.array([1.0, h, 1.0]), np.eye(3))
+        tiny = OrientedBox(np.array([0.5, h, 0.5]), np.full(3, 1e-4), axes)
+        v = PartVolumes([FULL, FULL], [big, tiny], [(0, np.eye(4)), (1, np.eye(4))])
+        vol, _, _ = embed(v, res)
+        faces = [vol[0], vol[-1], vol[:, 0], vol[:, -1], vol[:, :, 0], vol[:, :, -1]]
+        assert max(f.max() for f in faces) < 0.5
+        assert whole_mesh(v, res).is_watertight
+
+
 def test_a_part_thinner_than_the_cells_is_kept():
     rail = OrientedBox.axis_aligned([0.0, 0.0, 0.0], [1.0, 0.003, 0.003])  # 0.4 of a cell across
     seat = OrientedBox.axis_aligned([0.0, 0.3, 0.0], [1.0, 0.1, 1.0])
@@ -89,7 +130,7 @@ def test_bad_volumes_are_refused_with_a_reason():
     for v, why in cases:
         with pytest.raises(GeometryError, match=why):
             whole_mesh(v)
-    for r in (4, 10_000, 64.5):
+    for r in (4, 10_000, 64.5, 385):
         with pytest.raises(GeometryError, match="resolution"):
             whole_mesh(_one(box), r)
     with pytest.raises(GeometryError, match="one mesh per box"):
