@@ -5,9 +5,11 @@ Writes docs/partgeom/held_out.png — for one held-out shape per category (shape
 autoencoder and part geometry networks never trained on), its real part meshes beside the part
 meshes synthesised for its boxes alone —, docs/partgeom/interpolation.png — the structures decoded
 between two held-out chairs of different sub-classes (codes fitted as the app fits them), with
-synthesised part meshes — and docs/partgeom/samples.png — the first five
+synthesised part meshes —, docs/partgeom/samples.png — the first five
 structures sampled from the shipped model (--seed, --spread), synthesised part meshes beside their
-boxes.
+boxes — and docs/partgeom/solid.png — three of those held-out shapes' synthesised part meshes beside
+the one closed mesh the part volumes make in one global volume (``Studio.whole_meshes``).
+``--only NAME …`` writes only those pictures.
 """
 from __future__ import annotations
 
@@ -43,7 +45,9 @@ def main() -> None:
     ap.add_argument("--width", type=int, default=440)
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--spread", type=float, default=0.5)
+    ap.add_argument("--only", nargs="+", choices=("held_out", "interpolation", "samples", "solid"))
     args = ap.parse_args()
+    want = set(args.only or ("held_out", "interpolation", "samples", "solid"))
     studio = Studio.load(DEFAULT_MODEL)
     studio.load_geometry(args.geometry)
     ds = load_dataset(DEFAULT_DATASET, max_hierarchies=1)
@@ -51,6 +55,24 @@ def main() -> None:
     OUT.mkdir(parents=True, exist_ok=True)
     size = (args.width, args.width // 2)
     with tempfile.TemporaryDirectory() as tmp:
+        if "solid" in want:
+            tiles = []
+            for cat in ("chair", "bike", "airplane"):
+                i = next(k for k in held if ds[k].category == cat)
+                s = studio.with_geometry([shape_structure(ds[i], index=i, meshes=False)])[0]
+                (solid,) = studio.whole_meshes([s])
+                parts, whole = Path(tmp) / f"{cat}_parts.png", Path(tmp) / f"{cat}_solid.png"
+                render_shape(parts, meshes=s.meshes, size=(size[0] // 2, size[1]),
+                             title=f"{ds[i].name}: {len(s.meshes)} part meshes")
+                closed = "closed" if solid.is_watertight else "NOT closed"
+                render_shape(whole, meshes=[solid], size=(size[0] // 2, size[1]),
+                             title=f"one solid: {len(solid.faces):,} triangles, {closed}")
+                p = Path(tmp) / f"{cat}_pair.png"
+                _row([parts, whole], p)
+                tiles.append(p)
+            _row(tiles, OUT / "solid.png")
+        if not want & {"held_out", "interpolation", "samples"}:
+            return
         tiles = []
         for cat in ("chair", "bike", "airplane", "candelabra", "excavator"):
             i = next(k for k in held if ds[k].category == cat)
