@@ -34,7 +34,6 @@ class SynthesizedShape:
     meshes: list
     boxes: list[OrientedBox]
     box_fallback: np.ndarray
-    volumes: PartVolumes | None = None  # the grids they were meshed from (a leaf predicted empty: its box)
 
     @property
     def fallback_count(self) -> int:
@@ -124,7 +123,5 @@ def synthesize(net: PartGeometryNet, ae, hierarchies: list[Hierarchy], level: fl
                 m = trimesh.Trimesh(np.asarray(m.vertices) @ r.T + a[:3, 3], f, process=False)
             meshes.append(m)
             fallback.append(leaf_empty[leaf])
-        vols = PartVolumes([np.ones_like(g) if e else g for g, e in zip(hg, leaf_empty)],
-                           [leaf.box for leaf in leaves], items)
-        out.append(SynthesizedShape(meshes, boxes, np.array(fallback, bool), vols))
+        out.append(SynthesizedShape(meshes, boxes, np.array(fallback, bool)))
     return out
