@@ -537,23 +537,6 @@ def _cmd_infer(args: argparse.Namespace) -> int:
     return 0
 
 
-def _structure_files(s, out) -> list:
-    """Write a Structure to ``out``: its part meshes (or its boxes as meshes when it has none)
-    for .glb / .obj / .ply / .stl, its hierarchy for .json."""
-    from pathlib import Path
-
-    from .export import MESH_FORMATS, export_hierarchy_json, export_meshes
-
-    out = Path(out)
-    suffix = out.suffix.lower()
-    if suffix == ".json":
-        v = s.view
-        return [export_hierarchy_json(out, s.hierarchy, v.box_part if (v.box_part >= 0).any() else None)]
-    if suffix not in MESH_FORMATS:
-        raise GrassError(f"{out}: write .json (the hierarchy) or a mesh ({', '.join(MESH_FORMATS)})")
-    return [export_meshes(out, *s.export_meshes())]
-
-
 def _cmd_export_shape(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -598,8 +581,9 @@ def _cmd_export_shape(args: argparse.Namespace) -> int:
         s.meshes = None
     elif s.meshes is None and Path(args.out).suffix.lower() != ".json":  # say why boxes are written
         print(f"note: {s.note}; writing its boxes", file=sys.stderr)
-    for p in _structure_files(s, args.out):
-        print(f"wrote {p}", file=sys.stderr)
+    from .export import export_structure
+
+    print(f"wrote {export_structure(s, args.out)}", file=sys.stderr)
     return 0
 
 
@@ -631,10 +615,9 @@ def _check_whole(args: argparse.Namespace) -> None:
 def _cmd_export_samples(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    import numpy as np
     import torch
 
-    from .atomic import AtomicFolder
+    from .export import export_structures
     from .studio import Studio
 
     out = Path(args.out)
@@ -652,18 +635,7 @@ def _cmd_export_samples(args: argparse.Namespace) -> int:
         whole = studio.whole_meshes(structs, args.resolution)
     elif args.geometry:
         structs = studio.with_geometry(structs)
-    with AtomicFolder(out.parent, [out.name]) as f:  # written whole, then renamed: an error leaves nothing
-        width = len(str(len(structs) - 1))
-        for i, s in enumerate(structs):
-            name = f.stage / f"sample_{i:0{width}d}.{args.format}"
-            if whole is not None:
-                from .export import export_meshes
-
-                export_meshes(name, [whole[i]], ["shape"])
-            else:
-                _structure_files(s, name)
-            _structure_files(s, f.stage / f"sample_{i:0{width}d}.json")
-        np.save(f.stage / "codes.npy", np.stack([s.code for s in structs]))
+    export_structures(out.parent, [out.name], structs, args.format, solids=whole)  # whole, or nothing at all
     print(f"wrote {len(structs)} samples (seed {args.seed}, spread {args.spread}) to {out}", file=sys.stderr)
     return 0
 

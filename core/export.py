@@ -110,3 +110,47 @@ def export_hierarchy_json(path: str | Path, h: Hierarchy, box_part: np.ndarray |
     allow_json_nesting()
     atomic_write_text(path, json.dumps(hierarchy_dict(h, box_part), indent=1))
     return path
+
+
+def export_structure(s, path: str | Path) -> Path:
+    """Write a structure (:class:`core.studio.Structure`): its part meshes — or its boxes as
+    meshes when it has none — for .glb / .obj / .ply / .stl, its hierarchy for .json."""
+    path = Path(path)
+    if path.suffix.lower() == ".json":
+        v = s.view
+        return export_hierarchy_json(path, s.hierarchy, v.box_part if (v.box_part >= 0).any() else None)
+    if path.suffix.lower() not in MESH_FORMATS:
+        raise GrassWriteError(f"{path}: write .json (the hierarchy) or a mesh ({', '.join(MESH_FORMATS)})")
+    return export_meshes(path, *s.export_meshes())
+
+
+def export_structures(parent: str | Path, names, structures, fmt: str = "glb", solids=None,
+                      check=None) -> Path:
+    """A new folder in ``parent`` (the first of ``names`` not taken) holding, per structure,
+    ``sample_<i>.<fmt>`` (its part meshes or boxes, or ``solids[i]``, one closed mesh, when given)
+    and ``sample_<i>.json`` (its hierarchy), and ``codes.npy`` (their root codes) when every one
+    has a code. Written whole or not at all (:class:`core.atomic.AtomicFolder`); ``check()``,
+    called between structures, may raise to stop, leaving nothing. The folder's path."""
+    from .atomic import AtomicFolder
+
+    structures = list(structures)
+    if not structures:
+        raise GeometryError("no structures to export")
+    if "." + fmt.lower() not in MESH_FORMATS:
+        raise GrassWriteError(f"unknown mesh format {fmt!r}; use one of {', '.join(f[1:] for f in MESH_FORMATS)}")
+    if solids is not None and len(solids) != len(structures):
+        raise GeometryError(f"{len(solids)} solids for {len(structures)} structures")
+    with AtomicFolder(parent, names) as f:
+        width = len(str(len(structures) - 1))
+        for i, s in enumerate(structures):
+            if check is not None:
+                check()
+            mesh = f.stage / f"sample_{i:0{width}d}.{fmt.lower()}"
+            if solids is not None:
+                export_meshes(mesh, [solids[i]], ["shape"])
+            else:
+                export_structure(s, mesh)
+            export_structure(s, f.stage / f"sample_{i:0{width}d}.json")
+        if all(s.code is not None for s in structures):
+            np.save(f.stage / "codes.npy", np.stack([np.asarray(s.code, np.float32) for s in structures]))
+    return f.path

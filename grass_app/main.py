@@ -77,6 +77,7 @@ class MainWindow(QtWidgets.QMainWindow):
         self.interp.export_requested.connect(lambda: self._safe(self._ask_strip))
         self.sampling = SamplingPanel(self.session, self.runner, self)
         self.sampling.error = self.show_error
+        self.sampling.export_requested.connect(lambda: self._safe(self._ask_samples))
         self.session.error.connect(self.show_error)
         left = self._dock("Shapes", self.browser, QtCore.Qt.DockWidgetArea.LeftDockWidgetArea)
 
@@ -667,6 +668,16 @@ class MainWindow(QtWidgets.QMainWindow):
         if folder:
             self.interp.export_strip(folder, on_done=lambda ps: self.statusBar().showMessage(
                 f"wrote {len(ps) - 1} frames and {ps[-1].name} in {ps[-1].parent}", 8000), on_error=self.show_error)
+
+    def _ask_samples(self) -> None:
+        if not self.session.samples:
+            return
+        folder = QtWidgets.QFileDialog.getExistingDirectory(
+            self, "Folder for the samples (a new subfolder is made in it)", self.last_folder())
+        if folder:
+            n = len(self.session.samples)
+            self.sampling.export_samples(folder, on_done=lambda p: self.statusBar().showMessage(
+                f"wrote {n} samples in {p}", 8000), on_error=self.show_error)
 
     # --- life cycle --------------------------------------------------------------------------
     def closeEvent(self, event) -> None:

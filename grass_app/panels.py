@@ -461,6 +461,7 @@ class SamplingPanel(QtWidgets.QWidget):
     """Sample codes from the generative model (seed, spread, count) into a thumbnail gallery."""
 
     sampled = QtCore.Signal()
+    export_requested = QtCore.Signal()  # the window asks for a folder, then calls export_samples
 
     def __init__(self, session: Session, runner: TaskRunner, parent=None):
         super().__init__(parent)
@@ -492,7 +493,13 @@ class SamplingPanel(QtWidgets.QWidget):
         for b in (self.to_a, self.to_b):
             b.setEnabled(False)  # until a sample is picked
             b.setToolTip("make the picked sample end point " + b.text()[-1] + " of the interpolation")
-        for w in (self.seed, self.spread, self.count, self.geometry, self.sample_btn, self.to_a, self.to_b):
+        self.export_btn = QtWidgets.QPushButton("Export all…")
+        self.export_btn.setEnabled(False)  # until there are samples
+        self.export_btn.setToolTip("write every sample into a new folder: its parts (GLB, one node per part), its "
+                                   "hierarchy (JSON) and all their codes (codes.npy), as grass export samples does")
+        self.export_btn.clicked.connect(self.export_requested.emit)
+        for w in (self.seed, self.spread, self.count, self.geometry, self.sample_btn, self.to_a, self.to_b,
+                  self.export_btn):
             row.addWidget(w)
         row.addStretch(1)
         layout.addLayout(row)
@@ -580,6 +587,29 @@ class SamplingPanel(QtWidgets.QWidget):
             self.gallery.addItem(it)
         self.gallery.blockSignals(False)
         self._update_send()
+        self.export_btn.setEnabled(bool(self.session.samples))
+
+    def export_samples(self, folder: str | Path, on_done=None, on_error=None):
+        """Write the samples shown (:func:`core.export.export_structures`: per sample its part meshes
+        — or boxes — as GLB and its hierarchy as JSON, and codes.npy) into a new subfolder of
+        ``folder`` (``samples``, else ``samples-2``, …), in a worker; written whole or not at all,
+        so an error leaves ``folder`` as it was. A second or two: not stopped by Cancel, as the
+        window's other short exports (a late cancel would say "cancelled" of a folder written)."""
+        from core.errors import GrassError
+        from core.export import export_structures
+
+        structs = list(self.session.samples)
+        if not structs:
+            raise GrassError("no samples to export: press Sample first")
+        folder = Path(folder)
+        names = ["samples"] + [f"samples-{k}" for k in range(2, 10_000)]
+
+        def work(ctx):
+            ctx.progress(0, len(structs), "writing the samples")
+            return export_structures(folder, names, structs, "glb")
+
+        return self.runner.start(work, f"Exporting {len(structs)} samples", on_done=on_done, on_error=on_error,
+                                 cancellable=False)
 
     def _on_current(self, s) -> None:
         if s is None or s.source != "sample":

@@ -112,3 +112,42 @@ def test_the_deepest_hierarchy_a_structure_may_have_round_trips_through_json(tmp
     back = load_boxes_json(path)
     assert len(back) == MAX_EXPANDED_BOXES
     np.testing.assert_allclose([b.center[0] for b in back], 0.02 * np.arange(MAX_EXPANDED_BOXES), atol=1e-9)
+
+
+def test_structures_export_into_a_new_folder_whole_or_not_at_all(tmp_path):
+    from core.export import export_structures
+    from core.formats import load_dataset
+    from core.assets import DEFAULT_DATASET
+    from core.studio import shape_structure
+
+    ds = load_dataset(DEFAULT_DATASET, max_hierarchies=1)
+    structs = [shape_structure(ds[i], index=i) for i in (0, 300)]
+    for k, s in enumerate(structs):
+        s.code = np.full(4, float(k), np.float32)
+    (tmp_path / "samples").mkdir()  # taken: the next name is used, and this one left alone
+    out = export_structures(tmp_path, ["samples", "samples-2"], structs, "glb")
+    assert out == tmp_path / "samples-2" and not list((tmp_path / "samples").iterdir())
+    assert sorted(p.name for p in out.iterdir()) == ["codes.npy", "sample_0.glb", "sample_0.json", "sample_1.glb",
+                                                    "sample_1.json"]
+    np.testing.assert_array_equal(np.load(out / "codes.npy"), [[0.0] * 4, [1.0] * 4])
+    scene = trimesh.load(out / "sample_1.glb", force="scene")
+    assert len(scene.geometry) == len(structs[1].meshes)  # one node per part
+    tree = json.loads((out / "sample_0.json").read_text())
+    assert tree["type"] in ("ADJ", "SYM")
+    solid = trimesh.creation.box((1.0, 1.0, 1.0))
+    out = export_structures(tmp_path, ["solids"], structs, "stl", solids=[solid, solid])
+    assert len(trimesh.load(out / "sample_0.stl").faces) == 12
+    structs[1].code = None  # not every one has a code: no codes.npy
+    assert not (export_structures(tmp_path, ["plain"], structs, "ply") / "codes.npy").exists()
+    before = sorted(p.name for p in tmp_path.iterdir())
+
+    def stop():
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        export_structures(tmp_path, ["stopped"], structs, "glb", check=stop)
+    with pytest.raises(GrassWriteError, match="unknown mesh format"):
+        export_structures(tmp_path, ["bad"], structs, "off")
+    with pytest.raises(GeometryError):
+        export_structures(tmp_path, ["none"], [], "glb")
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing left of them, not even hidden

@@ -697,6 +697,35 @@ def test_a_shape_exports_as_one_solid_mesh(default_window, qtbot, tmp_path):
     assert solid.is_watertight and solid.volume > 0 and len(solid.vertices) > 8 * len(sample.view.boxes)
 
 
+def test_the_samples_export_into_a_new_folder(default_window, qtbot, tmp_path, monkeypatch):
+    """Sampling ▸ Export all…: every sample's parts (GLB) and hierarchy (JSON) and their codes,
+    in a new subfolder of the folder chosen, beside what is there."""
+    w = default_window
+    w.tabs.setCurrentWidget(w.sampling)
+    assert not w.sampling.export_btn.isEnabled()  # nothing sampled yet
+    w.sampling.seed.setValue(4)
+    w.sampling.count.setValue(3)
+    with qtbot.waitSignal(w.sampling.sampled, timeout=60_000):
+        w.sampling.sample_btn.click()
+    assert w.sampling.export_btn.isEnabled()
+    folder = tmp_path / "out"
+    (folder / "samples").mkdir(parents=True)
+    (folder / "samples" / "mine.txt").write_text("the user's")
+    monkeypatch.setattr(QtWidgets.QFileDialog, "getExistingDirectory", lambda *a, **k: str(folder))
+    w.sampling.export_btn.click()
+    qtbot.waitUntil(lambda: (folder / "samples-2" / "codes.npy").exists() and not w.runner.busy(), timeout=60_000)
+    out = folder / "samples-2"
+    assert sorted(p.name for p in out.iterdir()) == ["codes.npy"] + [f"sample_{i}.{x}" for i in range(3)
+                                                                     for x in ("glb", "json")]
+    np.testing.assert_allclose(np.load(out / "codes.npy"), np.stack([s.code for s in w.session.samples]), atol=1e-6)
+    s = w.session.samples[2]
+    assert s.synthesized  # the shipped networks are loaded: the samples carry part meshes, and so do the files
+    scene = trimesh.load(out / "sample_2.glb", force="scene")
+    assert len(scene.geometry) == len(s.meshes)
+    assert sum(len(g.vertices) for g in scene.geometry.values()) == sum(len(m.vertices) for m in s.meshes)
+    assert (folder / "samples" / "mine.txt").read_text() == "the user's" and len(list(folder.iterdir())) == 2
+
+
 def test_the_interpolated_structure_gets_part_geometry_when_the_slider_rests(default_window, qtbot):
     """Dragging decodes boxes live; once the slider is still for REST_MS, a worker synthesises the
     structure's part meshes and they replace its boxes on screen; moving again drops them."""
