@@ -125,12 +125,13 @@ def export_structure(s, path: str | Path) -> Path:
 
 
 def export_structures(parent: str | Path, names, structures, fmt: str = "glb", solids=None,
-                      check=None) -> Path:
+                      check=None, progress=None) -> Path:
     """A new folder in ``parent`` (the first of ``names`` not taken) holding, per structure,
     ``sample_<i>.<fmt>`` (its part meshes or boxes, or ``solids[i]``, one closed mesh, when given)
     and ``sample_<i>.json`` (its hierarchy), and ``codes.npy`` (their root codes) when every one
     has a code. Written whole or not at all (:class:`core.atomic.AtomicFolder`); ``check()``,
-    called between structures, may raise to stop, leaving nothing. The folder's path."""
+    called between structures, may raise to stop, leaving nothing; ``progress(done, total)`` after
+    each. The folder's path."""
     from .atomic import AtomicFolder
 
     structures = list(structures)
@@ -151,6 +152,8 @@ def export_structures(parent: str | Path, names, structures, fmt: str = "glb", s
             else:
                 export_structure(s, mesh)
             export_structure(s, f.stage / f"sample_{i:0{width}d}.json")
+            if progress is not None:
+                progress(i + 1, len(structures))
         if all(s.code is not None for s in structures):
             np.save(f.stage / "codes.npy", np.stack([np.asarray(s.code, np.float32) for s in structures]))
     return f.path

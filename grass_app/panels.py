@@ -606,7 +606,8 @@ class SamplingPanel(QtWidgets.QWidget):
 
         def work(ctx):
             ctx.progress(0, len(structs), "writing the samples")
-            return export_structures(folder, names, structs, "glb")
+            return export_structures(folder, names, structs, "glb",
+                                     progress=lambda d, t: ctx.progress(d, t, "writing the samples"))
 
         return self.runner.start(work, f"Exporting {len(structs)} samples", on_done=on_done, on_error=on_error,
                                  cancellable=False)

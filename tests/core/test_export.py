@@ -133,19 +133,24 @@ def test_structures_export_into_a_new_folder_whole_or_not_at_all(tmp_path):
     scene = trimesh.load(out / "sample_1.glb", force="scene")
     assert len(scene.geometry) == len(structs[1].meshes)  # one node per part
     tree = json.loads((out / "sample_0.json").read_text())
-    assert tree["type"] in ("ADJ", "SYM")
+    assert tree == hierarchy_dict(structs[0].hierarchy, structs[0].view.box_part)
     solid = trimesh.creation.box((1.0, 1.0, 1.0))
     out = export_structures(tmp_path, ["solids"], structs, "stl", solids=[solid, solid])
     assert len(trimesh.load(out / "sample_0.stl").faces) == 12
     structs[1].code = None  # not every one has a code: no codes.npy
     assert not (export_structures(tmp_path, ["plain"], structs, "ply") / "codes.npy").exists()
     before = sorted(p.name for p in tmp_path.iterdir())
+    calls, done = [], []
 
-    def stop():
-        raise KeyboardInterrupt
+    def stop_at_the_second():  # the first structure's files are written by then
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        export_structures(tmp_path, ["stopped"], structs, "glb", check=stop)
+        export_structures(tmp_path, ["stopped"], structs, "glb", check=stop_at_the_second,
+                          progress=lambda d, t: done.append((d, t)))
+    assert done == [(1, 2)]
     with pytest.raises(GrassWriteError, match="unknown mesh format"):
         export_structures(tmp_path, ["bad"], structs, "off")
     with pytest.raises(GeometryError):
