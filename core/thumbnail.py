@@ -105,3 +105,53 @@ def mesh_triangles(meshes, colors: np.ndarray, size: int = 96, margin: float = 0
     xy = (p[order][..., :2] - lo) * scale + offset
     xy[..., 1] = size - xy[..., 1]
     return xy, np.clip(col[order], 0, 1)
+
+
+def rasterize_meshes(meshes, colors: np.ndarray, size: int = 96, margin: float = 0.08, view=VIEW,
+                     background=(255, 255, 255), supersample: int = 2) -> np.ndarray:
+    """A ``size``² RGB picture (uint8, (size, size, 3)) of part meshes, flat-shaded, seen as
+    :func:`mesh_triangles` sees them: every pixel takes the nearest front-facing triangle whose
+    projection covers its centre (a z-buffer over the triangles' back-to-front order), rendered
+    at ``supersample``× the size and averaged down. Vectorised over triangles (grouped by the size
+    of their pixel bounds), so a structure of tens of thousands of triangles takes milliseconds,
+    not the per-triangle calls of a painter."""
+    n = int(size) * max(1, int(supersample))
+    xy, rgb = mesh_triangles(meshes, colors, size=n, margin=margin, view=view)
+    best = np.full(n * n, -1, np.int64)
+    if len(xy):
+        lo = np.ceil(xy.min(1) - 0.5).astype(np.int64)  # first pixel centre (x + ½) inside the bounds
+        hi = np.floor(xy.max(1) - 0.5).astype(np.int64)
+        span = np.maximum(hi - lo + 1, 0).max(1)
+        a, b, c = xy[:, 0], xy[:, 1], xy[:, 2]
+        area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+        side = 1
+        while True:
+            sel = np.nonzero((span > side // 2) & (span <= side) if side > 1 else span == 1)[0]
+            if len(sel):
+                d = np.arange(side)
+                gx = lo[sel, 0, None, None] + d[None, None, :]
+                gy = lo[sel, 1, None, None] + d[None, :, None]
+                px, py = gx + 0.5, gy + 0.5
+
+                def edge(p, q):
+                    return (q[sel, 0, None, None] - p[sel, 0, None, None]) * (py - p[sel, 1, None, None]) - \
+                        (q[sel, 1, None, None] - p[sel, 1, None, None]) * (px - p[sel, 0, None, None])
+
+                e0, e1, e2 = edge(a, b), edge(b, c), edge(c, a)
+                sign = np.sign(area[sel])[:, None, None]
+                inside = (e0 * sign >= 0) & (e1 * sign >= 0) & (e2 * sign >= 0) & (sign != 0)
+                inside &= (gx >= 0) & (gx < n) & (gy >= 0) & (gy < n)
+                t, iy, ix = np.nonzero(inside)
+                np.maximum.at(best, (lo[sel[t], 1] + iy) * n + lo[sel[t], 0] + ix, sel[t])
+            if side >= span.max():
+                break
+            side *= 2
+    img = np.empty((n * n, 3), np.float64)
+    img[:] = np.asarray(background, float) / 255.0
+    hit = best >= 0
+    img[hit] = rgb[best[hit]]
+    img = img.reshape(n, n, 3)
+    k = max(1, int(supersample))
+    if k > 1:
+        img = img.reshape(size, k, size, k, 3).mean((1, 3))
+    return np.clip(np.round(img * 255), 0, 255).astype(np.uint8)

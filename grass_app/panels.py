@@ -9,7 +9,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from core.studio import Structure
 
 from .session import Session
-from .thumbs import paint_boxes, paint_meshes, structure_colors
+from .thumbs import paint_boxes, paint_meshes, paint_structure, part_colors, structure_colors
 from .workers import TaskRunner
 
 ROLE_NODE = QtCore.Qt.ItemDataRole.UserRole + 2
@@ -449,9 +449,7 @@ def paint_frame(st: Structure, studio=None, size: int = 320, check=None) -> QtGu
         return paint_boxes(st.view.boxes, structure_colors(st), size)
     g = studio.with_geometry([st], check=check)[0]
     if g.parts is st.parts and st.parts is not None:  # meshes in part order: part p's colour
-        from core.render import PALETTE
-
-        colors = PALETTE[np.arange(len(g.meshes)) % len(PALETTE)]
+        colors = part_colors(g)
     else:  # one mesh per expanded box, in box order (a decoded structure): its box's colour
         colors = structure_colors(st)
     return paint_meshes(g.meshes, colors, size)
@@ -560,7 +558,7 @@ class SamplingPanel(QtWidgets.QWidget):
             images = []
             for i, s in enumerate(structs):
                 ctx.check()
-                images.append(paint_boxes(s.view.boxes, structure_colors(s), 80))
+                images.append(paint_structure(s, 80))  # (part meshes: 20 ms a thumbnail)
                 ctx.progress(i + 1, count, "samples")
             return structs, images
 

@@ -6,7 +6,7 @@ from PySide6 import QtCore, QtGui
 
 from core.render import PALETTE
 from core.studio import Structure
-from core.thumbnail import mesh_triangles, thumbnail_polygons
+from core.thumbnail import rasterize_meshes, thumbnail_polygons
 
 
 def structure_colors(s: Structure) -> np.ndarray:
@@ -47,23 +47,21 @@ def paint_boxes(boxes, colors: np.ndarray, size: int = 96, highlight: np.ndarray
 
 
 
+def part_colors(s: Structure) -> np.ndarray:
+    """(P, 3) colours of a structure's part meshes (mesh p is part p), as its boxes take them."""
+    return PALETTE[np.arange(len(s.meshes)) % len(PALETTE)]
+
+
 def paint_meshes(meshes, colors: np.ndarray, size: int = 96, background=(255, 255, 255)) -> QtGui.QImage:
     """A ``size``² QImage of part meshes (colors: (M, 3) in [0, 1], one per mesh), flat-shaded
-    triangles back to front (:func:`core.thumbnail.mesh_triangles`); no OpenGL, so safe in a worker."""
-    img = QtGui.QImage(size, size, QtGui.QImage.Format.Format_RGB32)
-    img.fill(QtGui.QColor(*background))
-    xy, rgb = mesh_triangles(list(meshes), np.asarray(colors, float), size=size)
-    if not len(xy):
-        return img
-    p = QtGui.QPainter(img)
-    try:
-        p.setRenderHint(QtGui.QPainter.RenderHint.Antialiasing)
-        rgb = (rgb * 255).astype(int)
-        for t, (r, g, b) in zip(xy, rgb):
-            c = QtGui.QColor(int(r), int(g), int(b))
-            p.setBrush(c)
-            p.setPen(QtGui.QPen(c, 0.6))  # its own colour: no seams between neighbours
-            p.drawPolygon(QtGui.QPolygonF([QtCore.QPointF(float(x), float(y)) for x, y in t]))
-    finally:
-        p.end()
-    return img
+    (:func:`core.thumbnail.rasterize_meshes`, a z-buffer in numpy); no OpenGL, so safe in a worker."""
+    rgb = np.ascontiguousarray(rasterize_meshes(list(meshes), np.asarray(colors, float), size=size,
+                                                background=background))
+    return QtGui.QImage(rgb.data, size, size, 3 * size, QtGui.QImage.Format.Format_RGB888).copy()
+
+
+def paint_structure(s: Structure, size: int = 96) -> QtGui.QImage:
+    """A thumbnail of a structure: its part meshes when it has them, else its boxes."""
+    if s.has_geometry:
+        return paint_meshes(s.meshes, part_colors(s), size)
+    return paint_boxes(s.view.boxes, structure_colors(s), size)

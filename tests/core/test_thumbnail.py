@@ -1,7 +1,7 @@
 import numpy as np
 
 from core.box import OrientedBox
-from core.thumbnail import mesh_triangles, thumbnail_polygons
+from core.thumbnail import mesh_triangles, rasterize_meshes, thumbnail_polygons
 
 
 def test_a_box_shows_three_faces_inside_the_image_back_to_front():
@@ -42,3 +42,23 @@ def test_mesh_triangles_show_the_front_faces_back_to_front_and_fit():
     assert len(xy) == 12 and (rgb[-6:, 2] > 0).all() and (rgb[:6, 0] > 0).all()  # the nearer one last
     empty = mesh_triangles([], np.zeros((0, 3)))
     assert empty[0].shape == (0, 3, 2)
+
+
+def test_rasterized_meshes_show_the_nearer_mesh_and_the_background_elsewhere():
+    import trimesh
+
+    cube = trimesh.creation.box((1.0, 1.0, 1.0))
+    img = rasterize_meshes([cube], np.array([[1.0, 0.0, 0.0]]), size=64)
+    assert img.shape == (64, 64, 3) and img.dtype == np.uint8
+    red = (img[..., 0] > 100) & (img[..., 1] < 60) & (img[..., 2] < 60)
+    white = (img == 255).all(-1)
+    assert 0.3 < red.mean() < 0.8 and white[0, 0] and white[-1, -1] and red[32, 32]
+    assert len({tuple(p) for p in img[red]}) >= 3  # three faces, three shades (and their blended edges)
+    near = cube.copy()
+    near.apply_translation(2.0 * np.array([0.6, 0.4, 1.0]))  # towards the viewer
+    both = rasterize_meshes([cube, near], np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]), size=64)
+    again = rasterize_meshes([near, cube], np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]), size=64)
+    np.testing.assert_array_equal(both, again)  # depth decides, not the order of the meshes
+    blue = (both[..., 2] > 100) & (both[..., 0] < 60)
+    assert blue.sum() > (red.sum() / 4) and ((both[..., 0] > 100) & (both[..., 2] < 60)).any()
+    assert (rasterize_meshes([], np.zeros((0, 3)), size=8) == 255).all()

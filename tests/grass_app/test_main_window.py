@@ -649,6 +649,15 @@ def test_samples_get_synthesised_part_meshes_and_any_structure_can_be_given_them
     s = w.session.samples[1]
     assert s.synthesized and s.has_geometry and len(s.meshes) == len(s.view)
     assert any(len(m.vertices) > 8 for m in s.meshes)  # not boxes
+    from grass_app.thumbs import paint_boxes, structure_colors
+
+    def pixels(img):
+        img = img.convertToFormat(QtGui.QImage.Format.Format_RGB32)
+        return np.frombuffer(bytes(img.constBits()), np.uint8).reshape(img.height(), img.width(), 4)[..., :3]
+
+    boxes = pixels(paint_boxes(s.view.boxes, structure_colors(s), 80))
+    shown = pixels(w.sampling._images[1])  # the gallery draws its part meshes, not its boxes
+    assert shown.shape == boxes.shape and (shown != boxes).any(-1).mean() > 0.02 and (shown < 250).any()
     w.sampling.gallery.setCurrentRow(1)
     assert w.session.current is s and len(w.viewports.parts.actors) == len(s.meshes)
     assert "synthesised" in w.viewports._notes[0]
@@ -657,6 +666,8 @@ def test_samples_get_synthesised_part_meshes_and_any_structure_can_be_given_them
         w.sampling.sample_btn.click()
     plain = w.session.samples[1]
     assert not plain.has_geometry and plain.hierarchy.equals(s.hierarchy, atol=1e-5)
+    np.testing.assert_array_equal(pixels(w.sampling._images[1]),
+                                  pixels(paint_boxes(plain.view.boxes, structure_colors(plain), 80)))
     w.sampling.gallery.setCurrentRow(1)
     action = w._needs["geometry"][0]
     assert action.isEnabled()
