@@ -9,7 +9,7 @@ from PySide6 import QtCore, QtGui, QtWidgets
 from core.studio import Structure
 
 from .session import Session
-from .thumbs import paint_boxes, paint_meshes, paint_structure, part_colors, structure_colors
+from .thumbs import paint_boxes, paint_meshes, paint_structure, structure_colors
 from .workers import TaskRunner
 
 ROLE_NODE = QtCore.Qt.ItemDataRole.UserRole + 2
@@ -448,11 +448,9 @@ def paint_frame(st: Structure, studio=None, size: int = 320, check=None) -> QtGu
     if studio is None:
         return paint_boxes(st.view.boxes, structure_colors(st), size)
     g = studio.with_geometry([st], check=check)[0]
-    if g.parts is st.parts and st.parts is not None:  # meshes in part order: part p's colour
-        colors = part_colors(g)
-    else:  # one mesh per expanded box, in box order (a decoded structure): its box's colour
-        colors = structure_colors(st)
-    return paint_meshes(g.meshes, colors, size)
+    if g.parts is st.parts and st.parts is not None:  # meshes in part order: as any thumbnail
+        return paint_structure(g, size)
+    return paint_meshes(g.meshes, structure_colors(st), size)  # one per expanded box (decoded): its box's colour
 
 
 class SamplingPanel(QtWidgets.QWidget):

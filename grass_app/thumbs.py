@@ -46,7 +46,6 @@ def paint_boxes(boxes, colors: np.ndarray, size: int = 96, highlight: np.ndarray
     return img
 
 
-
 def part_colors(s: Structure) -> np.ndarray:
     """(P, 3) colours of a structure's part meshes (mesh p is part p), as its boxes take them."""
     return PALETTE[np.arange(len(s.meshes)) % len(PALETTE)]
