@@ -81,12 +81,19 @@ def mesh_triangles(meshes, colors: np.ndarray, size: int = 96, margin: float = 0
     [0, 1], one per mesh) as a ``size``² picture would draw them, back to front: (T, 3, 2) pixel
     coordinates (y down) and (T, 3) shaded colours. The meshes are scaled together to fit with
     ``margin``, seen from the same 3/4 view as :func:`thumbnail_polygons`."""
+    xy, rgb, _owner = _triangles(meshes, colors, size, margin, view)
+    return xy, rgb
+
+
+def _triangles(meshes, colors, size, margin, view) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`mesh_triangles` and, third, the (T,) index of the mesh each triangle belongs to."""
     if len(colors) != len(meshes):
         raise ValueError(f"{len(colors)} colours for {len(meshes)} meshes: one colour per mesh is needed")
     tris = [np.asarray(m.vertices, float)[np.asarray(m.faces, np.int64)] for m in meshes]
     if not tris or not sum(len(t) for t in tris):
-        return np.zeros((0, 3, 2)), np.zeros((0, 3))
+        return np.zeros((0, 3, 2)), np.zeros((0, 3)), np.zeros(0, np.int64)
     col = np.concatenate([np.repeat(np.asarray(c, float)[None], len(t), 0) for c, t in zip(colors, tris)])
+    owner = np.repeat(np.arange(len(tris)), [len(t) for t in tris])
     tris = np.concatenate(tris)
     cam = _camera(view)
     light = _LIGHT / np.linalg.norm(_LIGHT)
@@ -100,23 +107,32 @@ def mesh_triangles(meshes, colors: np.ndarray, size: int = 96, margin: float = 0
     keep = (length > 1e-15) & (normal @ cam[2] > 0)  # (degenerate and back faces dropped)
     normal = normal[keep] / length[keep, None]
     shade = 0.55 + 0.45 * np.maximum(normal @ light, 0.0)
-    p, col = proj[keep], col[keep] * shade[:, None]
+    p, col, owner = proj[keep], col[keep] * shade[:, None], owner[keep]
     order = np.argsort(p[..., 2].mean(1), kind="stable")
     xy = (p[order][..., :2] - lo) * scale + offset
     xy[..., 1] = size - xy[..., 1]
-    return xy, np.clip(col[order], 0, 1)
+    return xy, np.clip(col[order], 0, 1), owner[order]
 
 
 def rasterize_meshes(meshes, colors: np.ndarray, size: int = 96, margin: float = 0.08, view=VIEW,
-                     background=(255, 255, 255), supersample: int = 2) -> np.ndarray:
+                     background=(255, 255, 255), supersample: int = 2, outline: np.ndarray | None = None,
+                     outline_rgb=(220, 20, 20), outline_width: float = 1.5) -> np.ndarray:
     """A ``size``² RGB picture (uint8, (size, size, 3)) of part meshes, flat-shaded, seen as
     :func:`mesh_triangles` sees them: every pixel takes the nearest front-facing triangle whose
     projection covers its centre (a z-buffer over the triangles' back-to-front order), rendered
     at ``supersample``× the size and averaged down. Vectorised over triangles (grouped by the size
     of their pixel bounds), so a structure of tens of thousands of triangles takes milliseconds,
-    not the per-triangle calls of a painter."""
+    not the per-triangle calls of a painter.
+
+    ``outline`` ((M,) bool, one per mesh) draws a band ``outline_width`` pixels wide in
+    ``outline_rgb`` just inside the visible silhouette of the marked meshes taken together: where
+    they meet the background or an unmarked mesh in front of or behind them."""
+    if outline is not None:
+        outline = np.asarray(outline, bool)
+        if outline.shape != (len(meshes),):
+            raise ValueError(f"an outline flag for each of the {len(meshes)} meshes is needed, not {outline.shape}")
     n = int(size) * max(1, int(supersample))
-    xy, rgb = mesh_triangles(meshes, colors, size=n, margin=margin, view=view)
+    xy, rgb, owner = _triangles(meshes, colors, n, margin, view)
     best = np.full(n * n, -1, np.int64)
     if len(xy):
         lo = np.ceil(xy.min(1) - 0.5).astype(np.int64)  # first pixel centre (x + ½) inside the bounds
@@ -150,8 +166,17 @@ def rasterize_meshes(meshes, colors: np.ndarray, size: int = 96, margin: float =
     img[:] = np.asarray(background, float) / 255.0
     hit = best >= 0
     img[hit] = rgb[best[hit]]
-    img = img.reshape(n, n, 3)
     k = max(1, int(supersample))
+    if outline is not None and outline.any() and hit.any():
+        from scipy.ndimage import binary_erosion
+
+        marked = np.zeros(n * n, bool)
+        marked[hit] = outline[owner[best[hit]]]
+        marked = marked.reshape(n, n)
+        width = max(1, int(round(outline_width * k)))
+        band = marked & ~binary_erosion(marked, np.ones((3, 3), bool), iterations=width, border_value=0)
+        img[band.ravel()] = np.asarray(outline_rgb, float) / 255.0
+    img = img.reshape(n, n, 3)
     if k > 1:
         img = img.reshape(size, k, size, k, 3).mean((1, 3))
     return np.clip(np.round(img * 255), 0, 255).astype(np.uint8)

@@ -1,7 +1,10 @@
 """The data-set browser: a thumbnail grid filtered by category and sub-class, with search.
 
 Thumbnails are painted in a worker (see :mod:`grass_app.thumbs`) and arrive in batches; until
-then an item shows its name only. Imported shapes join the grid under the category "imported".
+then an item shows its name only. The first pass draws every shape's boxes (5 ms a shape); then,
+with "part meshes" ticked, the shapes in view whose meshes the data set can rebuild are redrawn
+with them (16 ms a shape), as the grid scrolls or the filter changes. Imported shapes join the
+grid under the category "imported".
 """
 from __future__ import annotations
 
@@ -12,12 +15,15 @@ from core.errors import GrassError
 from core.studio import shape_structure
 
 from .session import Session
-from .thumbs import paint_boxes, structure_colors
+from .thumbs import paint_boxes, paint_structure, structure_colors
 from .workers import TaskRunner
 
 ROLE_KEY = QtCore.Qt.ItemDataRole.UserRole + 1  # ("dataset", index) or ("imported", i)
+ROLE_ICONS = QtCore.Qt.ItemDataRole.UserRole + 2  # an imported shape's (boxes, part meshes) icons
 THUMB = 96
 ALL = "All"
+MESHES_TIP = "Thumbnails show the shapes' part meshes where there are any; untick for their boxes"
+NO_MESHES_TIP = "No shape here has part meshes (this data set stores none): the thumbnails show their boxes"
 
 
 def key_of(item: QtWidgets.QListWidgetItem) -> tuple[str, int]:
@@ -32,6 +38,12 @@ class Browser(QtWidgets.QWidget):
         self.runner = runner
         self._thumb_task = None
         self._prefetch_task = None
+        self._mesh_task = None
+        self._mesh_wanted: frozenset[int] = frozenset()  # what the running mesh task draws
+        self._box_icons: dict[int, QtGui.QIcon] = {}  # data-set index → its boxes' icon
+        self._mesh_icons: dict[int, QtGui.QIcon] = {}  # … its part meshes' icon, once drawn
+        self._mesh_failed: set[int] = set()  # shapes whose meshes could not be rebuilt: boxes stay
+        self.items: list[QtWidgets.QListWidgetItem] = []
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)
         row = QtWidgets.QHBoxLayout()
@@ -53,8 +65,21 @@ class Browser(QtWidgets.QWidget):
         self.grid.setUniformItemSizes(True)
         self.grid.setWordWrap(True)
         layout.addWidget(self.grid)
+        bottom = QtWidgets.QHBoxLayout()
         self.count_label = QtWidgets.QLabel()
-        layout.addWidget(self.count_label)
+        bottom.addWidget(self.count_label, 1)
+        self.meshes = QtWidgets.QCheckBox("part meshes")
+        self.meshes.setChecked(True)
+        bottom.addWidget(self.meshes)
+        layout.addLayout(bottom)
+        # the shapes in view get mesh thumbnails shortly after the grid settles (scroll, resize, filter)
+        self._mesh_timer = QtCore.QTimer(self)
+        self._mesh_timer.setSingleShot(True)
+        self._mesh_timer.setInterval(120)
+        self._mesh_timer.timeout.connect(self._draw_meshes_in_view)
+        self.grid.verticalScrollBar().valueChanged.connect(lambda _v: self._mesh_timer.start())
+        self.grid.viewport().installEventFilter(self)
+        self.meshes.toggled.connect(self._on_meshes_toggled)
 
         self.category.currentTextChanged.connect(self._on_category)
         self.subclass.currentTextChanged.connect(lambda _t: self.apply_filter())
@@ -67,8 +92,11 @@ class Browser(QtWidgets.QWidget):
 
     # --- content -----------------------------------------------------------------------------
     def rebuild(self) -> None:
-        if self._thumb_task is not None:
-            self._thumb_task.cancel()
+        for task in (self._thumb_task, self._mesh_task):
+            if task is not None:
+                task.cancel()
+        self._mesh_task, self._mesh_wanted = None, frozenset()
+        self._box_icons, self._mesh_icons, self._mesh_failed = {}, {}, set()
         self.grid.blockSignals(True)
         self.grid.clear()
         ds = self.session.dataset
@@ -90,19 +118,31 @@ class Browser(QtWidgets.QWidget):
         self.grid.blockSignals(False)
         self._fill_filters()
         self.apply_filter()
+        self._enable_meshes()
         if ds is not None and len(ds):
             self._start_thumbnails()
+
+    def _enable_meshes(self) -> None:
+        """The "part meshes" box is on offer when some shape in the grid has part meshes to draw."""
+        ds = self.session.dataset
+        can = any(sh.metadata.get("generator") for sh in ds or []) or any(s.has_geometry for s in self.session.imported)
+        self.meshes.setEnabled(can)
+        self.meshes.setToolTip(MESHES_TIP if can else NO_MESHES_TIP)
 
     def _add_imported_item(self, j: int, s) -> None:
         it = QtWidgets.QListWidgetItem(f"imported  {s.name}")
         it.setData(ROLE_KEY, f"imported:{j}")
-        it.setIcon(QtGui.QIcon(QtGui.QPixmap.fromImage(paint_boxes(s.view.boxes, structure_colors(s), THUMB))))
+        boxes = QtGui.QIcon(QtGui.QPixmap.fromImage(paint_boxes(s.view.boxes, structure_colors(s), THUMB)))
+        meshes = QtGui.QIcon(QtGui.QPixmap.fromImage(paint_structure(s, THUMB))) if s.has_geometry else boxes
+        it.setData(ROLE_ICONS, (boxes, meshes))  # (one shape, 20 ms: drawn on this thread)
+        it.setIcon(meshes if self.meshes.isChecked() else boxes)
         self.grid.addItem(it)
         return it
 
     def _on_imported(self) -> None:
         j = len(self.session.imported) - 1
         it = self._add_imported_item(j, self.session.imported[j])
+        self._enable_meshes()
         self._fill_filters()
         if self.category.currentText() not in (ALL, "imported"):
             self.category.setCurrentText(ALL)  # show the new shape whatever the filter was
@@ -142,10 +182,111 @@ class Browser(QtWidgets.QWidget):
         if ds is not self.session.dataset:
             return
         for i, img in batch:
-            self.items[i].setIcon(QtGui.QIcon(QtGui.QPixmap.fromImage(img)))
+            icon = QtGui.QIcon(QtGui.QPixmap.fromImage(img))
+            self._box_icons[i] = icon
+            if not (self.meshes.isChecked() and i in self._mesh_icons):  # (a mesh thumbnail drawn first stays)
+                self.items[i].setIcon(icon)
+        self._mesh_timer.start()
 
     def thumbnails_done(self) -> int:
-        return sum(1 for it in getattr(self, "items", []) if it.icon().cacheKey() != self._blank.cacheKey())
+        return sum(1 for it in self.items if it.icon().cacheKey() != self._blank.cacheKey())
+
+    def mesh_thumbnails(self) -> set[int]:
+        """The data-set indices whose items show their part meshes now."""
+        if not self.meshes.isChecked():
+            return set()
+        return {i for i, icon in self._mesh_icons.items() if self.items[i].icon().cacheKey() == icon.cacheKey()}
+
+    # --- mesh thumbnails of the shapes in view ----------------------------------------------
+    def eventFilter(self, obj, event) -> bool:
+        if obj is self.grid.viewport() and event.type() in (QtCore.QEvent.Type.Resize, QtCore.QEvent.Type.Show):
+            self._mesh_timer.start()
+        return super().eventFilter(obj, event)
+
+    def in_view(self) -> list[int]:
+        """The data-set indices of the items the grid shows now (not hidden, inside its viewport)."""
+        area = self.grid.viewport().rect()
+        if not self.grid.isVisible() or area.isEmpty():
+            return []
+        # one probe per grid cell the viewport spans (tens of calls, not one per item: 30 ms for 1,000)
+        cell = self.grid.gridSize()
+        out = set()
+        for y in range(-cell.height(), area.height() + cell.height(), max(1, cell.height() // 2)):
+            for x in range(cell.width() // 2, area.width(), max(1, cell.width() // 2)):
+                it = self.grid.itemAt(QtCore.QPoint(x, y))
+                if it is not None and not it.isHidden():
+                    kind, i = key_of(it)
+                    if kind == "dataset":
+                        out.add(i)
+        return sorted(out, key=lambda i: self.grid.row(self.items[i]))
+
+    def _on_meshes_toggled(self, on: bool) -> None:
+        for i, it in enumerate(self.items):
+            icon = (self._mesh_icons.get(i) if on else None) or self._box_icons.get(i)
+            if icon is not None:
+                it.setIcon(icon)
+        for r in range(len(self.items), self.grid.count()):  # the imported shapes, after the data set's
+            icons = self.grid.item(r).data(ROLE_ICONS)
+            if icons:
+                self.grid.item(r).setIcon(icons[1] if on else icons[0])
+        if on:
+            self._mesh_timer.start()
+        elif self._mesh_task is not None:
+            self._mesh_task.cancel()
+            self._mesh_task, self._mesh_wanted = None, frozenset()
+
+    def _draw_meshes_in_view(self) -> None:
+        """Draw, in a quiet low-priority worker, the part-mesh thumbnails of the shapes in view that
+        have none yet; a newer view with other shapes replaces a task still drawing."""
+        ds = self.session.dataset
+        if ds is None or not self.meshes.isChecked() or not self.meshes.isEnabled():
+            return
+        want = [i for i in self.in_view() if i not in self._mesh_icons and i not in self._mesh_failed
+                and ds[i].hierarchy is not None and ds[i].metadata.get("generator")]
+        if not want or (self._mesh_task is not None and set(want) <= self._mesh_wanted):
+            return
+        if self._mesh_task is not None:
+            self._mesh_task.cancel()
+
+        def work(ctx):
+            batch = []
+            for k, i in enumerate(want):
+                ctx.check()
+                try:
+                    st = shape_structure(ds[i], index=i)
+                    img = paint_structure(st, THUMB) if st.has_geometry else None  # None: keeps its boxes
+                except GrassError:
+                    img = None
+                batch.append((i, img))
+                if len(batch) == 8 or k == len(want) - 1:
+                    ctx.partial((ds, batch))
+                    batch = []
+            return None
+
+        def got(payload):
+            got_ds, batch = payload
+            if got_ds is not self.session.dataset:
+                return
+            for i, img in batch:
+                if img is None:
+                    self._mesh_failed.add(i)
+                    continue
+                icon = QtGui.QIcon(QtGui.QPixmap.fromImage(img))
+                self._mesh_icons[i] = icon
+                if self.meshes.isChecked():
+                    self.items[i].setIcon(icon)
+
+        mine = []  # this task, once started: the callbacks below are passed to start, not connected after
+
+        def ended(*_):
+            if mine and self._mesh_task is mine[0]:
+                self._mesh_task, self._mesh_wanted = None, frozenset()
+                self._mesh_timer.start()  # the view may have moved on meanwhile
+
+        task = self.runner.start(work, "Drawing mesh thumbnails", on_partial=got, on_done=ended, on_error=ended,
+                                 on_cancel=ended, priority=-1, quiet=True)
+        mine.append(task)
+        self._mesh_task, self._mesh_wanted = task, frozenset(want)
 
     # --- filters -----------------------------------------------------------------------------
     def _fill_filters(self) -> None:
@@ -183,6 +324,7 @@ class Browser(QtWidgets.QWidget):
             it.setHidden(not ok)
             shown += ok
         self.count_label.setText(f"{shown} of {self.grid.count()} shapes")
+        self._mesh_timer.start()
 
     def visible_keys(self) -> list[tuple[str, int]]:
         return [key_of(self.grid.item(r)) for r in range(self.grid.count()) if not self.grid.item(r).isHidden()]

@@ -14,7 +14,7 @@ import numpy as np
 from PySide6 import QtCore, QtGui, QtWidgets
 
 from .session import Session
-from .thumbs import paint_boxes, structure_colors
+from .thumbs import paint_structure
 from .workers import TaskRunner
 
 THUMB = 88
@@ -123,17 +123,19 @@ class RetrievalTab(QtWidgets.QWidget):
 
     @staticmethod
     def _thumb_image(ds, codes, index: int, parts=None, background=(255, 255, 255)):
-        """(QImage, highlight mask or None) of shape ``index`` of ``ds`` as the galleries draw it — its
-        stored hierarchy's boxes, or for a shape stored as flat parts alone those of the hierarchy
-        inferred when indexing (``codes``) — with ``parts`` highlighted. Safe in a worker (QPainter
-        on a QImage, no GL), given the data set and codes of the request, not the tab's current ones."""
+        """(QImage, highlight mask over the expanded boxes or None) of shape ``index`` of ``ds`` as
+        the galleries draw it — its part meshes where the data set can rebuild them (the default
+        set's generator parameters: 7 ms a shape), else its stored hierarchy's boxes, or for a
+        shape stored as flat parts alone those of the hierarchy inferred when indexing (``codes``)
+        — with ``parts`` highlighted. Safe in a worker (a numpy z-buffer or QPainter on a QImage,
+        no GL), given the data set and codes of the request, not the tab's current ones."""
         from core.studio import shape_structure
 
         shape = ds[index]
         inferred = None if shape.hierarchy is not None else codes.hierarchies[codes.position(index)]
-        st = shape_structure(shape, index=index, meshes=False, hierarchy=inferred)  # boxes only: fast
+        st = shape_structure(shape, index=index, hierarchy=inferred)  # meshes where they can be rebuilt
         mask = None if parts is None else np.isin(st.view.box_part, list(parts))
-        return paint_boxes(st.view.boxes, structure_colors(st), THUMB, highlight=mask, background=background), mask
+        return paint_structure(st, THUMB, parts=parts, background=background), mask
 
     def _clear(self, gallery: QtWidgets.QListWidget) -> None:
         """Empty ``gallery``; thumbnails still being painted for it are dropped."""

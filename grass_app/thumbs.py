@@ -51,16 +51,26 @@ def part_colors(s: Structure) -> np.ndarray:
     return PALETTE[np.arange(len(s.meshes)) % len(PALETTE)]
 
 
-def paint_meshes(meshes, colors: np.ndarray, size: int = 96, background=(255, 255, 255)) -> QtGui.QImage:
+def paint_meshes(meshes, colors: np.ndarray, size: int = 96, background=(255, 255, 255),
+                 highlight: np.ndarray | None = None) -> QtGui.QImage:
     """A ``size``² QImage of part meshes (colors: (M, 3) in [0, 1], one per mesh), flat-shaded
-    (:func:`core.thumbnail.rasterize_meshes`, a z-buffer in numpy); no OpenGL, so safe in a worker."""
-    rgb = np.ascontiguousarray(rasterize_meshes(list(meshes), np.asarray(colors, float), size=size,
-                                                background=background))
+    (:func:`core.thumbnail.rasterize_meshes`, a z-buffer in numpy); no OpenGL, so safe in a worker.
+    ``highlight`` (M,) bool fades the others and outlines the highlighted ones in red, as
+    :func:`paint_boxes` does."""
+    colors = np.asarray(colors, float)
+    if highlight is not None:
+        highlight = np.asarray(highlight, bool)
+        colors = np.where(highlight[:, None], colors, 0.25 * colors + 0.75)
+    rgb = np.ascontiguousarray(rasterize_meshes(list(meshes), colors, size=size, background=background,
+                                                outline=highlight))
     return QtGui.QImage(rgb.data, size, size, 3 * size, QtGui.QImage.Format.Format_RGB888).copy()
 
 
-def paint_structure(s: Structure, size: int = 96) -> QtGui.QImage:
-    """A thumbnail of a structure: its part meshes when it has them, else its boxes."""
+def paint_structure(s: Structure, size: int = 96, parts=None, background=(255, 255, 255)) -> QtGui.QImage:
+    """A thumbnail of a structure: its part meshes when it has them, else its boxes; ``parts``
+    (part indices) are highlighted, the rest faded."""
     if s.has_geometry:
-        return paint_meshes(s.meshes, part_colors(s), size)
-    return paint_boxes(s.view.boxes, structure_colors(s), size)
+        mask = None if parts is None else np.isin(np.arange(len(s.meshes)), list(parts))
+        return paint_meshes(s.meshes, part_colors(s), size, background=background, highlight=mask)
+    mask = None if parts is None else np.isin(s.view.box_part, list(parts))
+    return paint_boxes(s.view.boxes, structure_colors(s), size, highlight=mask, background=background)

@@ -62,3 +62,30 @@ def test_rasterized_meshes_show_the_nearer_mesh_and_the_background_elsewhere():
     blue = (both[..., 2] > 100) & (both[..., 0] < 60)
     assert blue.sum() > (red.sum() / 4) and ((both[..., 0] > 100) & (both[..., 2] < 60)).any()
     assert (rasterize_meshes([], np.zeros((0, 3)), size=8) == 255).all()
+
+
+def test_an_outline_marks_the_silhouette_of_the_marked_meshes_only():
+    import pytest
+    import trimesh
+
+    left = trimesh.creation.box((1.0, 1.0, 1.0))
+    right = left.copy()
+    right.apply_translation([3.0, 0.0, 0.0])
+    colors = np.array([[0.0, 0.0, 1.0], [0.0, 0.8, 0.0]])
+    plain = rasterize_meshes([left, right], colors, size=96)
+    marked = rasterize_meshes([left, right], colors, size=96, outline=np.array([True, False]))
+    red = (marked[..., 0] > 150) & (marked[..., 1] < 90) & (marked[..., 2] < 90)
+    assert red.sum() > 40  # a band round the left cube …
+    changed = (marked != plain).any(-1)
+    assert not ((plain[..., 0] > 150) & (plain[..., 1] < 90)).any()
+    # … inside its silhouette (where it was blue), none on the right cube or the background far off
+    blueish = (plain[..., 2] > 100) & (plain[..., 1] < 60)
+    assert (blueish | ~((plain == 255).all(-1)))[changed].all()
+    green = (plain[..., 1] > 100) & (plain[..., 0] < 60) & (plain[..., 2] < 60)
+    assert not (changed & green).any()
+    ys, xs = np.nonzero(blueish)
+    centre = (int(ys.mean()), int(xs.mean()))
+    assert not red[centre] and blueish[centre]  # the band is a band, not a fill
+    np.testing.assert_array_equal(rasterize_meshes([left, right], colors, size=96, outline=np.zeros(2, bool)), plain)
+    with pytest.raises(ValueError, match="outline flag"):
+        rasterize_meshes([left, right], colors, size=96, outline=np.array([True]))

@@ -109,6 +109,65 @@ def test_the_neighbours_of_the_shape_shown_are_built_ahead(default_window, qtbot
     assert len(renders) == 1
 
 
+def _pixels(img: QtGui.QImage) -> np.ndarray:
+    """(H, W, 3) R, G, B of a QImage."""
+    img = img.convertToFormat(QtGui.QImage.Format.Format_RGB888)
+    rows = np.frombuffer(bytes(img.constBits()), np.uint8).reshape(img.height(), img.bytesPerLine())
+    return rows[:, :3 * img.width()].reshape(img.height(), img.width(), 3).copy()
+
+
+def test_the_browser_draws_the_part_meshes_of_the_shapes_in_view(default_window, qtbot, grass_chairs):
+    """Box thumbnails for all; the shapes in view are then redrawn with their part meshes, lazily
+    (as the grid scrolls or the filter changes); unticking brings the boxes back."""
+    from core.studio import shape_structure
+    from grass_app.thumbs import paint_boxes, paint_structure, structure_colors
+
+    w = default_window
+    b = w.browser
+    ds = w.session.dataset
+    assert b.meshes.isEnabled() and b.meshes.isChecked()
+    qtbot.waitUntil(lambda: b.thumbnails_done() == 1000, timeout=120_000)
+    qtbot.waitUntil(lambda: b.in_view() and set(b.in_view()) <= b.mesh_thumbnails(), timeout=30_000)
+    first = b.in_view()
+    assert first[0] == 0 and 999 not in b.mesh_thumbnails()  # only what was in view: not all 1,000
+    size = b.grid.iconSize()
+
+    def shown(i):
+        return _pixels(b.items[i].icon().pixmap(size).toImage())
+
+    def same(a, b_):  # up to the X server's colour depth (pytest-xvfb's screen has 16 bits)
+        return np.abs(a.astype(int) - b_.astype(int)).max() <= 8
+
+    st = shape_structure(ds[0], index=0)
+    meshes = _pixels(paint_structure(st, 96))
+    boxes = _pixels(paint_boxes(st.view.boxes, structure_colors(st), 96))
+    assert same(shown(0), meshes)  # its part meshes, as paint_structure draws them
+    assert (np.abs(meshes.astype(int) - boxes).max(-1) > 8).mean() > 0.02
+    # scrolling to the end draws the shapes that come into view there
+    b.grid.scrollToItem(b.items[999])
+    qtbot.waitUntil(lambda: 999 in b.mesh_thumbnails(), timeout=30_000)
+    assert set(b.in_view()) <= b.mesh_thumbnails() and not set(b.in_view()) & set(first)
+    # a filter: the bikes in view get theirs
+    b.category.setCurrentText("bike")
+    qtbot.waitUntil(lambda: set(b.in_view()) <= b.mesh_thumbnails(), timeout=30_000)
+    assert b.in_view() and all(ds[i].category == "bike" for i in b.in_view())
+    _wait_idle(w, qtbot)
+    qtbot.waitUntil(lambda: b._mesh_task is None, timeout=30_000)
+    # unticked: every item shows its boxes; ticked again, the meshes drawn come back at once
+    drawn = b.mesh_thumbnails()
+    b.meshes.setChecked(False)
+    assert b.mesh_thumbnails() == set() and same(shown(0), boxes)
+    b.meshes.setChecked(True)
+    assert b.mesh_thumbnails() == drawn and 0 in drawn and same(shown(0), meshes)
+    # the real GRASS chairs store no part meshes: boxes, and the box says why it is off
+    with qtbot.waitSignal(w.dataset_loaded, timeout=60_000):
+        w.open_path(grass_chairs)
+    assert not b.meshes.isEnabled() and "has part meshes (this data set stores none)" in b.meshes.toolTip()
+    qtbot.waitUntil(lambda: b.thumbnails_done() == len(w.session.dataset), timeout=60_000)
+    assert b.mesh_thumbnails() == set() and b._mesh_task is None
+    _wait_idle(w, qtbot)
+
+
 def test_interpolation_slider_decodes_and_exports_a_strip(default_window, qtbot, tmp_path, monkeypatch):
     w = default_window
     ds = w.session.dataset
@@ -291,6 +350,19 @@ def test_import_obj_then_export_glb_json_and_screenshots(window, qtbot, tmp_path
     assert s.labels == [f"{lab}{i}" for i, lab in enumerate(g.labels)]  # the OBJ's group names
     assert w.viewports.parts.visible() == len(g.meshes) and w.viewports.boxes.visible() == len(g.meshes)
     assert w.browser.grid.count() == 1 and w.browser.category.findText("imported") >= 0
+    # its thumbnail: its part meshes (the box is on offer though no data set is open), or its boxes
+    from grass_app.thumbs import paint_boxes, paint_structure, structure_colors
+
+    item, b = w.browser.grid.item(0), w.browser
+
+    def icon_is(img):
+        return np.abs(_pixels(item.icon().pixmap(b.grid.iconSize()).toImage()).astype(int) - _pixels(img)).max() <= 8
+
+    assert b.meshes.isEnabled() and icon_is(paint_structure(s, 96))
+    b.meshes.setChecked(False)
+    assert icon_is(paint_boxes(v.boxes, structure_colors(s), 96)) and not icon_is(paint_structure(s, 96))
+    b.meshes.setChecked(True)
+    assert icon_is(paint_structure(s, 96))
     # export: GLB keeps one node per part
     glb = tmp_path / "out" / "mychair.glb"
     done = []

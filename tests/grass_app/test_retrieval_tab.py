@@ -78,13 +78,31 @@ def test_pr_curves_query_and_partial_matching(window, qtbot, small_dataset, tmp_
     assert all(m.shape_index != chair + 1 for m in tab.matches)
     assert all(m.distance <= n.distance for m, n in zip(tab.matches, tab.matches[1:]))
     from core.studio import shape_structure
+    from grass_app.retrieval_tab import THUMB
+    from grass_app.thumbs import paint_structure
+
+    def pixels(img):
+        img = img.convertToFormat(QtGui.QImage.Format.Format_RGB888)
+        rows = np.frombuffer(bytes(img.constBits()), np.uint8).reshape(img.height(), img.bytesPerLine())
+        return rows[:, :3 * img.width()].reshape(img.height(), img.width(), 3).astype(int)  # R, G, B
 
     for k, (m, hl) in enumerate(zip(tab.matches, tab.match_highlight)):
         assert 0 < hl.sum() < len(hl)  # the matching subtree is highlighted, not the whole shape
         assert hl.sum() == len(m.parts)
-        st = shape_structure(ds[m.shape_index], index=m.shape_index, meshes=False)
+        st = shape_structure(ds[m.shape_index], index=m.shape_index)
         assert sorted(set(st.view.box_part[hl].tolist())) == sorted(m.parts)  # the match's own parts
         assert tab.match_list.item(k).text() == f"{ds[m.shape_index].name}\n{m.distance:.3f}"
+        # drawn as its part meshes, the match's parts outlined in red and the others faded
+        shown = pixels(tab.match_list.item(k).icon().pixmap(THUMB, THUMB).toImage())
+        assert st.has_geometry
+        assert np.abs(shown - pixels(paint_structure(st, THUMB, parts=m.parts))).max() <= 8  # (16-bit X screen)
+        assert np.abs(shown - pixels(paint_structure(st, THUMB))).max() > 60
+        faded = pixels(paint_structure(st, THUMB, parts=[]))  # all faded, nothing outlined
+
+        def red(img):
+            return ((img[..., 0] - img[..., 1:].max(-1)) > 90).sum()
+
+        assert red(shown) >= red(faded) + 4  # the red outline
     # double-click opens the match; the matches stay, to open the next
     item = tab.match_list.item(0)
     first = tab.matches[0].shape_index
