@@ -194,9 +194,10 @@ class AtomicFolder:
                 raise GrassWriteError(f"{self.parent}: {', '.join(self.names[:3])}"
                                       f"{' …' if len(self.names) > 3 else ''} already exist")
             if isinstance(value, OSError) and self.stage is not None and str(self.stage) in str(value):
-                # a write into the hidden staging folder failed (a full disk): name the folder the
-                # user asked for, not the staging one, which is removed now
-                raise GrassWriteError(str(value).replace(str(self.stage), str(self.parent / self.names[0]))) from None
+                # a write into the hidden staging folder failed (a full disk): name the folder it
+                # would have become (the first free name), not the staging one, which is removed now
+                free = next((n for n in self.names if not (self.parent / n).exists()), self.names[0])
+                raise GrassWriteError(str(value).replace(str(self.stage), str(self.parent / free))) from None
         except GrassWriteError:
             raise  # (already says what and where)
         except OSError as e:

@@ -284,6 +284,10 @@ def test_a_folder_is_written_whole_under_the_first_free_name(tmp_path):
         with AtomicFolder(tmp_path, ["samples"]) as g:
             raise GrassWriteError(f"{g.stage / 'sample_0.glb'}: could not be written (No space left on device)")
     assert str(e.value) == f"{tmp_path / 'samples' / 'sample_0.glb'}: could not be written (No space left on device)"
+    with pytest.raises(GrassWriteError) as e:  # … named as the folder it would have become, the first free name
+        with AtomicFolder(tmp_path, ["out", "out-2", "out-3"]) as g:
+            raise OSError(28, "No space left on device", str(g.stage / "a.glb"))
+    assert str(tmp_path / "out-3" / "a.glb") in str(e.value) and str(g.stage) not in str(e.value)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "out-2"]  # nothing half-written, no stage left
 
 
