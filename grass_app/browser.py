@@ -19,7 +19,6 @@ from .thumbs import paint_boxes, paint_structure, structure_colors
 from .workers import TaskRunner
 
 ROLE_KEY = QtCore.Qt.ItemDataRole.UserRole + 1  # ("dataset", index) or ("imported", i)
-ROLE_ICONS = QtCore.Qt.ItemDataRole.UserRole + 2  # an imported shape's (boxes, part meshes) icons
 THUMB = 96
 ALL = "All"
 MESHES_TIP = "Thumbnails show the shapes' part meshes where there are any; untick for their boxes"
@@ -43,6 +42,7 @@ class Browser(QtWidgets.QWidget):
         self._box_icons: dict[int, QtGui.QIcon] = {}  # data-set index → its boxes' icon
         self._mesh_icons: dict[int, QtGui.QIcon] = {}  # … its part meshes' icon, once drawn
         self._mesh_failed: set[int] = set()  # shapes whose meshes could not be rebuilt: boxes stay
+        self._imported_icons: dict[int, list] = {}  # id(imported Structure) → [it, boxes' icon, meshes' or None]
         self.items: list[QtWidgets.QListWidgetItem] = []
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)
@@ -130,14 +130,49 @@ class Browser(QtWidgets.QWidget):
         self.meshes.setToolTip(MESHES_TIP if can else NO_MESHES_TIP)
 
     def _add_imported_item(self, j: int, s) -> None:
+        """An imported shape's item: its boxes' icon drawn now (few boxes), its part meshes' in a
+        quiet worker (an imported mesh may have hundreds of thousands of triangles: 0.3 s); both
+        are kept for the shape, so opening another data set does not draw them again."""
         it = QtWidgets.QListWidgetItem(f"imported  {s.name}")
         it.setData(ROLE_KEY, f"imported:{j}")
-        boxes = QtGui.QIcon(QtGui.QPixmap.fromImage(paint_boxes(s.view.boxes, structure_colors(s), THUMB)))
-        meshes = QtGui.QIcon(QtGui.QPixmap.fromImage(paint_structure(s, THUMB))) if s.has_geometry else boxes
-        it.setData(ROLE_ICONS, (boxes, meshes))  # (one shape, 20 ms: drawn on this thread)
-        it.setIcon(meshes if self.meshes.isChecked() else boxes)
+        icons = self._imported_icons.get(id(s))
+        if icons is None or icons[0] is not s:
+            boxes = QtGui.QIcon(QtGui.QPixmap.fromImage(paint_boxes(s.view.boxes, structure_colors(s), THUMB)))
+            icons = self._imported_icons[id(s)] = [s, boxes, None]
+            if s.has_geometry:
+                self._draw_imported_meshes(s)
+        it.setIcon(icons[2] if icons[2] is not None and self.meshes.isChecked() else icons[1])
         self.grid.addItem(it)
         return it
+
+    def _draw_imported_meshes(self, s) -> None:
+        def work(ctx):
+            return paint_structure(s, THUMB)
+
+        def done(img):
+            icons = self._imported_icons.get(id(s))
+            if icons is None or icons[0] is not s:
+                return
+            icons[2] = QtGui.QIcon(QtGui.QPixmap.fromImage(img))
+            if self.meshes.isChecked():
+                it = self._imported_item(s)
+                if it is not None:
+                    it.setIcon(icons[2])
+
+        # (an error keeps the boxes' icon: the shape itself shows and exports as it is)
+        self.runner.start(work, "Drawing a thumbnail", on_done=done, on_error=lambda _m: None, priority=-1, quiet=True)
+
+    def _imported_item(self, s) -> QtWidgets.QListWidgetItem | None:
+        if s not in self.session.imported:
+            return None
+        key = f"imported:{self.session.imported.index(s)}"
+        return next((self.grid.item(r) for r in range(len(self.items), self.grid.count())
+                     if self.grid.item(r).data(ROLE_KEY) == key), None)
+
+    def imported_icons(self, s) -> tuple:
+        """(boxes, part meshes or None) icons of an imported shape, as drawn so far."""
+        icons = self._imported_icons.get(id(s))
+        return (icons[1], icons[2]) if icons is not None and icons[0] is s else (None, None)
 
     def _on_imported(self) -> None:
         j = len(self.session.imported) - 1
@@ -186,7 +221,6 @@ class Browser(QtWidgets.QWidget):
             self._box_icons[i] = icon
             if not (self.meshes.isChecked() and i in self._mesh_icons):  # (a mesh thumbnail drawn first stays)
                 self.items[i].setIcon(icon)
-        self._mesh_timer.start()
 
     def thumbnails_done(self) -> int:
         return sum(1 for it in self.items if it.icon().cacheKey() != self._blank.cacheKey())
@@ -211,8 +245,10 @@ class Browser(QtWidgets.QWidget):
         # one probe per grid cell the viewport spans (tens of calls, not one per item: 30 ms for 1,000)
         cell = self.grid.gridSize()
         out = set()
-        for y in range(-cell.height(), area.height() + cell.height(), max(1, cell.height() // 2)):
-            for x in range(cell.width() // 2, area.width(), max(1, cell.width() // 2)):
+        ys = [*range(0, area.height(), max(1, cell.height() // 2)), area.height() - 1]
+        xs = [*range(cell.width() // 2, area.width(), max(1, cell.width() // 2)), area.width() - 1]
+        for y in ys:
+            for x in xs:
                 it = self.grid.itemAt(QtCore.QPoint(x, y))
                 if it is not None and not it.isHidden():
                     kind, i = key_of(it)
@@ -221,14 +257,13 @@ class Browser(QtWidgets.QWidget):
         return sorted(out, key=lambda i: self.grid.row(self.items[i]))
 
     def _on_meshes_toggled(self, on: bool) -> None:
-        for i, it in enumerate(self.items):
-            icon = (self._mesh_icons.get(i) if on else None) or self._box_icons.get(i)
-            if icon is not None:
-                it.setIcon(icon)
-        for r in range(len(self.items), self.grid.count()):  # the imported shapes, after the data set's
-            icons = self.grid.item(r).data(ROLE_ICONS)
-            if icons:
-                self.grid.item(r).setIcon(icons[1] if on else icons[0])
+        for i, it in enumerate(self.items):  # (a mesh icon drawn before the box pass got there: blank until it does)
+            it.setIcon((self._mesh_icons.get(i) if on else None) or self._box_icons.get(i) or self._blank)
+        for s in self.session.imported:  # the imported shapes, after the data set's
+            it = self._imported_item(s)
+            boxes, meshes = self.imported_icons(s)
+            if it is not None and boxes is not None:
+                it.setIcon(meshes if on and meshes is not None else boxes)
         if on:
             self._mesh_timer.start()
         elif self._mesh_task is not None:
@@ -249,18 +284,14 @@ class Browser(QtWidgets.QWidget):
             self._mesh_task.cancel()
 
         def work(ctx):
-            batch = []
-            for k, i in enumerate(want):
+            for i in want:
                 ctx.check()
                 try:
                     st = shape_structure(ds[i], index=i)
                     img = paint_structure(st, THUMB) if st.has_geometry else None  # None: keeps its boxes
-                except GrassError:
+                except Exception:  # (its own error is shown when the shape is opened; not retried here)
                     img = None
-                batch.append((i, img))
-                if len(batch) == 8 or k == len(want) - 1:
-                    ctx.partial((ds, batch))
-                    batch = []
+                ctx.partial((ds, [(i, img)]))  # one at a time: a scroll that cancels loses none drawn
             return None
 
         def got(payload):
@@ -283,7 +314,11 @@ class Browser(QtWidgets.QWidget):
                 self._mesh_task, self._mesh_wanted = None, frozenset()
                 self._mesh_timer.start()  # the view may have moved on meanwhile
 
-        task = self.runner.start(work, "Drawing mesh thumbnails", on_partial=got, on_done=ended, on_error=ended,
+        def failed(_message):  # not a shape's error (each is caught): boxes stay for these, never retried
+            self._mesh_failed.update(i for i in want if i not in self._mesh_icons)
+            ended()
+
+        task = self.runner.start(work, "Drawing mesh thumbnails", on_partial=got, on_done=ended, on_error=failed,
                                  on_cancel=ended, priority=-1, quiet=True)
         mine.append(task)
         self._mesh_task, self._mesh_wanted = task, frozenset(want)

@@ -125,10 +125,11 @@ class RetrievalTab(QtWidgets.QWidget):
     def _thumb_image(ds, codes, index: int, parts=None, background=(255, 255, 255)):
         """(QImage, highlight mask over the expanded boxes or None) of shape ``index`` of ``ds`` as
         the galleries draw it — its part meshes where the data set can rebuild them (the default
-        set's generator parameters: 7 ms a shape), else its stored hierarchy's boxes, or for a
-        shape stored as flat parts alone those of the hierarchy inferred when indexing (``codes``)
-        — with ``parts`` highlighted. Safe in a worker (a numpy z-buffer or QPainter on a QImage,
-        no GL), given the data set and codes of the request, not the tab's current ones."""
+        set's generator parameters: 7 ms to rebuild, 9 ms to rasterise), else its stored
+        hierarchy's boxes, or for a shape stored as flat parts alone those of the hierarchy
+        inferred when indexing (``codes``) — with ``parts`` highlighted. Safe in a worker (a numpy
+        z-buffer or QPainter on a QImage, no GL), given the data set and codes of the request, not
+        the tab's current ones."""
         from core.studio import shape_structure
 
         shape = ds[index]

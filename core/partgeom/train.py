@@ -38,6 +38,10 @@ class GeometryTrainConfig:
     # whether the Euclidean loss also moves GeoEnc's codes towards what GeoMap predicts (True: the
     # paper's joint training of shared code neurons) or only GeoMap towards the codes
     joint: bool = True
+    # the sigmoid cross entropy of GeoDec's grid decoded from GeoMap's code (the synthesis path,
+    # SARF → GeoMap → GeoDec) beside the two losses above; 0: the paper's training, which reaches
+    # the synthesis path only through the Euclidean loss on the codes
+    synthesis_weight: float = 0.0
     resolution: int = RESOLUTION
     code_size: int = 32
     seed: int = 0
@@ -47,10 +51,11 @@ class GeometryTrainConfig:
         ok = (isinstance(self.epochs, int) and 1 <= self.epochs <= 100_000
               and isinstance(self.batch_size, int) and 1 <= self.batch_size <= 100_000
               and math.isfinite(self.lr) and 0 < self.lr <= 1 and math.isfinite(self.map_weight)
-              and self.map_weight >= 0 and 0 <= self.validation_fraction < 1)
+              and self.map_weight >= 0 and math.isfinite(self.synthesis_weight) and self.synthesis_weight >= 0
+              and 0 <= self.validation_fraction < 1)
         if not ok:
             raise GrassError(f"bad part geometry training settings: {asdict(self)} (epochs and batch size ≥ 1, "
-                             "0 < learning rate ≤ 1, map weight ≥ 0, 0 ≤ validation fraction < 1)")
+                             "0 < learning rate ≤ 1, map and synthesis weights ≥ 0, 0 ≤ validation fraction < 1)")
         GeometryConfig(resolution=self.resolution, code_size=self.code_size).check()  # before any voxelizing
 
 
@@ -246,7 +251,7 @@ def train_geometry(ae_path: str | Path, ds: DataSet, cfg: GeometryTrainConfig, o
     for epoch in range(cfg.epochs):
         net.train()
         order = rng.permutation(len(train))
-        sums = np.zeros(2)
+        sums = np.zeros(3)
         steps = range(0, len(order), cfg.batch_size)
         ebar = _bar(len(steps), f"epoch {epoch + 1}/{cfg.epochs}", progress)
         for k in steps:
@@ -254,21 +259,27 @@ def train_geometry(ae_path: str | Path, ds: DataSet, cfg: GeometryTrainConfig, o
             v = vox_t[idx].float()
             code = net.encode(v)
             rec = F.binary_cross_entropy_with_logits(net.decode(code), v)
-            mapped = F.mse_loss(net.map(sarf_t[idx]), code if cfg.joint else code.detach())
+            guess = net.map(sarf_t[idx])
+            mapped = F.mse_loss(guess, code if cfg.joint else code.detach())
             loss = rec + cfg.map_weight * mapped
+            synth = F.binary_cross_entropy_with_logits(net.decode(guess), v) if cfg.synthesis_weight > 0 else None
+            if synth is not None:
+                loss = loss + cfg.synthesis_weight * synth
             if not torch.isfinite(loss):
                 raise TrainingDivergedError(f"part geometry training diverged in epoch {epoch + 1} (loss {loss.item()}): "
                                             "try a lower --lr")
             opt.zero_grad()
             loss.backward()
             opt.step()
-            sums += [rec.item() * len(idx), mapped.item() * len(idx)]
+            sums += [rec.item() * len(idx), mapped.item() * len(idx), 0.0 if synth is None else synth.item() * len(idx)]
             if ebar:
                 ebar.update(1)
         if ebar:
             ebar.close()
         sched.step()
         row = {"epoch": epoch + 1, "recon": float(sums[0] / len(train)), "map": float(sums[1] / len(train))}
+        if cfg.synthesis_weight > 0:
+            row["synthesis"] = float(sums[2] / len(train))
         if len(val):
             row["val_iou_synthesized"] = float(iou(predict(net, sarf=val.sarf) >= 0.5, val.voxels).mean())
         history.append(row)

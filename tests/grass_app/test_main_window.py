@@ -116,7 +116,7 @@ def _pixels(img: QtGui.QImage) -> np.ndarray:
     return rows[:, :3 * img.width()].reshape(img.height(), img.width(), 3).copy()
 
 
-def test_the_browser_draws_the_part_meshes_of_the_shapes_in_view(default_window, qtbot, grass_chairs):
+def test_the_browser_draws_the_part_meshes_of_the_shapes_in_view(default_window, qtbot, grass_chairs, tmp_path):
     """Box thumbnails for all; the shapes in view are then redrawn with their part meshes, lazily
     (as the grid scrolls or the filter changes); unticking brings the boxes back."""
     from core.studio import shape_structure
@@ -156,7 +156,8 @@ def test_the_browser_draws_the_part_meshes_of_the_shapes_in_view(default_window,
     # unticked: every item shows its boxes; ticked again, the meshes drawn come back at once
     drawn = b.mesh_thumbnails()
     b.meshes.setChecked(False)
-    assert b.mesh_thumbnails() == set() and same(shown(0), boxes)
+    keys = {it.icon().cacheKey() for it in b.items}
+    assert not keys & {icon.cacheKey() for icon in b._mesh_icons.values()} and same(shown(0), boxes)
     b.meshes.setChecked(True)
     assert b.mesh_thumbnails() == drawn and 0 in drawn and same(shown(0), meshes)
     # the real GRASS chairs store no part meshes: boxes, and the box says why it is off
@@ -164,7 +165,23 @@ def test_the_browser_draws_the_part_meshes_of_the_shapes_in_view(default_window,
         w.open_path(grass_chairs)
     assert not b.meshes.isEnabled() and "has part meshes (this data set stores none)" in b.meshes.toolTip()
     qtbot.waitUntil(lambda: b.thumbnails_done() == len(w.session.dataset), timeout=60_000)
-    assert b.mesh_thumbnails() == set() and b._mesh_task is None
+    qtbot.wait(300)  # (past the timer that would start a mesh pass)
+    assert b._mesh_icons == {} and b._mesh_task is None
+    # an imported mesh among them: its item after the data set's, its part meshes drawn in a worker
+    g = generate("chair", 3, 11)
+    obj = tmp_path / "mychair.obj"
+    write_obj(obj, g.meshes, [f"{lab}{i}" for i, lab in enumerate(g.labels)])
+    with qtbot.waitSignal(w.imported, timeout=60_000) as got:
+        w.open_any(obj)
+    imp = got.args[0]
+    qtbot.waitUntil(lambda: b.imported_icons(imp)[1] is not None, timeout=30_000)
+    item = b.grid.item(b.grid.count() - 1)
+    assert b.grid.count() == len(w.session.dataset) + 1 and item.text() == f"imported  {imp.name}"
+    assert b.meshes.isEnabled()  # a shape in the grid has meshes now
+    assert same(_pixels(item.icon().pixmap(size).toImage()), _pixels(paint_structure(imp, 96)))
+    b.meshes.setChecked(False)
+    assert same(_pixels(item.icon().pixmap(size).toImage()), _pixels(paint_boxes(imp.view.boxes, structure_colors(imp), 96)))
+    b.meshes.setChecked(True)
     _wait_idle(w, qtbot)
 
 
@@ -358,6 +375,7 @@ def test_import_obj_then_export_glb_json_and_screenshots(window, qtbot, tmp_path
     def icon_is(img):
         return np.abs(_pixels(item.icon().pixmap(b.grid.iconSize()).toImage()).astype(int) - _pixels(img)).max() <= 8
 
+    qtbot.waitUntil(lambda: b.imported_icons(s)[1] is not None, timeout=30_000)  # (drawn in a worker)
     assert b.meshes.isEnabled() and icon_is(paint_structure(s, 96))
     b.meshes.setChecked(False)
     assert icon_is(paint_boxes(v.boxes, structure_colors(s), 96)) and not icon_is(paint_structure(s, 96))

@@ -97,12 +97,16 @@ def test_pr_curves_query_and_partial_matching(window, qtbot, small_dataset, tmp_
         assert st.has_geometry
         assert np.abs(shown - pixels(paint_structure(st, THUMB, parts=m.parts))).max() <= 8  # (16-bit X screen)
         assert np.abs(shown - pixels(paint_structure(st, THUMB))).max() > 60
-        faded = pixels(paint_structure(st, THUMB, parts=[]))  # all faded, nothing outlined
+        # the same picture without the outline: where they differ is the red band, and there is one
+        from core.render import PALETTE
+        from core.thumbnail import rasterize_meshes
 
-        def red(img):
-            return ((img[..., 0] - img[..., 1:].max(-1)) > 90).sum()
-
-        assert red(shown) >= red(faded) + 4  # the red outline
+        mark = np.isin(np.arange(len(st.meshes)), list(m.parts))
+        cols = PALETTE[np.arange(len(st.meshes)) % len(PALETTE)]
+        bare = rasterize_meshes(st.meshes, np.where(mark[:, None], cols, 0.25 * cols + 0.75), size=THUMB).astype(int)
+        band = np.abs(shown - bare).max(-1) > 8
+        reddish = shown[band][:, 0] > shown[band][:, 1:].max(-1) + 60  # (edge pixels are blended by the supersampling)
+        assert reddish.sum() >= 4 and reddish.mean() >= 0.5
     # double-click opens the match; the matches stay, to open the next
     item = tab.match_list.item(0)
     first = tab.matches[0].shape_index

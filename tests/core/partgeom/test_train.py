@@ -60,10 +60,41 @@ def test_training_learns_part_geometry_from_context(small_geometry, shipped_ae):
 def test_bad_settings_are_refused_before_any_work(few_shapes, tmp_path):
     from core.assets import DEFAULT_MODEL
 
-    for bad in (dict(epochs=0), dict(lr=float("nan")), dict(map_weight=-1.0), dict(validation_fraction=1.0)):
+    for bad in (dict(epochs=0), dict(lr=float("nan")), dict(map_weight=-1.0), dict(validation_fraction=1.0),
+                dict(synthesis_weight=float("inf")), dict(synthesis_weight=-0.5)):
         with pytest.raises(GrassError, match="bad part geometry training settings"):
             train_geometry(DEFAULT_MODEL, few_shapes, GeometryTrainConfig(**bad), tmp_path / "g.pt")
     for r in (0, -8, 30):
         with pytest.raises(GrassError, match="multiple of 8"):
             train_geometry(DEFAULT_MODEL, few_shapes, GeometryTrainConfig(resolution=r), tmp_path / "g.pt")
     assert not (tmp_path / "g.pt").exists()
+
+
+def test_the_synthesis_loss_trains_the_path_synthesis_uses(small_geometry, few_shapes, tmp_path):
+    """With ``synthesis_weight`` the grid decoded from GeoMap's code is trained too: its cross
+    entropy is recorded, falls, and ends below that of the same training without it."""
+    import torch
+    import torch.nn.functional as F
+
+    from core.assets import DEFAULT_MODEL
+    from core.model.train import load_checkpoint
+    from core.partgeom.train import held_out_split, predict
+
+    plain_path, _ = small_geometry
+    cfg = GeometryTrainConfig(epochs=6, batch_size=16, resolution=16, validation_fraction=0.25, lr=2e-3,
+                              synthesis_weight=1.0)  # otherwise as small_geometry
+    train_geometry(DEFAULT_MODEL, few_shapes, cfg, tmp_path / "g.pt")
+    net, meta = load_geometry(tmp_path / "g.pt")
+    hist = meta["history"]
+    assert all("synthesis" in h for h in hist) and hist[-1]["synthesis"] < 0.8 * hist[0]["synthesis"]
+    plain, plain_meta = load_geometry(plain_path)
+    assert "synthesis" not in plain_meta["history"][-1]
+    ae = load_model(DEFAULT_MODEL)[0]
+    train_idx, _ = held_out_split(load_checkpoint(DEFAULT_MODEL), DEFAULT_MODEL, few_shapes, 0.25, 0)  # as training
+    parts = build_part_set(ae, few_shapes, train_idx, 16)
+
+    def synthesis_bce(n):
+        p = torch.from_numpy(predict(n, sarf=parts.sarf)).clamp(1e-6, 1 - 1e-6)
+        return float(F.binary_cross_entropy(p, torch.from_numpy(parts.voxels).float()))
+
+    assert synthesis_bce(net) < synthesis_bce(plain)
