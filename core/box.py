@@ -79,6 +79,8 @@ def orthonormal_frame(a0, a1) -> np.ndarray:
     """
     a0 = _as_vec(a0, 3, "first axis")
     a1 = _as_vec(a1, 3, "second axis")
+    # only the directions matter: scaled so that no square overflows (axes of 1e308 are directions too)
+    a0, a1 = (a / m if (m := np.abs(a).max()) > 1e150 else a for a in (a0, a1))
     n0 = np.linalg.norm(a0)
     if n0 < _AXIS_EPS:
         raise GeometryError("first box axis is zero")

@@ -301,15 +301,22 @@ def _cmd_train_geometry(args: argparse.Namespace) -> int:
     from .partgeom.network import geometry_path
 
     out = Path(args.out) if args.out else geometry_path(model)
+    if args.data is None:
+        from .assets import default_dataset_path
+
+        args.data = str(default_dataset_path())
+    for what, path in (("the autoencoder (--model)", model), ("the data set (--data)", args.data)):
+        if out.resolve() == Path(path).resolve():
+            raise GrassError(f"--out {out} is {what} itself: --overwrite would destroy it; name the networks' "
+                             f"own file (default: {geometry_path(model)})")
+    if out.suffix.lower() != ".pt":
+        raise GrassError(f"--out {out}: part geometry networks are a checkpoint, name a .pt file "
+                         f"(default: {geometry_path(model)})")
     check_location(out, what="--out")
     if out.exists() and not args.overwrite:
         raise GrassError(f"{out} exists: --overwrite replaces it (when the run ends well), or name a new file "
                          "with --out")
     torch.set_num_threads(max(1, args.threads or torch.get_num_threads()))
-    if args.data is None:
-        from .assets import default_dataset_path
-
-        args.data = str(default_dataset_path())
     ds = load_dataset(args.data)
     tmp = out.with_name(f".{out.name}.training")  # each epoch's checkpoint; the last replaces --out
     try:
@@ -330,6 +337,10 @@ def _cmd_train_geometry(args: argparse.Namespace) -> int:
 
 
 def _print_geometry_figures(res: dict) -> None:
+    if not res.get("parts"):
+        print(f"no held-out parts to measure on ({res.get('training_parts', 0)} training parts): no figures; "
+              "hold out shapes with part meshes to get them (the autoencoder's own split, or a larger data set)")
+        return
     print(f"{res.get('parts', 0)} held-out parts, mean IoU:")
     for k, what in (("iou_synthesized", "synthesised from SARF (GeoMap → GeoDec)"),
                     ("iou_autoencoded", "part autoencoder (GeoEnc → GeoDec)"),
@@ -496,9 +507,14 @@ def _indices(text: str, n: int, option: str = "--indices") -> list[int]:
         hi = int(b) if b else n
     except ValueError:
         raise GrassError(f"{option} takes A:B, got {text!r}") from None
+    if 0 <= lo and hi <= n and lo >= hi:
+        raise GrassError(f"{option} {text} selects no shape (A:B is shapes A to B − 1; B must be above A)")
     if not (0 <= lo < hi <= n):
         raise GrassError(f"{option} {text} is outside 0:{n}")
     return list(range(lo, hi))
+
+
+PROGRESS_PARTS = 16  # grass infer shows a progress bar from this many parts on (a few seconds' search)
 
 
 def _cmd_infer(args: argparse.Namespace) -> int:
@@ -522,7 +538,22 @@ def _cmd_infer(args: argparse.Namespace) -> int:
         else:
             meshes, _names = load_parts(path)
             a = analyze_meshes(meshes)
-        inferred = infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, symmetric=args.symmetric)
+        bar = None
+        if len(a.boxes) >= PROGRESS_PARTS and not args.quiet:  # (the search grows as the parts squared: 40 take 30 s)
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(a.boxes) - 1, desc=f"inferring the hierarchy of {len(a.boxes)} parts", unit="merge",
+                       file=sys.stderr, leave=False)
+
+        def step(done, total):
+            if bar is not None:
+                bar.update(done - bar.n)
+        try:
+            inferred = infer_hierarchy(model, a.boxes, a.adjacency, a.symmetries, symmetric=args.symmetric,
+                                       progress=step)
+        finally:
+            if bar is not None:
+                bar.close()
     except (GeometryError, HierarchyError) as e:
         if str(path) in str(e):
             raise
@@ -547,6 +578,10 @@ def _cmd_export_shape(args: argparse.Namespace) -> int:
     if args.geometry and (args.boxes or Path(args.out).suffix.lower() == ".json"):
         raise GrassError("--geometry writes synthesised part meshes: not with --boxes, nor to a .json hierarchy")
     _check_whole(args)
+    from .export import MESH_FORMATS
+
+    if Path(args.out).suffix.lower() not in (*MESH_FORMATS, ".json"):  # before loading anything
+        raise GrassError(f"--out {args.out}: write .json (the hierarchy) or a mesh ({', '.join(MESH_FORMATS)})")
     ds = load_dataset(args.path)
     if not 0 <= args.index < len(ds):
         raise GrassError(f"--index {args.index} is out of range: the data set has {len(ds)} shapes")
@@ -924,6 +959,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="symmetry groups before the assemblies that would break them (Wang et al.'s M1 and M2, "
                         "as the §7 evaluations search); default: the beam search's best reconstruction alone")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--quiet", action="store_true", help=f"no progress bar (shown from {PROGRESS_PARTS} parts on)")
     p.set_defaults(func=_cmd_infer)
 
     ev = sub.add_parser("eval", help="evaluate models")
@@ -1044,9 +1080,33 @@ def _out_of_memory(e: BaseException) -> bool:
         w in str(e) for w in ("can't allocate memory", "Out of memory", "out of memory", "not enough memory")))
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM (a kill, a job scheduler's stop), raised like Ctrl-C so that what is being written
+    is cleaned up on the way out (temporary files, a half-filled staging folder)."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
+    import threading
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    if threading.current_thread() is threading.main_thread():  # (signal handlers: the main thread only)
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    else:
+        previous = None
+    try:
+        return _run(args)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args) -> int:
     try:
         code = args.func(args)
         sys.stdout.flush()  # here, not at exit: a reader that went away is seen below
@@ -1062,6 +1122,9 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as e:
         print(f"grass {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except _Terminated:
+        print("terminated", file=sys.stderr)
+        return 143  # as a shell reports SIGTERM
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

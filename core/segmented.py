@@ -78,7 +78,9 @@ def _hierarchy_from_json(data: dict, path: Path):
         kind, kids = node["type"], node.get("children", [])
         want = {"BOX": 0, "ADJ": 2, "SYM": 1}[kind]
         if not isinstance(kids, list) or len(kids) != want:
-            raise GrassFormatError(f"{where}: a {kind} node has {want} children", path)
+            got = f"{len(kids)}" if isinstance(kids, list) else f"a {type(kids).__name__}, not a list"
+            raise GrassFormatError(f"{where}: a{'n' if kind == 'ADJ' else ''} {kind} node must have {want} "
+                                   f"child{'ren' if want != 1 else ''}, this one has {got}", path)
         if done or kind == "BOX":
             ops.append({"BOX": 0, "ADJ": 1, "SYM": 2}[kind])
             key, size = ("box", 12) if kind == "BOX" else ("parameters", 8)

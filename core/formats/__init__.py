@@ -32,7 +32,10 @@ def load_dataset(path: str | Path, max_hierarchies: int | None = None) -> DataSe
     if not p.exists():
         raise GrassFormatError("no such file or folder", p)
     if p.is_dir() and not is_grass_folder(p):  # (refused before anything is read)
-        raise GrassFormatError("folder holds no GRASS data (box_data.mat, op_data.mat, sym_data.mat)", p)
+        need = ("box_data.mat", "op_data.mat", "sym_data.mat")
+        missing = [n for n in need if not (p / n).is_file()]
+        raise GrassFormatError("folder holds no GRASS data (box_data.mat, op_data.mat, sym_data.mat"
+                               + (f"; {', '.join(missing)} missing)" if len(missing) < len(need) else ")"), p)
     if p.is_file() and p.suffix.lower() not in (".mat", ".npz") and not is_native(p):
         raise GrassFormatError("unknown data-set format (expected a GRASS folder, a trainingData .mat or a .npz)", p)
     from ..digest import path_digest

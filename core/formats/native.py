@@ -177,7 +177,9 @@ def load_native(path: str | Path, max_hierarchies: int | None = None) -> DataSet
     def arr(name, ndim, cols=None, kind="fi"):
         a = arrays[name]
         if a.ndim != ndim or (cols is not None and a.shape[1] != cols) or a.dtype.kind not in kind:
-            raise GrassFormatError(f"array {name!r} has shape {a.shape} and dtype {a.dtype}", path)
+            want = f"{ndim}-D" + (f" with {cols} columns" if cols is not None else "") + \
+                f", {'float' if kind == 'f' else 'integer' if kind == 'i' else 'numeric'}"
+            raise GrassFormatError(f"array {name!r} has shape {a.shape} and dtype {a.dtype}; expected {want}", path)
         return a
 
     parts = arr("parts", 2, 12, "f")

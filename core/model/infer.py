@@ -273,7 +273,8 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
                     symmetries: list[DetectedSymmetry], score: str = "forest", beam: int = 8,
                     lookahead: bool = False, pick: str = "decode", singletons: str = "model",
                     prior: NodePrior | None = None, symmetric: bool = False,
-                    check: Callable[[], None] | None = None) -> InferredHierarchy:
+                    check: Callable[[], None] | None = None,
+                    progress: Callable[[int, int], None] | None = None) -> InferredHierarchy:
     """The inferred hierarchy (leaves carry their part index) and the parts under each node.
 
     ``score``: how a candidate merge (with its best two-step continuation) is judged —
@@ -303,7 +304,9 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     with its own image), and no grouping by a symmetry while the member can still be assembled
     with another member of it (a leg with its foot); the scores pick among the merges that
     remain, and every merge is open again when none does. ``check()`` is called before every
-    merge step (it may raise to stop: the app's Cancel). A layout with more than
+    merge step (it may raise to stop: the app's Cancel); ``progress(done, total)`` after every
+    one (total: the n − 1 merges a binary hierarchy of n parts takes; a symmetry merge may take
+    several at once). A layout with more than
     MAX_CONTACTS touching pairs of parts (piles of duplicate or overlapping parts, whose search
     would take minutes) is refused with a HierarchyError."""
     if singletons not in ("model", "zero"):
@@ -328,7 +331,7 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
         back = {id(a.symmetry): d.symmetry for a, d in zip(scaled, symmetries)}
         inf = infer_hierarchy(model, [scaled_box(b, k, c) for b in boxes], adjacency, scaled, score=score, beam=beam,
                               lookahead=lookahead, pick=pick, singletons=singletons, prior=prior,
-                              symmetric=symmetric, check=check)
+                              symmetric=symmetric, check=check, progress=progress)
         return _rebuilt(inf, list(boxes), back)
     if len(components(n, adjacency, symmetries)) > 1:
         raise DisconnectedShapeError("parts are not one component under adjacency ∪ symmetry; "
@@ -387,6 +390,8 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     while active:
         if check is not None:
             check()
+        if progress is not None:
+            progress(min(n - 1, n - min(len(st.items) for st in active)), n - 1)
         cand_trees, owner, second, minus, firsts_made = [], [], [], [], []
         for st in active:
             adj_opts, sym_opts = merge_options(st.items, adj, st.maps, split_images=True)
@@ -459,6 +464,8 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
                 nxt.append(_Forest(rest, maps, st.score - minus[int(np.nonzero(~second)[0][f])] + total[id(new.node)]))
         done += [st for st in nxt if len(st.items) == 1]
         active = [st for st in nxt if len(st.items) > 1]
+    if progress is not None and n > 1:
+        progress(n - 1, n - 1)
     # of the finished hierarchies, the lowest mean error per leaf …
     recon = np.array([total.get(id(st.items[0].node), 0.0) / max(int((plans[id(st.items[0].node)].types == BOX).sum()), 1)
                       for st in done])

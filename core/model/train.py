@@ -60,6 +60,16 @@ def load_checkpoint(path: str | Path) -> dict:
         raise CheckpointError(f"{path}: not a GRASS Studio checkpoint (not a PyTorch zip archive: damaged, cut "
                               "short, or another kind of file)")
     try:
+        with zipfile.ZipFile(path) as z:
+            names = z.namelist()
+    except (OSError, zipfile.BadZipFile):
+        names = []
+    if names and all(n.endswith(".npy") for n in names):  # numpy's .npz: a data set or a node prior
+        kind = ("a node prior (pass it as --prior)" if "codes.npy" in names and "meta.npy" in names
+                else "a data set (pass it as --data)" if "parts.npy" in names else "a numpy .npz archive")
+        raise CheckpointError(f"{path}: not a checkpoint: this is {kind}; name a .pt checkpoint (grass train ae writes "
+                              "RUN/last.pt)")
+    try:
         # tensors and plain containers only: a checkpoint from elsewhere cannot run code on load
         state = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:  # torch's message suggests loading it unsafely: never
@@ -78,6 +88,25 @@ def load_checkpoint(path: str | Path) -> dict:
         raise CheckpointError(f"{path}: written by a newer GRASS Studio (checkpoint format {version}; this version "
                               f"reads up to {CHECKPOINT_VERSION}): update GRASS Studio to use it")
     return state
+
+
+_MODEL_FLAGS = {"feature_size": "--feature-size", "hidden_size": "--hidden-size"}
+
+
+def _config_difference(saved, asked) -> str:
+    """What differs between a checkpoint's model config and the one asked for, as the options
+    that would match it (``--feature-size 8``) where there are such options."""
+    from dataclasses import fields
+
+    parts, flags = [], []
+    for f in fields(saved):
+        a, b = getattr(saved, f.name), getattr(asked, f.name)
+        if a != b:
+            parts.append(f"{f.name} {a}, not {b}")
+            if f.name in _MODEL_FLAGS:
+                flags.append(f"{_MODEL_FLAGS[f.name]} {a}")
+    text = "; ".join(parts)
+    return text + (f": pass {' '.join(flags)} to match it" if flags else "")
 
 
 def load_model(path: str | Path) -> tuple[GrassAE, TrainConfig]:
@@ -273,7 +302,7 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
                                   "it reparametrised: fine-tune the autoencoder it was made from instead (its "
                                   "checkpoint records it as gan.init)")
         if init_cfg.model != cfg.model:
-            raise CheckpointError(f"{init}: made with another model config ({init_cfg.model})")
+            raise CheckpointError(f"{init}: made with another model config ({_config_difference(init_cfg.model, cfg.model)})")
         model.load_state_dict(init_model.state_dict())
     if resume and (out / "last.pt").is_file():
         last = out / "last.pt"
@@ -284,7 +313,8 @@ def train(ds: DataSet, cfg: TrainConfig, out_dir: str | Path, resume: bool = Fal
             raise CheckpointError(f"{last}: its run config is not one this version reads ({e}); "
                                   "train into a new folder instead of --resume") from None
         if saved.model != cfg.model:
-            raise CheckpointError(f"{last}: the run was made with another model config ({saved.model})")
+            raise CheckpointError(f"{last}: the run was made with another model config "
+                                  f"({_config_difference(saved.model, cfg.model)})")
         # (runs with added shapes recorded them among the named data set's before `primary` existed)
         changed = _resume_changes(saved, cfg, state.get("split"),
                                   [split_record(ds, split, primary, extra), split_record(ds, split)])

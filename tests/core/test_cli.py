@@ -63,6 +63,8 @@ def test_training_settings_out_of_range_and_misplaced_outputs_exit_2(grass_chair
                         (["--augment-shift", "inf"], "--augment-shift inf"),
                         (["--augment-scale", "-3"], "--augment-scale -3.0"),
                         (["--val-indices", "5"], "--val-indices takes A:B"),
+                        (["--val-indices", "5:5"], "--val-indices 5:5 selects no shape"),
+                        (["--val-indices", "250:400"], "--val-indices 250:400 is outside 0:300"),
                         (["--resume"], "holds no run to continue")):
         assert main(base + extra) == 2
         assert what in capsys.readouterr().err
@@ -288,3 +290,34 @@ def test_a_reader_that_stops_reading_ends_the_command_quietly(tmp_path):
         p.stdout.close()
         err = p.stderr.read().decode()
         assert p.wait(timeout=120) == 141 and err == "", (unbuffered, err)
+
+
+def test_a_terminated_export_leaves_nothing_half_written(tmp_path):
+    """SIGTERM (a kill, a scheduler's stop) cleans up as Ctrl-C does: no hidden staging folder."""
+    import signal
+    import time
+
+    p = subprocess.Popen([sys.executable, "-m", "core", "export", "samples", "--out", str(tmp_path / "s"),
+                          "--count", "400"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 300
+        # the hidden staging folder with a first sample in it: the samples are being written
+        while not any(any(d.iterdir()) for d in tmp_path.iterdir() if d.is_dir()):
+            assert p.poll() is None and time.monotonic() < deadline, p.stderr.read().decode()
+            time.sleep(0.05)
+        p.send_signal(signal.SIGTERM)
+        assert p.wait(timeout=60) == 143
+    finally:
+        p.kill()
+    assert "terminated" in p.stderr.read().decode()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_folder_missing_one_grass_file_names_it(grass_chairs, tmp_path, capsys):
+    import shutil
+
+    for name in ("box_data.mat", "op_data.mat"):
+        shutil.copy(grass_chairs / name, tmp_path / name)  # (a scratch folder, removed after the test)
+    assert main(["info", str(tmp_path)]) == 2
+    assert "sym_data.mat missing" in capsys.readouterr().err

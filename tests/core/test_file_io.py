@@ -93,7 +93,7 @@ def test_hierarchy_json_reads_back_as_its_expanded_boxes_and_bad_trees_are_named
             stack.extend(n.get("children", []))
 
     for damage, what in ((lambda t: first(t, "SYM").pop("parameters"), "'parameters'"),
-                         (lambda t: first(t, "ADJ")["children"].pop(), "ADJ node has 2 children"),
+                         (lambda t: first(t, "ADJ")["children"].pop(), "an ADJ node must have 2 children, this one has 1"),
                          (lambda t: first(t, "BOX").update(box=[1, 2]), "'box', 12 finite numbers"),
                          (lambda t: first(t, "BOX").update(type="LEAF"), "type BOX, ADJ or SYM"),
                          (lambda t: first(t, "BOX").update(box=[0] * 12), "box")):

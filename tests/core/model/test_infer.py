@@ -376,6 +376,11 @@ def test_inference_stops_when_asked():
     with pytest.raises(Stop):
         infer_hierarchy(model, *layout, check=check)
     assert len(calls) == 3  # checked before each merge step
+    steps = []
+    infer_hierarchy(model, *layout, progress=lambda done, total: steps.append((done, total)))
+    n = len(layout[0])
+    assert steps[0] == (0, n - 1) and steps[-1] == (n - 1, n - 1) and len(steps) >= 3
+    assert all(a[0] <= b[0] for a, b in zip(steps, steps[1:])) and {t for _, t in steps} == {n - 1}
 
 
 def test_obj_vertices_need_three_coordinates(tmp_path):

@@ -158,7 +158,7 @@ def test_augmented_frame_free_training_learns(grass_chairs, tmp_path):
     for k, v in model.state_dict().items():
         assert torch.equal(v, tuned["model"][k]), k
     other = TrainConfig(model=ModelConfig(feature_size=16, hidden_size=48), epochs=1)
-    with pytest.raises(CheckpointError, match="another model config"):
+    with pytest.raises(CheckpointError, match="another model config .*feature_size 32, not 16.*pass --feature-size 32"):
         train(ds, other, tmp_path / "bad", split=Split([0], []), progress=False, init=tmp_path / "aug" / "last.pt")
 
 

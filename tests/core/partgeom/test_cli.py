@@ -4,6 +4,7 @@ import json
 import numpy as np
 import trimesh
 
+from core.assets import DEFAULT_MODEL
 from core.cli import main
 
 
@@ -20,6 +21,14 @@ def test_train_geometry_writes_a_checkpoint_and_its_figures(few_shapes_path, tmp
     assert "--overwrite" in capsys.readouterr().err and out.read_bytes() == before
     assert main(args[:-2] + ["--epochs", "0", "--overwrite"]) == 2
     assert "bad part geometry training settings" in capsys.readouterr().err and out.read_bytes() == before
+    data_before = few_shapes_path.read_bytes()
+    for own in (few_shapes_path, DEFAULT_MODEL):  # --out that is the run's own input: refused, even with --overwrite
+        assert main(["train", "geometry", "--data", str(few_shapes_path), "--out", str(own), "--overwrite",
+                     "--epochs", "1", "--quiet"]) == 2
+        assert "itself: --overwrite would destroy it" in capsys.readouterr().err
+    assert few_shapes_path.read_bytes() == data_before
+    assert main(["train", "geometry", "--data", str(few_shapes_path), "--out", str(tmp_path / "g.npz"), "--quiet"]) == 2
+    assert "name a .pt file" in capsys.readouterr().err and not (tmp_path / "g.npz").exists()
     assert main(["eval", "geometry", "--geometry-model", str(out), "--data", str(few_shapes_path), "--json",
                  "--workers", "1", "--threads", "1"]) == 0
     ev = json.loads(capsys.readouterr().out)
