@@ -935,9 +935,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=int, default=64)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--map-weight", type=float, default=1.0, help="weight of GeoMap's Euclidean loss")
-    p.add_argument("--synthesis-weight", type=float, default=0.0,
+    p.add_argument("--synthesis-weight", type=float, default=1.0,
                    help="weight of the cross entropy of the grid decoded from GeoMap's code (SARF → GeoMap → GeoDec, "
-                        "what synthesis uses); 0: the paper's two losses alone")
+                        "what synthesis uses; default 1, the shipped networks'); 0: the paper's two losses alone")
     p.add_argument("--map-only", action="store_true",
                    help="the Euclidean loss trains GeoMap only, not GeoEnc's codes (default: both, jointly)")
     p.add_argument("--resolution", type=int, default=32, help="voxels along each box axis (a multiple of 8)")

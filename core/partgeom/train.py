@@ -40,8 +40,9 @@ class GeometryTrainConfig:
     joint: bool = True
     # the sigmoid cross entropy of GeoDec's grid decoded from GeoMap's code (the synthesis path,
     # SARF → GeoMap → GeoDec) beside the two losses above; 0: the paper's training, which reaches
-    # the synthesis path only through the Euclidean loss on the codes
-    synthesis_weight: float = 0.0
+    # the synthesis path only through the Euclidean loss on the codes (held-out IoU 0.815 after 40
+    # epochs, against 0.834 at 1; see the README)
+    synthesis_weight: float = 1.0
     resolution: int = RESOLUTION
     code_size: int = 32
     seed: int = 0

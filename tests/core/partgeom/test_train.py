@@ -71,8 +71,9 @@ def test_bad_settings_are_refused_before_any_work(few_shapes, tmp_path):
 
 
 def test_the_synthesis_loss_trains_the_path_synthesis_uses(small_geometry, few_shapes, tmp_path):
-    """With ``synthesis_weight`` the grid decoded from GeoMap's code is trained too: its cross
-    entropy is recorded, falls, and ends below that of the same training without it."""
+    """With ``synthesis_weight`` (default 1, as small_geometry trains) the grid decoded from
+    GeoMap's code is trained too: its cross entropy is recorded, falls, and ends below that of the
+    same training without it (0, the paper's two losses alone)."""
     import torch
     import torch.nn.functional as F
 
@@ -80,14 +81,14 @@ def test_the_synthesis_loss_trains_the_path_synthesis_uses(small_geometry, few_s
     from core.model.train import load_checkpoint
     from core.partgeom.train import held_out_split, predict
 
-    plain_path, _ = small_geometry
-    cfg = GeometryTrainConfig(epochs=6, batch_size=16, resolution=16, validation_fraction=0.25, lr=2e-3,
-                              synthesis_weight=1.0)  # otherwise as small_geometry
-    train_geometry(DEFAULT_MODEL, few_shapes, cfg, tmp_path / "g.pt")
-    net, meta = load_geometry(tmp_path / "g.pt")
+    path, _ = small_geometry
+    net, meta = load_geometry(path)
     hist = meta["history"]
     assert all("synthesis" in h for h in hist) and hist[-1]["synthesis"] < 0.8 * hist[0]["synthesis"]
-    plain, plain_meta = load_geometry(plain_path)
+    cfg = GeometryTrainConfig(epochs=6, batch_size=16, resolution=16, validation_fraction=0.25, lr=2e-3,
+                              synthesis_weight=0.0)  # otherwise as small_geometry
+    train_geometry(DEFAULT_MODEL, few_shapes, cfg, tmp_path / "plain.pt")
+    plain, plain_meta = load_geometry(tmp_path / "plain.pt")
     assert "synthesis" not in plain_meta["history"][-1]
     ae = load_model(DEFAULT_MODEL)[0]
     train_idx, _ = held_out_split(load_checkpoint(DEFAULT_MODEL), DEFAULT_MODEL, few_shapes, 0.25, 0)  # as training
