@@ -105,15 +105,19 @@ def main() -> None:
     s = torch.from_numpy(parts.sarf[:64])
     net.train()
 
-    def step():
+    def step(synthesis: bool):
         code = net.encode(v)
-        loss = torch.nn.functional.binary_cross_entropy_with_logits(net.decode(code), v) + \
-            torch.nn.functional.mse_loss(net.map(s), code)
+        guess = net.map(s)
+        bce = torch.nn.functional.binary_cross_entropy_with_logits
+        loss = bce(net.decode(code), v) + torch.nn.functional.mse_loss(guess, code)
+        if synthesis:  # the shipped training's third loss (GeometryTrainConfig.synthesis_weight)
+            loss = loss + bce(net.decode(guess), v)
         opt.zero_grad()
         loss.backward()
         opt.step()
-    step()
-    print(f"training step, batch {len(v)}: {1000 * best(step, 5):.0f} ms")
+    step(True)
+    print(f"training step, batch {len(v)}: {1000 * best(lambda: step(True), 5):.0f} ms with the synthesis loss "
+          f"(the default), {1000 * best(lambda: step(False), 5):.0f} ms with the paper's two losses")
 
 
 if __name__ == "__main__":
