@@ -264,6 +264,8 @@ def boxes_from_array(arr) -> list[OrientedBox]:
     if (a[:, 3:6] < 0).any():
         fail((a[:, 3:6] < 0).any(1), "box lengths must be ≥ 0")
     a0, a1 = a[:, 6:9], a[:, 9:12]
+    # only the directions matter: rows scaled so that no square overflows (as orthonormal_frame does)
+    a0, a1 = (np.where((m := np.abs(x).max(1, keepdims=True)) > 1e150, x / np.maximum(m, 1e-300), x) for x in (a0, a1))
     n0 = np.linalg.norm(a0, axis=1)
     if (n0 < _AXIS_EPS).any():
         fail(n0 < _AXIS_EPS, "first box axis is zero")

@@ -507,10 +507,10 @@ def _indices(text: str, n: int, option: str = "--indices") -> list[int]:
         hi = int(b) if b else n
     except ValueError:
         raise GrassError(f"{option} takes A:B, got {text!r}") from None
-    if 0 <= lo and hi <= n and lo >= hi:
-        raise GrassError(f"{option} {text} selects no shape (A:B is shapes A to B − 1; B must be above A)")
-    if not (0 <= lo < hi <= n):
+    if not (0 <= lo <= n and 0 <= hi <= n):
         raise GrassError(f"{option} {text} is outside 0:{n}")
+    if lo >= hi:
+        raise GrassError(f"{option} {text} selects no shape (A:B is shapes A to B − 1; B must be above A)")
     return list(range(lo, hi))
 
 
@@ -1085,7 +1085,17 @@ class _Terminated(KeyboardInterrupt):
     is cleaned up on the way out (temporary files, a half-filled staging folder)."""
 
 
+_MAIN_PID: int | None = None  # the process whose SIGTERM becomes _Terminated (not its forked workers)
+
+
 def _on_sigterm(signum, frame):
+    import os
+    import signal
+
+    if os.getpid() != _MAIN_PID:  # a forked worker (voxelizing, building a data set): die as it would have
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return
     raise _Terminated()
 
 
@@ -1095,15 +1105,18 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
-    if threading.current_thread() is threading.main_thread():  # (signal handlers: the main thread only)
+    global _MAIN_PID
+    installed = threading.current_thread() is threading.main_thread()  # (signal handlers: the main thread only)
+    if installed:
+        import os
+
+        _MAIN_PID = os.getpid()
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
-    else:
-        previous = None
     try:
         return _run(args)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        if installed:  # (None: a handler set outside Python, which cannot be put back: the default then)
+            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
 
 
 def _run(args) -> int:

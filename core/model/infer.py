@@ -304,9 +304,9 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     with its own image), and no grouping by a symmetry while the member can still be assembled
     with another member of it (a leg with its foot); the scores pick among the merges that
     remain, and every merge is open again when none does. ``check()`` is called before every
-    merge step (it may raise to stop: the app's Cancel); ``progress(done, total)`` after every
-    one (total: the n − 1 merges a binary hierarchy of n parts takes; a symmetry merge may take
-    several at once). A layout with more than
+    merge step (it may raise to stop: the app's Cancel); ``progress(done, total)`` before every
+    one and once at the end (total: the n − 1 merges a binary hierarchy of n parts takes; a
+    symmetry merge may take several at once; done never goes back). A layout with more than
     MAX_CONTACTS touching pairs of parts (piles of duplicate or overlapping parts, whose search
     would take minutes) is refused with a HierarchyError."""
     if singletons not in ("model", "zero"):
@@ -387,11 +387,13 @@ def infer_hierarchy(model: GrassAE, boxes: list[OrientedBox], adjacency,
     start = _Forest(items, maps0, sum(total.values()))
     active = [] if n == 1 else [start]  # one part: the leaf is the whole tree
     done: list[_Forest] = [start] if n == 1 else []
+    reached = 0
     while active:
         if check is not None:
             check()
-        if progress is not None:
-            progress(min(n - 1, n - min(len(st.items) for st in active)), n - 1)
+        if progress is not None:  # (the most advanced forest of the beam: kept monotone as forests finish)
+            reached = max(reached, min(n - 1, n - min(len(st.items) for st in active)))
+            progress(reached, n - 1)
         cand_trees, owner, second, minus, firsts_made = [], [], [], [], []
         for st in active:
             adj_opts, sym_opts = merge_options(st.items, adj, st.maps, split_images=True)

@@ -188,8 +188,13 @@ def load_prior(path: str | Path, model_path: str | Path | None = None, code_size
             codes = np.array(z["codes"])
             meta = json.loads(str(z["meta"]))
     except Exception as e:
-        why = ("not a numpy .npz archive" if isinstance(e, ValueError) and "pickle" in str(e)  # (numpy's advice to load
-               else f"{type(e).__name__}: {e}")                                             # it unsafely: never)
+        import zipfile
+
+        if isinstance(e, ValueError) and "pickle" in str(e):  # numpy's advice to load it unsafely: never
+            why = ("it holds Python objects, not a node prior's arrays (refused: loading them could run code)"
+                   if zipfile.is_zipfile(path) else "not a numpy .npz archive")
+        else:
+            why = f"{type(e).__name__}: {e}"
         raise PriorError(f"{path}: not a node-prior file ({why}; grass train prior --model CKPT builds one)") from None
     if isinstance(meta, dict) and meta.get("format") == "grass-node-prior/1":
         raise PriorError(f"{path}: a k-nearest-neighbour node prior from an earlier build; rebuild it with: "

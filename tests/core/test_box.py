@@ -151,3 +151,19 @@ def test_box_corners_are_each_boxs_corners(bs):
     assert got.shape == (len(bs), 8, 3)
     for g, b in zip(got, bs):
         np.testing.assert_allclose(g, b.corners(), atol=1e-12)
+
+
+def test_huge_axis_vectors_are_directions_without_overflow():
+    import warnings
+
+    a = np.zeros((2, 12))
+    a[:, 3:6] = 1.0
+    a[0, 6:12] = [1e300, 0, 0, 1e300, 1e300, 0]  # huge but valid directions
+    a[1, 6:12] = [0, 0, 2.0, 1.0, 0, 0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow warning either
+        boxes = boxes_from_array(a)
+        one = OrientedBox.from_vector(a[0])
+    np.testing.assert_allclose(boxes[0].axes, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(one.axes, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(boxes[1].axes, [[0, 0, 1], [1, 0, 0], [0, 1, 0]], atol=1e-12)

@@ -243,3 +243,19 @@ def test_training_that_diverges_stops_and_keeps_the_last_finite_checkpoint(chair
         assert state["epoch"] < 4 and all(torch.isfinite(v).all() for v in state["model"].values())
     else:
         assert not last.exists()
+
+
+def test_a_data_set_or_a_prior_given_as_a_checkpoint_says_what_it_is(tmp_path):
+    from core.assets import DEFAULT_DATASET, DEFAULT_MODEL
+    from core.model.prior import PriorError, load_prior, prior_path
+    from core.model.train import CheckpointError, load_checkpoint
+
+    with pytest.raises(CheckpointError, match=r"this is a data set \(pass it as --data\)"):
+        load_checkpoint(DEFAULT_DATASET)
+    with pytest.raises(CheckpointError, match=r"this is a node prior \(pass it as --prior\)"):
+        load_checkpoint(prior_path(DEFAULT_MODEL))
+    text = tmp_path / "notes.npz"
+    text.write_text("not an archive")
+    with pytest.raises(PriorError, match="not a numpy .npz archive") as e:
+        load_prior(text)
+    assert "allow_pickle" not in str(e.value)
