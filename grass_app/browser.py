@@ -1,10 +1,10 @@
 """The data-set browser: a thumbnail grid filtered by category and sub-class, with search.
 
 Thumbnails are painted in a worker (see :mod:`grass_app.thumbs`) and arrive in batches; until
-then an item shows its name only. The first pass draws every shape's boxes (5 ms a shape); then,
-with "part meshes" ticked, the shapes in view whose meshes the data set can rebuild are redrawn
-with them (16 ms a shape), as the grid scrolls or the filter changes. Imported shapes join the
-grid under the category "imported".
+then an item shows its name only. One worker draws every shape's boxes (5 ms a shape); beside
+it, with "part meshes" ticked, a quiet one redraws the shapes in view whose meshes the data set
+can rebuild with them (16 ms a shape), as the grid scrolls or the filter changes. Imported shapes
+join the grid under the category "imported".
 """
 from __future__ import annotations
 
@@ -42,7 +42,8 @@ class Browser(QtWidgets.QWidget):
         self._box_icons: dict[int, QtGui.QIcon] = {}  # data-set index → its boxes' icon
         self._mesh_icons: dict[int, QtGui.QIcon] = {}  # … its part meshes' icon, once drawn
         self._mesh_failed: set[int] = set()  # shapes whose meshes could not be rebuilt: boxes stay
-        self._imported_icons: dict[int, list] = {}  # id(imported Structure) → [it, boxes' icon, meshes' or None]
+        # id(imported Structure) → [the Structure, its boxes' icon, its part meshes' icon or None]
+        self._imported_icons: dict[int, list] = {}
         self.items: list[QtWidgets.QListWidgetItem] = []
         layout = QtWidgets.QVBoxLayout(self)
         layout.setContentsMargins(2, 2, 2, 2)
@@ -242,7 +243,8 @@ class Browser(QtWidgets.QWidget):
         area = self.grid.viewport().rect()
         if not self.grid.isVisible() or area.isEmpty():
             return []
-        # one probe per grid cell the viewport spans (tens of calls, not one per item: 30 ms for 1,000)
+        # probes every half grid cell across the viewport and along its last row and column (under a
+        # hundred calls, not one per item: asking all 1,000 items their rects took 30 ms)
         cell = self.grid.gridSize()
         out = set()
         ys = [*range(0, area.height(), max(1, cell.height() // 2)), area.height() - 1]
@@ -291,21 +293,20 @@ class Browser(QtWidgets.QWidget):
                     img = paint_structure(st, THUMB) if st.has_geometry else None  # None: keeps its boxes
                 except Exception:  # (its own error is shown when the shape is opened; not retried here)
                     img = None
-                ctx.partial((ds, [(i, img)]))  # one at a time: a scroll that cancels loses none drawn
+                ctx.partial((ds, i, img))  # one at a time: a scroll that cancels loses none drawn
             return None
 
         def got(payload):
-            got_ds, batch = payload
+            got_ds, i, img = payload
             if got_ds is not self.session.dataset:
                 return
-            for i, img in batch:
-                if img is None:
-                    self._mesh_failed.add(i)
-                    continue
-                icon = QtGui.QIcon(QtGui.QPixmap.fromImage(img))
-                self._mesh_icons[i] = icon
-                if self.meshes.isChecked():
-                    self.items[i].setIcon(icon)
+            if img is None:
+                self._mesh_failed.add(i)
+                return
+            icon = QtGui.QIcon(QtGui.QPixmap.fromImage(img))
+            self._mesh_icons[i] = icon
+            if self.meshes.isChecked():
+                self.items[i].setIcon(icon)
 
         mine = []  # this task, once started: the callbacks below are passed to start, not connected after
 
