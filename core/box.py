@@ -71,16 +71,21 @@ def _as_vec(x, n: int, what: str) -> np.ndarray:
     return a
 
 
+def _directions(a: np.ndarray) -> np.ndarray:
+    """Axis vectors ((3,) or (N, 3)) scaled down where they are so large that their squares would
+    overflow: only their directions matter (axes of 1e308 are directions too)."""
+    m = np.abs(a).max(-1, keepdims=True)
+    return np.where(m > 1e150, a / np.maximum(m, 1e-300), a)
+
+
 def orthonormal_frame(a0, a1) -> np.ndarray:
     """Gram–Schmidt frame from two axis directions.
 
     a0, a1: (3,) — need not be unit or exactly orthogonal, but must be non-zero and not parallel.
     Returns (3, 3) rows ``a0, a1, a0 × a1``, orthonormal and right-handed.
     """
-    a0 = _as_vec(a0, 3, "first axis")
-    a1 = _as_vec(a1, 3, "second axis")
-    # only the directions matter: scaled so that no square overflows (axes of 1e308 are directions too)
-    a0, a1 = (a / m if (m := np.abs(a).max()) > 1e150 else a for a in (a0, a1))
+    a0 = _directions(_as_vec(a0, 3, "first axis"))
+    a1 = _directions(_as_vec(a1, 3, "second axis"))
     n0 = np.linalg.norm(a0)
     if n0 < _AXIS_EPS:
         raise GeometryError("first box axis is zero")
@@ -263,9 +268,7 @@ def boxes_from_array(arr) -> list[OrientedBox]:
         fail(~np.isfinite(a).all(1), "box vector has non-finite values")
     if (a[:, 3:6] < 0).any():
         fail((a[:, 3:6] < 0).any(1), "box lengths must be ≥ 0")
-    a0, a1 = a[:, 6:9], a[:, 9:12]
-    # only the directions matter: rows scaled so that no square overflows (as orthonormal_frame does)
-    a0, a1 = (np.where((m := np.abs(x).max(1, keepdims=True)) > 1e150, x / np.maximum(m, 1e-300), x) for x in (a0, a1))
+    a0, a1 = _directions(a[:, 6:9]), _directions(a[:, 9:12])
     n0 = np.linalg.norm(a0, axis=1)
     if (n0 < _AXIS_EPS).any():
         fail(n0 < _AXIS_EPS, "first box axis is zero")

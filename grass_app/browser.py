@@ -421,7 +421,7 @@ class Browser(QtWidgets.QWidget):
     def _follow(self, s) -> None:
         """Keep the grid's selection on the shape shown (none for decoded or sampled ones)."""
         target = None
-        if s is not None and s.source == "dataset" and s.index is not None and s.index < len(getattr(self, "items", [])):
+        if s is not None and s.source == "dataset" and s.index is not None and s.index < len(self.items):
             target = self.items[s.index]
         elif s is not None and s.source == "imported" and s in self.session.imported:
             key = f"imported:{self.session.imported.index(s)}"

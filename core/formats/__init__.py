@@ -9,7 +9,8 @@ from pathlib import Path
 
 from ..dataset import DataSet, Shape
 from ..errors import GrassError, GrassFormatError
-from .grass_mat import is_grass_folder, read_grass_folder, read_training_data, write_grass_folder
+from .grass_mat import BOX_FILE, OP_FILE, SYM_FILE, is_grass_folder, read_grass_folder, read_training_data, \
+    write_grass_folder
 from .native import is_native, load_native, save_dataset
 
 __all__ = ["load_dataset", "save_dataset", "read_grass_folder", "write_grass_folder",
@@ -32,9 +33,9 @@ def load_dataset(path: str | Path, max_hierarchies: int | None = None) -> DataSe
     if not p.exists():
         raise GrassFormatError("no such file or folder", p)
     if p.is_dir() and not is_grass_folder(p):  # (refused before anything is read)
-        need = ("box_data.mat", "op_data.mat", "sym_data.mat")
+        need = (BOX_FILE, OP_FILE, SYM_FILE)
         missing = [n for n in need if not (p / n).is_file()]
-        raise GrassFormatError("folder holds no GRASS data (box_data.mat, op_data.mat, sym_data.mat"
+        raise GrassFormatError(f"folder holds no GRASS data ({', '.join(need)}"
                                + (f"; {', '.join(missing)} missing)" if len(missing) < len(need) else ")"), p)
     if p.is_file() and p.suffix.lower() not in (".mat", ".npz") and not is_native(p):
         raise GrassFormatError("unknown data-set format (expected a GRASS folder, a trainingData .mat or a .npz)", p)

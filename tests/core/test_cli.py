@@ -298,14 +298,20 @@ def test_a_terminated_export_leaves_nothing_half_written(tmp_path):
     import time
 
     p = subprocess.Popen([sys.executable, "-m", "core", "export", "samples", "--out", str(tmp_path / "s"),
-                          "--count", "400"],
+                          "--count", "2000"],
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 300
         # the hidden staging folder with a first sample in it: the samples are being written
-        while not any(any(d.iterdir()) for d in tmp_path.iterdir() if d.is_dir()):
+        def writing():  # the hidden staging folder, a first sample in it (it may vanish as it is looked at)
+            try:
+                return any(d.name.startswith(".") and any(d.iterdir()) for d in tmp_path.iterdir() if d.is_dir())
+            except FileNotFoundError:
+                return False
+
+        while not writing():
             assert p.poll() is None and time.monotonic() < deadline, p.stderr.read().decode()
-            time.sleep(0.05)
+            time.sleep(0.01)
         p.send_signal(signal.SIGTERM)
         assert p.wait(timeout=60) == 143
     finally:
