@@ -671,7 +671,8 @@ def _cmd_export_samples(args: argparse.Namespace) -> int:
         whole = studio.whole_meshes(structs, args.resolution)
     elif args.geometry:
         structs = studio.with_geometry(structs)
-    export_structures(out.parent, [out.name], structs, args.format, solids=whole)  # whole, or nothing at all
+    export_structures(out.parent, [out.name], structs, args.format, solids=whole,  # whole, or nothing at all
+                      check=_stop_if_terminated)
     print(f"wrote {len(structs)} samples (seed {args.seed}, spread {args.spread}) to {out}", file=sys.stderr)
     return 0
 
@@ -1086,6 +1087,8 @@ class _Terminated(KeyboardInterrupt):
 
 
 _MAIN_PID: int | None = None  # the process whose SIGTERM becomes _Terminated (not its forked workers)
+_TERMINATED: list[bool] = []  # set by the handler: libraries that swallow BaseException (trimesh does, in
+# places) may eat the exception, so long loops also call _stop_if_terminated and _run checks it at the end
 
 
 def _on_sigterm(signum, frame):
@@ -1096,7 +1099,14 @@ def _on_sigterm(signum, frame):
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         os.kill(os.getpid(), signal.SIGTERM)
         return
+    _TERMINATED.append(True)
     raise _Terminated()
+
+
+def _stop_if_terminated() -> None:
+    """A check for long loops: stop if SIGTERM came, even where its exception was swallowed."""
+    if _TERMINATED:
+        raise _Terminated()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -1120,9 +1130,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(args) -> int:
+    _TERMINATED.clear()
     try:
         code = args.func(args)
         sys.stdout.flush()  # here, not at exit: a reader that went away is seen below
+        _stop_if_terminated()  # (a SIGTERM whose exception a library swallowed: still said, still 143)
         return code
     except BrokenPipeError as e:
         if not _stdout_gone():  # another pipe broke (a file we wrote): an error like any other

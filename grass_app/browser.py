@@ -315,12 +315,16 @@ class Browser(QtWidgets.QWidget):
                 self._mesh_task, self._mesh_wanted = None, frozenset()
                 self._mesh_timer.start()  # the view may have moved on meanwhile
 
+        def cancelled():  # replaced by a newer view's task, or the window closing: nothing to start again
+            if mine and self._mesh_task is mine[0]:
+                self._mesh_task, self._mesh_wanted = None, frozenset()
+
         def failed(_message):  # not a shape's error (each is caught): boxes stay for these, never retried
             self._mesh_failed.update(i for i in want if i not in self._mesh_icons)
             ended()
 
         task = self.runner.start(work, "Drawing mesh thumbnails", on_partial=got, on_done=ended, on_error=failed,
-                                 on_cancel=ended, priority=-1, quiet=True)
+                                 on_cancel=cancelled, priority=-1, quiet=True)
         mine.append(task)
         self._mesh_task, self._mesh_wanted = task, frozenset(want)
 

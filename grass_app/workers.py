@@ -151,6 +151,7 @@ class TaskRunner(QtCore.QObject):
         self.quick.setMaxThreadCount(1)
         self.quick.setStackSize(8 << 20)
         self.running: list[Task] = []
+        self._shut = False  # set by shutdown: later starts are refused (returned cancelled, not run)
         self.guard = guard or (lambda fn: fn())  # runs callbacks; the window's shows errors as dialogs
         TaskRunner.instances.add(self)
 
@@ -168,6 +169,9 @@ class TaskRunner(QtCore.QObject):
         by :meth:`busy`; shutdown still waits for it. ``quick``: a short call the user waits on,
         run on its own thread, never behind the others."""
         task = Task(fn, title, cancellable, quiet)
+        if self._shut:  # after shutdown (a timer that fired while the window closed): never run, never tracked
+            task.cancel()
+            return task
         g = self.guard
         if on_partial:
             task.signals.partial.connect(lambda r: g(lambda: on_partial(r)))
@@ -233,7 +237,9 @@ class TaskRunner(QtCore.QObject):
                 t.cancel()
 
     def shutdown(self, timeout_ms: int = 10_000) -> bool:
-        """Cancel everything and wait for the pool; True if it emptied in time."""
+        """Cancel everything and wait for the pool; True if it emptied in time. Tasks started after
+        it are returned cancelled and never run."""
+        self._shut = True
         self.cancel_all(everything=True)
         start = time.monotonic()
         ok = self.pool.waitForDone(timeout_ms)

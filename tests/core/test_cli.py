@@ -327,3 +327,20 @@ def test_a_folder_missing_one_grass_file_names_it(grass_chairs, tmp_path, capsys
         shutil.copy(grass_chairs / name, tmp_path / name)  # (a scratch folder, removed after the test)
     assert main(["info", str(tmp_path)]) == 2
     assert "sym_data.mat missing" in capsys.readouterr().err
+
+
+def test_a_sigterm_whose_exception_a_library_swallowed_still_stops(monkeypatch):
+    import os
+
+    import pytest
+
+    from core import cli
+
+    monkeypatch.setattr(cli, "_MAIN_PID", os.getpid())
+    monkeypatch.setattr(cli, "_TERMINATED", [])
+    try:  # as trimesh does in places: except BaseException, pass
+        cli._on_sigterm(15, None)
+    except BaseException:
+        pass
+    with pytest.raises(cli._Terminated):  # the next check in a long loop stops
+        cli._stop_if_terminated()

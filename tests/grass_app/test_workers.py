@@ -81,3 +81,13 @@ def test_requests_the_newest_that_succeeds_wins():
     assert r.succeeded(a, "late A") is None and r.adopted == d  # older than the one taken: dropped
     f = r.start()
     assert r.failed(f) is None and not r.pending() and r.adopted == d  # all failed: D stays
+
+
+def test_a_task_started_after_shutdown_never_runs(qtbot):
+    """A timer that fires while the window closes must not leave work behind the pool's wait."""
+    runner = TaskRunner()
+    assert runner.shutdown()
+    ran = []
+    task = runner.start(lambda ctx: ran.append(1), "late", on_done=ran.append)
+    qtbot.wait(100)
+    assert task._cancel.is_set() and not runner.running and ran == [] and runner.pool.activeThreadCount() == 0
